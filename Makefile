@@ -1,0 +1,41 @@
+# auvdp: `make run` and `make test` do the whole set-up on a fresh machine.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: install run smoke test lint plot figures clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	touch $(STAMP)
+
+install: $(STAMP)   ## create .venv and install auvdp with the dev extras
+
+run: $(STAMP)       ## the paper scenario, end to end
+	$(BIN)/auvdp run configs/paper.yaml
+
+smoke: $(STAMP)     ## a 3-second run of the three controllers
+	$(BIN)/auvdp run configs/smoke.yaml --out results/smoke
+
+test: $(STAMP)      ## the whole test suite
+	MPLBACKEND=Agg $(BIN)/python -m pytest
+
+lint: $(STAMP)      ## ruff and mypy
+	$(BIN)/ruff check auvdp_cli tests
+	$(BIN)/ruff format --check auvdp_cli tests
+	$(BIN)/mypy auvdp_cli
+
+plot: $(STAMP)      ## redraw every figure under results/
+	$(BIN)/auvdp plot results
+
+figures: run       ## refresh the README's figures from a fresh paper run
+	mkdir -p docs/figures
+	cp results/paper/fig*.png docs/figures/
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

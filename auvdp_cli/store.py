@@ -1,0 +1,134 @@
+"""The HDF5 run format ``auvdp-run/1``, and the summary CSV.
+
+One file per closed-loop run. Root attributes: ``format``, ``controller`` (the kind),
+``name``, ``config`` (the resolved scenario with this controller only, YAML text),
+``status``, ``auvdp_version``. Datasets: ``t`` (K+1), ``x`` (K+1, 6), ``u`` (K, 4),
+``tau`` (K, 3), ``w`` (K, 3), ``fallback`` (K), ``solver/time``, ``solver/iterations``,
+``solver/success`` (K), ``lyapunov/V`` (K+1), ``lyapunov/rate``, ``lyapunov/rate_aux`` (K),
+``target`` (3). Group ``metrics``: one attribute per metric.
+Files are written under a temporary name and renamed, so a final name is never a half
+written file.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import yaml
+
+from auvdp_cli import __version__
+from auvdp_cli.errors import StoreError
+from auvdp_cli.trajectory import Trajectory
+from auvdp_cli.yamlio import dump_yaml, parse_yaml
+
+FORMAT = "auvdp-run/1"
+
+_DATASETS = {  # HDF5 path -> Trajectory field
+    "t": "t",
+    "x": "x",
+    "u": "u",
+    "tau": "tau",
+    "w": "w",
+    "fallback": "fallback",
+    "solver/time": "solve_time",
+    "solver/iterations": "iterations",
+    "solver/success": "success",
+    "lyapunov/V": "V",
+    "lyapunov/rate": "lyapunov_rate",
+    "lyapunov/rate_aux": "lyapunov_rate_aux",
+    "target": "target",
+}
+
+
+def write_run(traj: Trajectory, path: str | Path) -> Path:
+    """Write one run file atomically; returns its path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = FORMAT
+            f.attrs["controller"] = traj.controller
+            f.attrs["name"] = traj.name
+            f.attrs["config"] = dump_yaml(traj.config)
+            f.attrs["status"] = traj.status
+            f.attrs["auvdp_version"] = __version__
+            for key, attr in _DATASETS.items():
+                f.create_dataset(key, data=np.asarray(getattr(traj, attr)))
+            metrics = f.create_group("metrics")
+            for key, value in traj.metrics.items():
+                metrics.attrs[key] = value
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def read_run(path: str | Path) -> Trajectory:
+    """Read a run file back into a :class:`Trajectory`.
+
+    Raises
+    ------
+    StoreError
+        If the file is missing, not HDF5, or not of the ``auvdp-run/1`` format.
+    """
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != FORMAT:
+                raise StoreError(f"{path}: not an auvdp run file (format {FORMAT!r} expected)")
+            arrays = {attr: np.asarray(f[key][()]) for key, attr in _DATASETS.items()}
+            metrics = {k: _scalar(v) for k, v in f["metrics"].attrs.items()}
+            return Trajectory(
+                name=str(f.attrs["name"]),
+                controller=str(f.attrs["controller"]),
+                config=parse_yaml(str(f.attrs["config"])),
+                status=str(f.attrs["status"]),
+                metrics=metrics,
+                **arrays,
+            )
+    except FileNotFoundError:
+        raise StoreError(f"{path}: no such file") from None
+    except (OSError, KeyError, yaml.YAMLError) as exc:
+        raise StoreError(f"{path}: cannot read the run file: {exc}") from None
+
+
+def run_files(folder: str | Path) -> list[Path]:
+    """The run files directly in a folder, sorted by name (temporary files excluded)."""
+    return sorted(p for p in Path(folder).glob("*.h5") if not p.name.startswith("."))
+
+
+def read_runs(folder: str | Path) -> list[Trajectory]:
+    """Every run file of a folder."""
+    return [read_run(p) for p in run_files(folder)]
+
+
+def write_summary(runs: Sequence[Trajectory], path: str | Path) -> Path:
+    """A CSV table, a row per run: name, controller, status and the metrics."""
+    path = Path(path)
+    keys = _metric_keys(runs)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("w", newline="", encoding="utf-8") as f:
+        writer = csv.writer(f)
+        writer.writerow(["name", "controller", "status", *keys])
+        for r in runs:
+            writer.writerow([r.name, r.controller, r.status, *(r.metrics.get(k, "") for k in keys)])
+    os.replace(tmp, path)
+    return path
+
+
+def _metric_keys(runs: Iterable[Trajectory]) -> list[str]:
+    keys: list[str] = []
+    for r in runs:
+        keys += [k for k in r.metrics if k not in keys]
+    return keys
+
+
+def _scalar(value: Any) -> float | int:
+    return int(value) if isinstance(value, (np.integer, int)) else float(value)

@@ -1,0 +1,136 @@
+"""Each controller's law and constraints, one step at a time, and the factory."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from auvdp_cli.config import load_scenario
+from auvdp_cli.controllers import REGISTRY, make_controller
+from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
+from auvdp_cli.controllers.incremental import IncrementalNMPC, derived_limits
+from auvdp_cli.controllers.nmpc import NMPC
+from auvdp_cli.controllers.pd import PD
+from auvdp_cli.vehicle import FALCON, rotation
+
+TOL = 1e-6
+# error states: the paper's start, and moving ones where the contraction constraint binds
+STATES = [
+    np.array([-5.0, 5.0, -np.pi / 2, 0.0, 0.0, 0.0]),
+    np.array([-3.0, 2.0, -0.8, 0.4, 0.1, 0.2]),
+    np.array([0.5, -0.4, 0.3, -0.2, 0.15, -0.3]),
+]
+
+
+def scenario(*overrides: str):
+    return load_scenario("configs/paper.yaml", list(overrides))
+
+
+def build(name: str, *overrides: str):
+    s = scenario(*overrides)
+    (spec,) = s.only([name]).controllers
+    return make_controller(spec, s), s
+
+
+def tau_a_hand(e: np.ndarray, kp: float = 10.0, kd: float = 10.0) -> np.ndarray:
+    R = rotation(e[2])
+    return -R.T @ (kp * e[:3] + kd * R @ e[3:])
+
+
+def test_factory_builds_each_kind() -> None:
+    s = scenario()
+    built = {spec.kind: make_controller(spec, s) for spec in s.controllers}
+    assert isinstance(built["pd"], PD)
+    assert type(built["nmpc"]) is NMPC
+    assert isinstance(built["inmpc"], IncrementalNMPC)
+    assert set(REGISTRY) == {"pd", "nmpc", "inmpc"}
+    assert all(c.name == k for k, c in built.items())
+
+
+@pytest.mark.parametrize("e", STATES)
+def test_pd_is_pseudo_inverse_of_eq_5(e: np.ndarray) -> None:
+    pd, _ = build("pd")
+    u, info = pd.step(e)
+    assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau_a_hand(e))
+    assert not info.fallback and info.iterations == 0
+
+
+def test_pd_saturates_at_u_max() -> None:
+    pd, _ = build("pd")
+    u, _ = pd.step(np.array([-500.0, 300.0, 0.0, 0.0, 0.0, 0.0]))
+    assert np.max(np.abs(u)) == pytest.approx(500.0)
+
+
+def test_derived_limits_follow_eq_11_and_21() -> None:
+    s = scenario("controllers.inmpc.tau_max=null", "controllers.inmpc.dtau_max=null")
+    (spec,) = s.only(["inmpc"]).controllers
+    tau_max, dtau_max = derived_limits(spec, s, FALCON)
+    b_plus = np.abs(np.linalg.pinv(FALCON.B_matrix)).sum(axis=1).max()
+    assert tau_max == pytest.approx(500 / b_plus)
+    assert dtau_max == pytest.approx(100 / (2 * b_plus))
+    s2 = scenario()
+    (spec2,) = s2.only(["inmpc"]).controllers
+    assert derived_limits(spec2, s2, FALCON) == (318.0, 31.8)  # the paper's, as set
+
+
+@pytest.mark.parametrize("e", STATES)
+def test_nmpc_step_holds_4c_and_4d(e: np.ndarray) -> None:
+    nmpc, s = build("nmpc")
+    u, info = nmpc.step(e)
+    assert info.success and not info.fallback and info.iterations > 0
+    assert np.max(np.abs(u)) <= s.limits.u_max + TOL  # (4c)
+    law = AuxiliaryLaw(FALCON, s.auxiliary)
+    tau = FALCON.B_matrix @ u
+    assert law.lyapunov_rate(e, tau) <= law.lyapunov_rate(e, law.tau(e)) + TOL  # (4d)
+
+
+@pytest.mark.parametrize("e", STATES)
+def test_inmpc_step_holds_19c_to_19f(e: np.ndarray) -> None:
+    inmpc, s = build("inmpc")
+    u, info = inmpc.step(e)
+    assert info.success and not info.fallback
+    tau = FALCON.B_matrix @ u  # = B B+ tau*(0) = tau*(0)
+    assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau)  # u = B+ tau, (10)
+    assert np.max(np.abs(tau)) <= 318.0 + TOL  # (19c)
+    xdot = np.asarray(FALCON.dynamics(e, tau, np.zeros(3))).ravel()
+    assert np.max(np.abs(xdot)) <= 200.0 + TOL  # (19d) at s = 0
+    assert np.max(np.abs(tau - tau_a_hand(e))) <= 31.8 + TOL  # (19e)
+    law = AuxiliaryLaw(FALCON, s.auxiliary)
+    assert law.lyapunov_rate(e, tau) <= law.lyapunov_rate(e, law.tau(e)) + TOL  # (19f)
+
+
+def test_inmpc_with_tight_H_keeps_predicted_rates_bounded() -> None:
+    """(19d) binds when H is small: the force is limited so that |f| <= H."""
+    e = np.array([-3.0, 2.0, -0.8, 0.4, 0.1, 0.2])
+    inmpc, _ = build("inmpc", "controllers.inmpc.H=2.0")
+    u, info = inmpc.step(e)
+    assert info.success
+    xdot = np.asarray(FALCON.dynamics(e, FALCON.B_matrix @ u, np.zeros(3))).ravel()
+    assert np.max(np.abs(xdot)) <= 2.0 + TOL
+
+
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_failed_solve_falls_back_to_the_auxiliary_law(name: str) -> None:
+    ctrl, _ = build(name, f"controllers.{name}.solver_options.max_iter=0")
+    e = STATES[1]
+    u, info = ctrl.step(e)
+    assert info.fallback and not info.success
+    assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau_a_hand(e))
+
+
+def test_nmpc_is_deterministic_after_reset() -> None:
+    ctrl, _ = build("inmpc")
+    first = [ctrl.step(e)[0] for e in STATES]
+    ctrl.reset()
+    again = [ctrl.step(e)[0] for e in STATES]
+    assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
+
+
+def test_euler_prediction_is_selectable() -> None:
+    ctrl, _ = build(
+        "nmpc", "controllers.nmpc.prediction.method=euler", "controllers.nmpc.horizon=3"
+    )
+    rk4, _ = build("nmpc", "controllers.nmpc.horizon=3")
+    u, info = ctrl.step(STATES[1])
+    assert info.success and ctrl.horizon == 3
+    assert not np.allclose(u, rk4.step(STATES[1])[0], atol=1e-3)

@@ -1,0 +1,175 @@
+"""Tests of :mod:`auvdp_cli.plots` on small synthetic trajectories."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+from matplotlib.axes import Axes
+from matplotlib.colors import to_rgba
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.quiver import Quiver
+
+from auvdp_cli import plots
+from auvdp_cli.trajectory import Trajectory
+
+K = 50
+DT = 0.1
+
+
+def make_traj(
+    controller: str, name: str | None = None, seed: int = 0, du_max: float = 100.0
+) -> Trajectory:
+    """Build a run of K steps: x decays from 5 m, heading turns, thrusts are random."""
+    rng = np.random.default_rng(seed)
+    t = DT * np.arange(K + 1)
+    x = np.zeros((K + 1, 6))
+    x[:, 0] = 5.0 * np.exp(-0.5 * t)
+    x[:, 1] = 2.0 * np.exp(-0.8 * t)
+    x[:, 2] = 0.5 * np.exp(-t)
+    x[:, 3] = -2.5 * np.exp(-0.5 * t)
+    u = np.cumsum(rng.uniform(-80.0, 80.0, size=(K, 4)), axis=0)
+    config: dict[str, Any] = {"dt": DT, "limits": {"u_max": 500.0, "du_max": du_max}}
+    return Trajectory(
+        name=name or controller,
+        controller=controller,
+        t=t,
+        x=x,
+        u=u,
+        tau=np.zeros((K, 3)),
+        w=np.zeros((K, 3)),
+        fallback=np.zeros(K, dtype=bool),
+        solve_time=np.zeros(K),
+        iterations=np.zeros(K, dtype=int),
+        success=np.ones(K, dtype=bool),
+        V=np.ones(K + 1),
+        lyapunov_rate=np.zeros(K),
+        lyapunov_rate_aux=np.zeros(K),
+        target=np.array([0.0, 0.0, 0.0]),
+        config=config,
+    )
+
+
+@pytest.fixture
+def runs() -> list[Trajectory]:
+    """Three runs, one per controller kind."""
+    return [make_traj("pd", seed=1), make_traj("nmpc", seed=2), make_traj("inmpc", seed=3)]
+
+
+def run_lines(ax: Axes) -> dict[str, Line2D]:
+    """Return the run lines of an axis, keyed by run name."""
+    gids = [(str(ln.get_gid()), ln) for ln in ax.get_lines()]
+    return {gid[4:]: ln for gid, ln in gids if gid.startswith("run:")}
+
+
+def ydata(line: Line2D) -> np.ndarray:
+    """Return the y-data of a line as a float array."""
+    return np.asarray(line.get_ydata(), dtype=float)
+
+
+def band_levels(ax: Axes) -> list[float]:
+    """Return the sorted levels of the +-du_max lines of an axis."""
+    return sorted(float(ydata(ln)[0]) for ln in ax.get_lines() if ln.get_gid() == plots.BAND_GID)
+
+
+def test_plot_runs_writes_three_pngs(runs: list[Trajectory], tmp_path: Path) -> None:
+    paths = plots.plot_runs(runs, tmp_path / "figs")
+    assert [p.name for p in paths] == list(plots.FILE_NAMES)
+    for path in paths:
+        assert path.is_file()
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        img = mpimg.imread(path)
+        assert img.ndim == 3 and img.shape[2] in (3, 4)
+        assert img.shape[0] > 300 and img.shape[1] > 300
+        assert np.ptp(img[..., :3]) > 0.5  # not a blank canvas
+
+
+def test_empty_list_raises(tmp_path: Path) -> None:
+    for func in (plots.footprints_figure, plots.states_figure, plots.increments_figure):
+        with pytest.raises(ValueError):
+            func([])
+    with pytest.raises(ValueError):
+        plots.plot_runs([], tmp_path)
+    assert not list(tmp_path.iterdir())
+
+
+def test_increments_content(runs: list[Trajectory]) -> None:
+    fig = plots.increments_figure(runs)
+    axes = fig.get_axes()
+    assert len(axes) == 4
+    for i, ax in enumerate(axes):
+        lines = run_lines(ax)
+        assert sorted(lines) == ["inmpc", "nmpc", "pd"]
+        nmpc = lines["nmpc"]
+        np.testing.assert_allclose(ydata(nmpc), np.diff(runs[1].u[:, i]))
+        np.testing.assert_allclose(np.asarray(nmpc.get_xdata(), dtype=float), runs[1].t[1:K])
+        assert band_levels(ax) == [-100.0, 100.0]
+        assert any(p.get_gid() == "du_max" for p in ax.patches)  # shaded band
+
+
+def test_increments_distinct_limits_draw_each() -> None:
+    runs = [make_traj("nmpc", du_max=100.0), make_traj("inmpc", du_max=40.0)]
+    ax = plots.increments_figure(runs).get_axes()[0]
+    assert band_levels(ax) == [-100.0, -40.0, 40.0, 100.0]
+
+
+def test_colours_follow_the_paper(runs: list[Trajectory]) -> None:
+    runs = [*runs, make_traj("other", name="mystery")]
+    for fig in (plots.states_figure(runs), plots.increments_figure(runs)):
+        lines = run_lines(fig.get_axes()[0])
+        assert to_rgba(lines["pd"].get_color()) == to_rgba("black")
+        assert to_rgba(lines["nmpc"].get_color()) == to_rgba("blue")
+        assert to_rgba(lines["inmpc"].get_color()) == to_rgba("red")
+        assert to_rgba(lines["mystery"].get_color()) not in {
+            to_rgba(c) for c in ("black", "blue", "red")
+        }
+
+
+def test_states_plot_the_error_state(runs: list[Trajectory]) -> None:
+    shifted = make_traj("nmpc", seed=2)
+    object.__setattr__(shifted, "target", np.array([1.0, -2.0, np.pi / 2]))
+    fig = plots.states_figure([shifted])
+    axes = fig.get_axes()
+    assert len(axes) == 6
+    labels = [ax.get_ylabel() for ax in axes]
+    assert set(labels) == set(plots.STATE_LABELS)
+    assert "error" in fig.get_suptitle()
+    for j, label in enumerate(plots.STATE_LABELS):
+        ax = axes[labels.index(label)]
+        np.testing.assert_allclose(ydata(run_lines(ax)["nmpc"]), shifted.error[:, j])
+
+
+def test_footprints_headings_and_markers(runs: list[Trajectory]) -> None:
+    fig = plots.footprints_figure(runs)
+    (ax,) = fig.get_axes()
+    assert ax.get_aspect() == 1.0
+    lines = run_lines(ax)
+    np.testing.assert_allclose(
+        np.asarray(lines["inmpc"].get_xydata(), dtype=float), runs[2].x[:, :2]
+    )
+    quivers = [c for c in ax.collections if isinstance(c, Quiver)]
+    assert len(quivers) == len(runs) + 1  # one per run plus the target heading
+    q = quivers[0]
+    # arrows point along psi measured counter-clockwise from the x axis
+    angles = np.arctan2(np.asarray(q.V), np.asarray(q.U))
+    starts = np.asarray(q.get_offsets())
+    idx = [int(np.argmin(np.abs(runs[0].x[:, 0] - s[0]))) for s in starts]
+    np.testing.assert_allclose(angles, runs[0].x[idx, 2], atol=1e-12)
+    leg = ax.get_legend()
+    assert leg is not None
+    legend = [txt.get_text() for txt in leg.get_texts()]
+    assert {"pd", "nmpc", "inmpc", "target", "start"} <= set(legend)
+
+
+def test_no_pyplot_figures_leak(runs: list[Trajectory], tmp_path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    before = len(plt.get_fignums())
+    for _ in range(3):
+        plots.plot_runs(runs, tmp_path)
+    assert isinstance(plots.footprints_figure(runs), Figure)
+    assert len(plt.get_fignums()) == before

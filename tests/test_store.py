@@ -1,0 +1,274 @@
+"""Tests of :mod:`auvdp_cli.store`: the ``auvdp-run/1`` HDF5 format and the summary CSV."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from auvdp_cli import __version__
+from auvdp_cli.api import run_controller
+from auvdp_cli.config import Scenario, load_scenario, scenario_from_dict
+from auvdp_cli.errors import StoreError
+from auvdp_cli.store import FORMAT, read_run, read_runs, run_files, write_run, write_summary
+from auvdp_cli.trajectory import Trajectory
+from auvdp_cli.vehicle import FALCON
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "configs" / "smoke.yaml"
+K = 10  # duration 1.0 s at dt 0.1 s
+
+
+@pytest.fixture(scope="module")
+def scenario() -> Scenario:
+    return load_scenario(SMOKE, ["duration=1.0"])
+
+
+@pytest.fixture(scope="module")
+def traj(scenario: Scenario) -> Trajectory:
+    """A real closed-loop run of the PD law."""
+    return run_controller(scenario, "pd")
+
+
+@pytest.fixture(scope="module")
+def inmpc(scenario: Scenario) -> Trajectory:
+    return run_controller(scenario, "inmpc")
+
+
+def same_metrics(a: dict[str, float], b: dict[str, float]) -> None:
+    assert sorted(a) == sorted(b)
+    for key in a:
+        assert type(a[key]) is type(b[key]), key
+        if isinstance(a[key], float) and math.isnan(a[key]):
+            assert math.isnan(b[key]), key
+        else:
+            assert a[key] == b[key], key
+
+
+def assert_same_run(a: Trajectory, b: Trajectory) -> None:
+    for field in dataclasses.fields(Trajectory):
+        x, y = getattr(a, field.name), getattr(b, field.name)
+        if isinstance(x, np.ndarray):
+            assert isinstance(y, np.ndarray), field.name
+            assert x.dtype == y.dtype, field.name
+            assert x.shape == y.shape, field.name
+            np.testing.assert_array_equal(x, y, err_msg=field.name)
+        elif field.name == "metrics":
+            same_metrics(x, y)
+        else:
+            assert x == y, field.name
+
+
+def test_fixture_is_a_real_run(traj: Trajectory) -> None:
+    assert traj.status == "ok"
+    assert traj.t.shape == (K + 1,)
+    assert np.ptp(traj.x[:, 0]) > 0  # the vehicle moved
+    assert traj.metrics["fallbacks"] == 0
+    assert math.isnan(traj.metrics["settling_time"])  # 1 s is not enough to settle
+
+
+def test_round_trip_is_exact(traj: Trajectory, tmp_path: Path) -> None:
+    path = write_run(traj, tmp_path / "pd.h5")
+    assert path == tmp_path / "pd.h5"
+    assert_same_run(traj, read_run(path))
+
+
+def test_round_trip_of_an_nmpc_run(inmpc: Trajectory, tmp_path: Path) -> None:
+    back = read_run(write_run(inmpc, tmp_path / "inmpc.h5"))
+    assert_same_run(inmpc, back)
+    assert back.iterations.dtype.kind == "i" and back.iterations.max() > 0
+    assert back.solve_time.max() > 0
+
+
+def test_file_layout(traj: Trajectory, scenario: Scenario, tmp_path: Path) -> None:
+    path = write_run(traj, tmp_path / "pd.h5")
+    with h5py.File(path, "r") as f:
+        assert f.attrs["format"] == FORMAT == "auvdp-run/1"
+        assert f.attrs["controller"] == "pd"
+        assert f.attrs["name"] == "pd"
+        assert f.attrs["status"] == "ok"
+        assert f.attrs["auvdp_version"] == __version__
+        config = yaml.safe_load(f.attrs["config"])
+        assert scenario_from_dict(config) == scenario.only(["pd"])
+        assert config == traj.config
+
+        shapes = {
+            "t": (K + 1,),
+            "x": (K + 1, 6),
+            "u": (K, 4),
+            "tau": (K, 3),
+            "w": (K, 3),
+            "fallback": (K,),
+            "solver/time": (K,),
+            "solver/iterations": (K,),
+            "solver/success": (K,),
+            "lyapunov/V": (K + 1,),
+            "lyapunov/rate": (K,),
+            "lyapunov/rate_aux": (K,),
+            "target": (3,),
+        }
+        for key, shape in shapes.items():
+            assert f[key].shape == shape, key
+        np.testing.assert_allclose(f["t"][()], 0.1 * np.arange(K + 1), rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(f["x"][0], scenario.x0)
+        u = f["u"][()]
+        np.testing.assert_allclose(f["tau"][()], u @ FALCON.B_matrix.T, rtol=1e-12, atol=1e-9)
+        np.testing.assert_array_equal(f["w"][()], np.zeros((K, 3)))
+        assert f["fallback"].dtype == np.bool_
+        assert f["solver/success"].dtype == np.bool_
+        assert not f["fallback"][()].any()
+        assert f["solver/success"][()].all()
+        np.testing.assert_array_equal(f["solver/iterations"][()], np.zeros(K))  # PD law
+        np.testing.assert_array_equal(f["target"][()], [0.0, 0.0, 0.0])
+
+        assert isinstance(f["metrics"], h5py.Group)
+        stored = dict(f["metrics"].attrs)
+        assert sorted(stored) == sorted(traj.metrics)
+        assert stored["max_abs_u"] == traj.metrics["max_abs_u"]
+        assert stored["fallbacks"] == 0
+
+
+def test_config_in_file_is_the_run_scenario(inmpc: Trajectory, tmp_path: Path) -> None:
+    path = write_run(inmpc, tmp_path / "x.h5")
+    with h5py.File(path, "r") as f:
+        config = yaml.safe_load(f.attrs["config"])
+    restored = scenario_from_dict(config)
+    assert [c.name for c in restored.controllers] == ["inmpc"]
+    assert restored.duration == 1.0
+    assert restored.limits.du_max == 100.0
+
+
+def test_no_temporary_file_is_left(traj: Trajectory, tmp_path: Path) -> None:
+    write_run(traj, tmp_path / "a" / "pd.h5")  # creates the folder
+    write_run(traj, tmp_path / "a" / "pd.h5")  # and replaces the file
+    assert [p.name for p in (tmp_path / "a").iterdir()] == ["pd.h5"]
+
+
+def test_failed_write_leaves_nothing(traj: Trajectory, tmp_path: Path) -> None:
+    bad = dataclasses.replace(traj, metrics={"broken": {"not": "a scalar"}})  # type: ignore[dict-item]
+    with pytest.raises(TypeError):
+        write_run(bad, tmp_path / "pd.h5")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_failed_write_keeps_the_previous_file(traj: Trajectory, tmp_path: Path) -> None:
+    path = write_run(traj, tmp_path / "pd.h5")
+    before = path.read_bytes()
+    bad = dataclasses.replace(traj, metrics={"broken": {"not": "a scalar"}})  # type: ignore[dict-item]
+    with pytest.raises(TypeError):
+        write_run(bad, path)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["pd.h5"]
+
+
+def test_read_missing_file(tmp_path: Path) -> None:
+    path = tmp_path / "nope.h5"
+    with pytest.raises(StoreError) as info:
+        read_run(path)
+    assert str(info.value) == f"{path}: no such file"
+
+
+def test_read_non_hdf5_file(tmp_path: Path) -> None:
+    path = tmp_path / "text.h5"
+    path.write_text("not hdf5\n", encoding="utf-8")
+    with pytest.raises(StoreError) as info:
+        read_run(path)
+    assert str(info.value).startswith(f"{path}: cannot read the run file")
+
+
+def test_read_truncated_file(traj: Trajectory, tmp_path: Path) -> None:
+    path = write_run(traj, tmp_path / "pd.h5")
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(StoreError):
+        read_run(path)
+
+
+@pytest.mark.parametrize("attrs", [{}, {"format": "auvdp-run/2"}, {"format": "other"}])
+def test_read_hdf5_of_another_format(tmp_path: Path, attrs: dict[str, str]) -> None:
+    path = tmp_path / "other.h5"
+    with h5py.File(path, "w") as f:
+        f.create_dataset("t", data=np.arange(3.0))
+        f.attrs.update(attrs)
+    with pytest.raises(StoreError) as info:
+        read_run(path)
+    assert str(info.value) == f"{path}: not an auvdp run file (format 'auvdp-run/1' expected)"
+
+
+def test_read_run_file_missing_a_dataset(traj: Trajectory, tmp_path: Path) -> None:
+    path = write_run(traj, tmp_path / "pd.h5")
+    with h5py.File(path, "a") as f:
+        del f["solver/time"]
+    with pytest.raises(StoreError) as info:
+        read_run(path)
+    assert str(info.value).startswith(f"{path}: cannot read the run file")
+
+
+def test_run_files_and_read_runs(traj: Trajectory, inmpc: Trajectory, tmp_path: Path) -> None:
+    write_run(inmpc, tmp_path / "inmpc.h5")
+    write_run(traj, tmp_path / "pd.h5")
+    (tmp_path / ".pd.h5.123.tmp").write_bytes(b"")
+    (tmp_path / ".hidden.h5").write_bytes(b"")
+    (tmp_path / "notes.txt").write_text("x", encoding="utf-8")
+    (tmp_path / "sub").mkdir()
+    write_run(traj, tmp_path / "sub" / "deep.h5")
+    assert [p.name for p in run_files(tmp_path)] == ["inmpc.h5", "pd.h5"]
+    runs = read_runs(tmp_path)
+    assert [r.name for r in runs] == ["inmpc", "pd"]
+    assert_same_run(runs[0], inmpc)
+    assert run_files(tmp_path / "empty-does-not-exist") == []
+
+
+def test_write_summary(traj: Trajectory, inmpc: Trajectory, tmp_path: Path) -> None:
+    runs = [traj, inmpc]
+    path = write_summary(runs, tmp_path / "summary.csv")
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.csv"]
+    with path.open(newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    header = next(csv.reader(path.open(newline="", encoding="utf-8")))
+    assert header == ["name", "controller", "status", *traj.metrics]
+    assert [r["name"] for r in rows] == ["pd", "inmpc"]
+    assert [r["controller"] for r in rows] == ["pd", "inmpc"]
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    for run, row in zip(runs, rows, strict=True):
+        for key, value in run.metrics.items():
+            got = float(row[key])
+            if math.isnan(value):
+                assert math.isnan(got), key
+            else:
+                assert got == value, key  # written with repr precision
+            if isinstance(value, int):
+                assert row[key] == str(value), key
+
+
+def test_write_summary_of_runs_with_different_metrics(traj: Trajectory, tmp_path: Path) -> None:
+    a = dataclasses.replace(traj, name="a", metrics={"x": 1.5})
+    b = dataclasses.replace(traj, name="b", metrics={"y": 2})
+    path = write_summary([a, b], tmp_path / "summary.csv")
+    rows = list(csv.reader(path.open(newline="", encoding="utf-8")))
+    assert rows == [
+        ["name", "controller", "status", "x", "y"],
+        ["a", "pd", "ok", "1.5", ""],
+        ["b", "pd", "ok", "", "2"],
+    ]
+
+
+def test_summary_from_files_matches_summary_from_runs(
+    traj: Trajectory, inmpc: Trajectory, tmp_path: Path
+) -> None:
+    write_run(traj, tmp_path / "pd.h5")
+    write_run(inmpc, tmp_path / "inmpc.h5")
+    direct = write_summary([inmpc, traj], tmp_path / "direct.csv")
+    from_files = write_summary(read_runs(tmp_path), tmp_path / "files.csv")
+
+    def table(path: Path) -> dict[str, dict[str, str]]:
+        with path.open(newline="", encoding="utf-8") as f:
+            return {r["name"]: r for r in csv.DictReader(f)}
+
+    assert table(direct) == table(from_files)

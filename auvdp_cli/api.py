@@ -8,23 +8,34 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from auvdp_cli.config import Scenario, load_scenario
 from auvdp_cli.controllers import make_controller
 from auvdp_cli.errors import AuvdpError
+from auvdp_cli.executors import make_executor
 from auvdp_cli.metrics import compute_metrics
 from auvdp_cli.plots import plot_runs
+from auvdp_cli.plots_sweep import plot_sweep
 from auvdp_cli.simulate import simulate
 from auvdp_cli.store import read_run, read_runs, run_files, write_run, write_summary
+from auvdp_cli.sweep import SweepProgress, build_axes, expand, load_sweep, run_sweep
 from auvdp_cli.trajectory import Trajectory
 from auvdp_cli.vehicle import FALCON, Vehicle
 
 #: progress(controller name, steps done, steps in all)
 RunProgress = Callable[[str, int, int], None]
 
-__all__ = ["load_scenario", "read_run", "read_runs", "run_controller", "run_scenario"]
+__all__ = [
+    "load_scenario",
+    "read_run",
+    "read_runs",
+    "run_controller",
+    "run_scenario",
+    "sweep_scenario",
+]
 
 
 def run_controller(
@@ -91,3 +102,67 @@ def _refuse_foreign_results(scenario: Scenario, out_dir: Path) -> None:
                 f"{path} holds the results of another scenario; choose another --out "
                 "or pass --force to replace them"
             )
+
+
+def sweep_scenario(
+    scenario: Scenario,
+    out_dir: str | Path,
+    *,
+    grids: Sequence[str] = (),
+    zips: Sequence[str] = (),
+    executor: str = "local",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    plots: bool = True,
+    progress: SweepProgress | None = None,
+) -> list[dict[str, Any]]:
+    """Run a parameter study (see :mod:`auvdp_cli.sweep`); returns the summary rows.
+
+    ``grids`` and ``zips`` are ``KEY=V1,V2,...`` items adding to (or replacing keys of) the
+    scenario's ``sweep:`` section. Finished points (files in ``out_dir/runs``) are not run
+    again.
+    """
+    axes = build_axes(scenario, grids, zips)
+    points = expand(scenario, axes)
+    out = Path(out_dir)
+    rows = run_sweep(points, axes, out, make_executor(executor, workers, scheduler), progress)
+    if plots:
+        plot_sweep(rows, axes, out)
+    return rows
+
+
+def sweep_notes(
+    scenario: Scenario, grids: Sequence[str] = (), zips: Sequence[str] = ()
+) -> list[str]:
+    """Warnings about a sweep that may not do what it seems to."""
+    keys = {k for axis in build_axes(scenario, grids, zips) for k in axis.keys}
+    notes = []
+    for c in scenario.controllers:
+        fixed = [k for k in ("tau_max", "dtau_max") if getattr(c, k, None) is not None]
+        follows = {"tau_max": "limits.u_max", "dtau_max": "limits.du_max"}
+        for k in fixed:
+            own = f"controllers.{c.name}.{k}"
+            if follows[k] in keys and own not in keys:
+                notes.append(
+                    f"{own} is fixed at {getattr(c, k)}: it does not follow {follows[k]}; "
+                    f"pass --set {own}=null to derive it"
+                )
+    return notes
+
+
+def redraw(path: str | Path) -> list[tuple[Path, list[Path]]]:
+    """Redraw the figures of every run folder and sweep folder at or below ``path``, from
+    the stored files alone; returns each folder with the files written."""
+    root = Path(path)
+    if not root.is_dir():
+        raise AuvdpError(f"{root}: no such folder")
+    sweeps = sorted({p.parent for p in root.rglob("sweep.yaml")})
+    inside = {s / "runs" for s in sweeps} | set(sweeps)
+    folders = sorted({p.parent for p in root.rglob("*.h5")} - inside)
+    if not folders and not sweeps:
+        raise AuvdpError(f"{root}: no run files (*.h5) in it or below it")
+    done = [(f, plot_runs(read_runs(f), f)) for f in folders]
+    for folder in sweeps:
+        axes, rows = load_sweep(folder)
+        done.append((folder, plot_sweep(rows, axes, folder)))
+    return done

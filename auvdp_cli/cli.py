@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 from rich import box
@@ -19,12 +19,15 @@ from rich.progress import (
     TaskID,
     TextColumn,
     TimeElapsedColumn,
+    TimeRemainingColumn,
 )
 from rich.table import Table
 from rich.text import Text
 
-from auvdp_cli import __version__
+from auvdp_cli import __version__, interrupt
+from auvdp_cli.config import Scenario
 from auvdp_cli.errors import AuvdpError
+from auvdp_cli.sweep import SUMMARY_METRICS
 from auvdp_cli.trajectory import Trajectory
 
 app = typer.Typer(
@@ -52,12 +55,23 @@ OnlyOpt = Annotated[
     Optional[list[str]], typer.Option("--only", help="Run only this controller (repeatable).")
 ]
 
+PlotsOpt = Annotated[bool, typer.Option("--plots/--no-plots", help="Draw the figures.")]
+
+
+def _scenario(config: Path, overrides: list[str] | None, only: list[str] | None) -> Scenario:
+    """The scenario of a command: the file, its --set overrides, its --only subset."""
+    from auvdp_cli.config import load_scenario
+
+    scenario = load_scenario(config, overrides or [])
+    return scenario.only(only) if only else scenario
+
 
 @contextmanager
 def _reported() -> Iterator[None]:
     """Turn the tool's own errors into one line per problem and exit code 2."""
     try:
-        yield
+        with interrupt.on_sigterm():
+            yield
     except AuvdpError as exc:
         for line in str(exc).splitlines():
             errors.print(Text.assemble(("error: ", "bold red"), line))
@@ -93,15 +107,13 @@ def run(
     force: Annotated[
         bool, typer.Option("--force", help="Replace results of another scenario in --out.")
     ] = False,
-    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Draw the figures.")] = True,
+    plots: PlotsOpt = True,
 ) -> None:
     """Run the closed loops of a scenario: HDF5 logs, summary.csv and the paper's figures."""
     from auvdp_cli import api
 
     with _reported():
-        scenario = api.load_scenario(config, overrides or [])
-        if only:
-            scenario = scenario.only(only)
+        scenario = _scenario(config, overrides, only)
         out_dir = out if out is not None else Path("results") / scenario.name
         with _progress() as advance:
             runs = api.run_scenario(scenario, out_dir, force=force, plots=plots, progress=advance)
@@ -113,23 +125,79 @@ def run(
 
 
 @app.command()
+def sweep(
+    config: ConfigArg,
+    grid: Annotated[
+        Optional[list[str]],
+        typer.Option(
+            "--grid",
+            "-g",
+            help="Swept key and values: KEY=V1,V2,... or KEY=a:b:step "
+            "or KEY=linspace(a,b,n) (repeatable: Cartesian product).",
+        ),
+    ] = None,
+    zipped: Annotated[
+        Optional[list[str]],
+        typer.Option(
+            "--zip",
+            "-z",
+            help="Keys that move together, one axis: KEY=V1,V2,... "
+            "(repeatable, same number of values each; replaces the YAML zip group).",
+        ),
+    ] = None,
+    overrides: SetOpt = None,
+    only: OnlyOpt = None,
+    workers: Annotated[
+        Optional[int], typer.Option("--workers", "-w", min=1, help="Processes [default: CPUs].")
+    ] = None,
+    executor: Annotated[
+        str, typer.Option("--executor", "-e", help="local (processes) or dask.")
+    ] = "local",
+    scheduler: Annotated[
+        Optional[str],
+        typer.Option("--scheduler", help="Dask scheduler address [default: a LocalCluster]."),
+    ] = None,
+    out: Annotated[
+        Optional[Path], typer.Option("--out", "-o", help="Folder [default: results/NAME-sweep].")
+    ] = None,
+    plots: PlotsOpt = True,
+) -> None:
+    """Run a parameter study: every point of the grids for every controller, resumable."""
+    from auvdp_cli import api
+
+    with _reported():
+        scenario = _scenario(config, overrides, only)
+        out_dir = out if out is not None else Path("results") / f"{scenario.name}-sweep"
+        for note in api.sweep_notes(scenario, grid or [], zipped or []):
+            errors.print(Text.assemble(("note: ", "yellow"), note))
+        with _sweep_progress() as advance:
+            rows = api.sweep_scenario(
+                scenario,
+                out_dir,
+                grids=grid or [],
+                zips=zipped or [],
+                executor=executor,
+                workers=workers,
+                scheduler=scheduler,
+                plots=plots,
+                progress=advance,
+            )
+        console.print(sweep_table(rows))
+        failed = sum(1 for r in rows if r["status"] != "ok")
+        console.print(f"{len(rows)} runs ({failed} not ok): {out_dir}/summary.csv, runs/")
+
+
+@app.command()
 def plot(
     path: Annotated[
         Path, typer.Argument(help="A run folder, or a folder of them (e.g. results/).")
     ],
 ) -> None:
-    """Redraw the figures of run folders from their HDF5 files alone."""
-    from auvdp_cli.plots import plot_runs
-    from auvdp_cli.store import read_runs, run_files
+    """Redraw the figures of run and sweep folders from their HDF5 files alone."""
+    from auvdp_cli import api
 
     with _reported():
-        if not path.is_dir():
-            raise AuvdpError(f"{path}: no such folder")
-        folders = sorted({p.parent for p in path.rglob("*.h5") if run_files(p.parent)})
-        if not folders:
-            raise AuvdpError(f"{path}: no run files (*.h5) in it or below it")
-        for folder in folders:
-            written = plot_runs(read_runs(folder), folder)
+        for folder, written in api.redraw(path):
             console.print(f"{folder}/: {', '.join(p.name for p in written)}")
 
 
@@ -153,6 +221,52 @@ def _progress() -> Iterator[Callable[[str, int, int], None]]:
 
     with bar:
         yield advance
+
+
+@contextmanager
+def _sweep_progress() -> Iterator[Callable[[int, int, int], None]]:
+    """One bar for the sweep: runs done / total, failures, ETA."""
+    bar = Progress(
+        TextColumn("sweep"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[failed]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        transient=not sys.stdout.isatty(),
+    )
+    task = bar.add_task("sweep", total=None, failed="")
+
+    def advance(done: int, total: int, failed: int) -> None:
+        bar.update(task, completed=done, total=total, failed=f"{failed} failed" if failed else "")
+
+    with bar:
+        yield advance
+
+
+def sweep_table(rows: Sequence[dict[str, Any]], limit: int = 40) -> Table:
+    """The sweep's rows (at most ``limit``) with the swept values and main metrics."""
+    fixed = {"run_id", "controller", "kind", "status"}
+    swept = [k for k in (rows[0] if rows else {}) if k not in fixed and k not in SUMMARY_METRICS]
+    shown = {
+        "settling_time": "settle s",
+        "max_abs_u": "max|u|",
+        "max_abs_du": "max|Δu|",
+        "fallbacks": "fallback",
+        "solve_time_median": "solve ms",
+    }
+    title = f"{len(rows)} runs" + (f" (first {limit})" if len(rows) > limit else "")
+    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False)
+    for header in ["run", "controller", *(k.split(".")[-1] for k in swept), "status"]:
+        table.add_column(header)
+    for header in shown.values():
+        table.add_column(header, justify="right")
+    for r in rows[:limit]:
+        cells = [str(r[k]) for k in ("run_id", "controller", *swept, "status")]
+        cells += [_fmt(r[k] * (1e3 if k == "solve_time_median" else 1)) for k in shown]
+        table.add_row(*cells)
+    return table
 
 
 def summary_table(runs: Sequence[Trajectory], title: str = "") -> Table:

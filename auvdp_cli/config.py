@@ -147,6 +147,15 @@ class Prediction(Record):
     substeps: int = Field(1, ge=1, description="integration steps per sampling period")
 
 
+class SweepSpec(Record):
+    """Parameter study for ``auvdp sweep``: the Cartesian product of ``grid`` axes and of
+    the ``zip`` group (its keys move together, one axis). Values are lists, or the strings
+    ``"start:stop:step"`` (stop included when on the step) and ``"linspace(a, b, n)"``."""
+
+    grid: dict[str, Union[list[Any], str]] = Field(default_factory=dict)
+    zip: dict[str, Union[list[Any], str]] = Field(default_factory=dict)
+
+
 class ControllerSpec(Record):
     """Keys every controller entry has."""
 
@@ -206,6 +215,7 @@ class Scenario(Record):
     plant: Plant = Plant()
     metrics: Metrics = Metrics()
     controllers: Annotated[list[Controller], Field(min_length=1)]
+    sweep: SweepSpec | None = None
 
     @model_validator(mode="after")
     def _check(self) -> Scenario:
@@ -241,8 +251,8 @@ class Scenario(Record):
         return self.model_copy(update={"controllers": keep})
 
     def to_dict(self) -> dict[str, Any]:
-        """The fully resolved scenario as plain data (defaults filled in)."""
-        return self.model_dump(mode="json")
+        """The fully resolved scenario as plain data (defaults filled in, no sweep)."""
+        return self.model_dump(mode="json", exclude={"sweep"})
 
     def to_yaml(self) -> str:
         """The fully resolved scenario as YAML text, enough to rerun it."""
@@ -307,18 +317,23 @@ def apply_override(data: dict[str, Any], item: str) -> None:
     key, sep, text = item.partition("=")
     if not sep or not key.strip():
         raise ConfigError([(item, "expected KEY=VALUE, e.g. auxiliary.kp=5")], "--set")
-    key = key.strip()
     try:
         value = parse_yaml(text)
     except yaml.YAMLError:
         value = text  # not YAML: take it as the string it is
+    set_path(data, key.strip(), value)
+
+
+def set_path(data: dict[str, Any], key: str, value: Any, source: str = "--set") -> None:
+    """Set a dotted key of a raw scenario mapping to a value, in place (see
+    :func:`apply_override`)."""
     node: Any = data
     path: list[Any] = []
     parts = key.split(".")
     for i, part in enumerate(parts):
         last = i == len(parts) - 1
         if isinstance(node, list):
-            index = _list_index(node, part, ".".join(parts[: i + 1]), key)
+            index = _list_index(node, part, ".".join(parts[: i + 1]), key, source)
             path.append(index)
             if last:
                 node[index] = value
@@ -327,12 +342,12 @@ def apply_override(data: dict[str, Any], item: str) -> None:
             continue
         if not isinstance(node, dict):
             where = ".".join(parts[:i])
-            raise ConfigError([(key, f"{where} is {_show(node)}, not a mapping")], "--set")
+            raise ConfigError([(key, f"{where} is {_show(node)}, not a mapping")], source)
         model = _model_at(path, data)
         if model is not None and part not in model.model_fields:
             hint = did_you_mean(part, sorted(model.model_fields))
             where = ".".join(parts[:i]) or "the top level"
-            raise ConfigError([(key, f"no key {part!r} at {where}{hint}")], "--set")
+            raise ConfigError([(key, f"no key {part!r} at {where}{hint}")], source)
         path.append(part)
         if last:
             node[part] = value
@@ -342,7 +357,7 @@ def apply_override(data: dict[str, Any], item: str) -> None:
         node = node[part]
 
 
-def _list_index(node: list[Any], part: str, here: str, key: str) -> int:
+def _list_index(node: list[Any], part: str, here: str, key: str, source: str) -> int:
     if re.fullmatch(r"-?[0-9]+", part) and -len(node) <= int(part) < len(node):
         return int(part)
     names = [str(e.get("name") or e.get("kind")) for e in node if isinstance(e, dict)]
@@ -351,7 +366,7 @@ def _list_index(node: list[Any], part: str, here: str, key: str) -> int:
     hint = did_you_mean(part, names)
     raise ConfigError(
         [(key, f"no entry {part!r} at {here}{hint}: use an index below {len(node)} or a name")],
-        "--set",
+        source,
     )
 
 

@@ -10,6 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from auvdp_cli import interrupt
 from auvdp_cli.allocation import generalized_force
 from auvdp_cli.config import Scenario
 from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
@@ -62,21 +63,23 @@ def simulate(
     status = "ok"
     controller.reset()
     k = 0
-    for k in range(K):
-        e = error_state(x[k], target)
-        u[k], info = controller.step(e)
-        tau = generalized_force(vehicle, u[k])
-        V[k] = law.lyapunov(e)
-        rate[k] = law.lyapunov_rate(e, tau)
-        rate_aux[k] = law.lyapunov_rate(e, law.tau(e))
-        fallback[k], success[k] = info.fallback, info.success
-        solve_time[k], iterations[k] = info.solve_time, info.iterations
-        x[k + 1] = np.asarray(plant(x[k], tau, w[k])).ravel()
-        if progress is not None:
-            progress(k + 1, K)
-        if not np.all(np.isfinite(x[k + 1])):
-            status = f"diverged: non-finite state at t={(k + 1) * scenario.dt:g} s"
-            break
+    with interrupt.closed_loop():
+        for k in range(K):
+            e = error_state(x[k], target)
+            u[k], info = controller.step(e)
+            tau = generalized_force(vehicle, u[k])
+            V[k] = law.lyapunov(e)
+            rate[k] = law.lyapunov_rate(e, tau)
+            rate_aux[k] = law.lyapunov_rate(e, law.tau(e))
+            fallback[k], success[k] = info.fallback, info.success
+            solve_time[k], iterations[k] = info.solve_time, info.iterations
+            x[k + 1] = np.asarray(plant(x[k], tau, w[k])).ravel()
+            interrupt.check()
+            if progress is not None:
+                progress(k + 1, K)
+            if not np.all(np.isfinite(x[k + 1])):
+                status = f"diverged: non-finite state at t={(k + 1) * scenario.dt:g} s"
+                break
     n = k + 1  # steps taken
     V[n] = law.lyapunov(error_state(x[n], target)) if status == "ok" else np.nan
     spec = scenario.only([controller.name])

@@ -1,0 +1,301 @@
+"""`auvdp sweep`: grids, run ids, resumption, executors (inline, processes, Dask), summary."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auvdp_cli.api import load_scenario, sweep_notes, sweep_scenario
+from auvdp_cli.config import scenario_from_dict
+from auvdp_cli.controllers.incremental import derived_limits
+from auvdp_cli.errors import ConfigError
+from auvdp_cli.executors import inline, local_pool, make_executor
+from auvdp_cli.store import read_run
+from auvdp_cli.sweep import (
+    Outcome,
+    Point,
+    build_axes,
+    expand,
+    load_sweep,
+    parse_values,
+    read_summary_csv,
+    run_point,
+    run_sweep,
+)
+from auvdp_cli.vehicle import FALCON
+
+SWEEP = "configs/paper-sweep.yaml"
+SHORT = ["duration=0.3"]  # 3 samples a run: the mechanics, not the science
+TIMING = ("solve_time_median", "solve_time_max")
+BIN = Path(sys.executable).parent
+
+
+def comparable(rows: Sequence[dict]) -> list[dict]:
+    """Summary rows without wall-clock columns, sorted by run id, NaN as None."""
+    rows = [
+        {k: None if isinstance(v, float) and np.isnan(v) else v for k, v in r.items()} for r in rows
+    ]
+    return sorted(
+        ({k: v for k, v in r.items() if k not in TIMING} for r in rows), key=lambda r: r["run_id"]
+    )
+
+
+@pytest.mark.parametrize(
+    ("spec", "expected"),
+    [
+        ([5, 10], [5, 10]),
+        ("0:1:0.25", [0.0, 0.25, 0.5, 0.75, 1.0]),
+        ("0.1:0.35:0.1", [0.1, 0.2, 0.3]),
+        ("linspace(50, 200, 4)", [50.0, 100.0, 150.0, 200.0]),
+        ("5,10,20", [5, 10, 20]),
+        ("[0,1],[2,3]", [[0, 1], [2, 3]]),
+    ],
+)
+def test_values_are_lists_ranges_or_linspace(spec: object, expected: list) -> None:
+    assert parse_values("k", spec) == expected
+
+
+@pytest.mark.parametrize("spec", ["1:0:1", "0:1:0", "linspace(0, 1, 0)", "a:b:c", []])
+def test_bad_values_are_config_errors(spec: object) -> None:
+    with pytest.raises(ConfigError):
+        parse_values("limits.du_max", spec)
+
+
+def test_the_paper_sweep_has_18_points_with_stable_distinct_ids() -> None:
+    scenario = load_scenario(SWEEP)
+    axes = build_axes(scenario)
+    assert [a.keys for a in axes] == [("limits.du_max",), ("auxiliary.kp", "auxiliary.kd")]
+    points = expand(scenario, axes)
+    assert len(points) == 18 and len({p.run_id for p in points}) == 18
+    assert [p.run_id for p in expand(load_sweep_scenario(), axes)] == [p.run_id for p in points]
+    kp_kd = {(p.values["auxiliary.kp"], p.values["auxiliary.kd"]) for p in points}
+    assert kp_kd == {(5, 5), (10, 10), (20, 20)}  # zipped: they move together
+
+
+def load_sweep_scenario():
+    return load_scenario(SWEEP)
+
+
+def test_du_max_moves_the_derived_dtau_max() -> None:
+    scenario = load_scenario(SWEEP)
+    for p in expand(scenario, build_axes(scenario)):
+        if p.kind == "inmpc":
+            point = scenario_from_dict(p.config)
+            _, dtau = derived_limits(point.controllers[0], point, FALCON)
+            assert dtau == pytest.approx(p.values["limits.du_max"] / (2 * FALCON.b_plus))
+    fixed = load_scenario("configs/paper.yaml")
+    notes = sweep_notes(fixed, grids=["limits.du_max=50,100"])
+    assert any("controllers.inmpc.dtau_max is fixed at 31.8" in n for n in notes)
+
+
+def test_command_line_grids_replace_yaml_keys_and_zip_needs_equal_lengths() -> None:
+    scenario = load_scenario(SWEEP)
+    axes = build_axes(scenario, grids=["limits.du_max=10,20"], zips=[])
+    assert axes[0].values == ((10,), (20,))
+    assert build_axes(scenario, zips=["auxiliary.kp=1,2"])[-1].keys == ("auxiliary.kp",)
+    with pytest.raises(ConfigError, match="as many values"):
+        build_axes(scenario, zips=["auxiliary.kp=1,2", "auxiliary.kd=1,2,3"])
+    with pytest.raises(ConfigError, match="both a grid axis and in the zip group"):
+        build_axes(scenario, grids=["auxiliary.kp=1"])
+
+
+def test_an_invalid_point_is_reported_before_anything_runs() -> None:
+    scenario = load_scenario(SWEEP)
+    with pytest.raises(ConfigError) as info:
+        expand(scenario, build_axes(scenario, grids=["limits.du_max=50,-1"]))
+    assert "limits.du_max=-1" in str(info.value) and "greater than 0" in str(info.value)
+    with pytest.raises(ConfigError, match="did you mean 'du_max'"):
+        expand(scenario, build_axes(scenario, grids=["limits.dumax=1"]))
+
+
+class Counting:
+    """An executor that runs inline and remembers which points it was given."""
+
+    def __init__(self) -> None:
+        self.given: list[str] = []
+
+    def __call__(self, points: Sequence[Point]) -> Iterator[Outcome]:
+        self.given += [p.run_id for p in points]
+        yield from inline(points)
+
+
+def test_sweep_writes_a_file_and_a_row_per_point_and_resumes(tmp_path: Path) -> None:
+    scenario = load_scenario(SWEEP, SHORT)
+    axes = build_axes(scenario)
+    points = expand(scenario, axes)
+    first = Counting()
+    rows = run_sweep(points, axes, tmp_path, first)
+    files = sorted((tmp_path / "runs").glob("*.h5"))
+    assert len(files) == 18 and len(rows) == 18 and len(first.given) == 18
+    for row in rows:
+        stored = read_run(tmp_path / "runs" / f"{row['run_id']}.h5")
+        assert row["status"] == "ok" and stored.name == row["controller"]
+        for key in ("iae", "max_abs_u", "max_abs_du", "fallbacks", "solve_time_median"):
+            assert row[key] == stored.metrics[key]
+        assert stored.config["limits"]["du_max"] == row["limits.du_max"]
+    csv_rows = read_summary_csv(tmp_path / "summary.csv")
+    assert [r["run_id"] for r in csv_rows] == [r["run_id"] for r in rows]
+    assert csv_rows[0]["max_abs_du"] == pytest.approx(rows[0]["max_abs_du"])
+    mtimes = [f.stat().st_mtime_ns for f in files]
+    again = Counting()
+    assert comparable(run_sweep(points, axes, tmp_path, again)) == comparable(rows)
+    assert again.given == []  # nothing run twice
+    assert [f.stat().st_mtime_ns for f in files] == mtimes
+    (files[0]).unlink()
+    third = Counting()
+    run_sweep(points, axes, tmp_path, third)
+    assert third.given == [files[0].stem]  # only the missing point
+
+
+def test_a_failing_point_gets_a_row_that_says_why(tmp_path: Path) -> None:
+    scenario = load_scenario(SWEEP, SHORT)
+    axes = build_axes(scenario, grids=["limits.du_max=100"], zips=["auxiliary.kp=10"])
+    points = expand(scenario, axes)
+    broken = [Point(points[0].run_id, "nmpc", "nmpc", points[0].values, {"name": "x"}), points[1]]
+    rows = run_sweep(broken, axes, tmp_path, inline)
+    assert rows[0]["status"].startswith("error: ConfigError") and np.isnan(rows[0]["iae"])
+    assert rows[1]["status"] == "ok"
+    outcome = run_point("abc", {"nonsense": 1})
+    assert outcome.trajectory is None and "ConfigError" in outcome.error
+
+
+def test_process_pool_gives_the_inline_summary(tmp_path: Path) -> None:
+    scenario = load_scenario(SWEEP, SHORT)
+    axes = build_axes(scenario, grids=["limits.du_max=50,100"], zips=["auxiliary.kp=5,10"])
+    points = expand(scenario, axes)
+    serial = run_sweep(points, axes, tmp_path / "serial", inline)
+    parallel = run_sweep(points, axes, tmp_path / "pool", local_pool(2))
+    assert comparable(parallel) == comparable(serial)
+    assert make_executor("local", 1, None) is inline
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def dask_cluster(tmp_path: Path) -> Iterator[str]:
+    """A real Dask scheduler and one single-threaded worker on 127.0.0.1."""
+    pytest.importorskip("distributed")
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    log = (tmp_path / "dask.log").open("w")
+    common = {"stdout": log, "stderr": subprocess.STDOUT, "cwd": tmp_path}
+    scheduler = subprocess.Popen(
+        [BIN / "dask", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+        **common,  # type: ignore[arg-type]
+    )
+    worker = subprocess.Popen(
+        [
+            BIN / "dask",
+            "worker",
+            address,
+            "--nthreads",
+            "1",
+            "--nworkers",
+            "1",
+            "--no-dashboard",
+            "--host",
+            "127.0.0.1",
+        ],
+        **common,  # type: ignore[arg-type]
+    )
+    try:
+        from dask.distributed import Client
+
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(1, timeout=60)
+        yield address
+    finally:
+        for proc in (worker, scheduler):
+            proc.terminate()
+            proc.wait(timeout=30)
+        log.close()
+
+
+def test_dask_executor_gives_the_local_summary(tmp_path: Path, dask_cluster: str) -> None:
+    scenario = load_scenario(SWEEP, SHORT)
+    grids, zips = ["limits.du_max=50,100"], ["auxiliary.kp=5,10", "auxiliary.kd=5,10"]
+    local = sweep_scenario(
+        scenario, tmp_path / "local", grids=grids, zips=zips, workers=1, plots=False
+    )
+    remote = sweep_scenario(
+        scenario,
+        tmp_path / "dask",
+        grids=grids,
+        zips=zips,
+        executor="dask",
+        scheduler=dask_cluster,
+        plots=False,
+    )
+    assert comparable(remote) == comparable(local) and len(remote) == 8
+    assert len(list((tmp_path / "dask" / "runs").glob("*.h5"))) == 8
+
+
+def test_sweep_figures_are_drawn_and_redrawn_from_the_files(tmp_path: Path) -> None:
+    scenario = load_scenario(SWEEP, SHORT)
+    sweep_scenario(scenario, tmp_path, grids=["limits.du_max=50,100"], workers=1)
+    figures = {"sweep_settling_time.png", "sweep_max_abs_du.png"}
+    assert figures <= {p.name for p in tmp_path.iterdir()}
+    _, rows = load_sweep(tmp_path)
+    assert len(rows) == 12 and {r["status"] for r in rows} == {"ok"}
+    for name in figures:
+        (tmp_path / name).unlink()
+    result = subprocess.run([BIN / "auvdp", "plot", tmp_path], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert figures <= {p.name for p in tmp_path.iterdir()}
+    assert not list((tmp_path / "runs").glob("*.png"))  # runs/ is not drawn as a run folder
+
+
+def test_ctrl_c_keeps_finished_runs_and_a_rerun_completes_them(tmp_path: Path) -> None:
+    args = [
+        BIN / "auvdp",
+        "sweep",
+        SWEEP,
+        "--set",
+        "duration=8",
+        "--workers",
+        "1",
+        "--no-plots",
+        "--grid",
+        "limits.du_max=50,100",
+        "--zip",
+        "auxiliary.kp=5,10",
+        "--zip",
+        "auxiliary.kd=5,10",
+    ]
+    proc = subprocess.Popen(
+        [*args, "--out", tmp_path / "cut"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    runs = tmp_path / "cut" / "runs"
+    deadline = time.monotonic() + 120
+    while not (runs.exists() and len(list(runs.glob("*.h5"))) >= 1):
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err + out and "interrupted" in err
+    kept = list(runs.glob("*.h5"))
+    assert 1 <= len(kept) < 8 and not list(runs.glob(".*.tmp"))
+    assert all(read_run(p).status == "ok" for p in kept)
+    rerun = subprocess.run([*args, "--out", tmp_path / "cut"], capture_output=True, text=True)
+    whole = subprocess.run([*args, "--out", tmp_path / "whole"], capture_output=True, text=True)
+    assert rerun.returncode == 0 and whole.returncode == 0, rerun.stderr + whole.stderr
+    cut = read_summary_csv(tmp_path / "cut" / "summary.csv")
+    assert comparable(cut) == comparable(read_summary_csv(tmp_path / "whole" / "summary.csv"))
+    assert os.path.getsize(tmp_path / "cut" / "summary.h5") > 0

@@ -17,10 +17,10 @@ $(STAMP): pyproject.toml | $(BIN)/python
 install: $(STAMP)   ## create .venv and install auvdp with the dev extras
 
 run: $(STAMP)       ## the paper scenario, end to end
-	$(BIN)/auvdp run configs/paper.yaml
+	$(BIN)/auvdp run configs/paper.yaml --force
 
 smoke: $(STAMP)     ## a 3-second run of the three controllers
-	$(BIN)/auvdp run configs/smoke.yaml --out results/smoke
+	$(BIN)/auvdp run configs/smoke.yaml --out results/smoke --force
 
 test: $(STAMP)      ## the whole test suite
 	MPLBACKEND=Agg $(BIN)/python -m pytest

@@ -8,20 +8,25 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from auvdp_cli.bound import minimum_time
 from auvdp_cli.config import Scenario, load_scenario
 from auvdp_cli.controllers import make_controller
-from auvdp_cli.errors import AuvdpError
+from auvdp_cli.errors import AuvdpError, SolverError
 from auvdp_cli.executors import make_executor
 from auvdp_cli.metrics import compute_metrics
+from auvdp_cli.plant import plant_vehicle
 from auvdp_cli.plots import plot_runs
 from auvdp_cli.plots_sweep import plot_sweep
 from auvdp_cli.simulate import simulate
 from auvdp_cli.store import read_run, read_runs, run_files, write_run, write_summary
 from auvdp_cli.sweep import SweepProgress, build_axes, expand, load_sweep, run_sweep
+from auvdp_cli.theory import check_runs, check_scenario
+from auvdp_cli.theory import warnings as theory_warnings
 from auvdp_cli.trajectory import Trajectory
 from auvdp_cli.vehicle import FALCON, Vehicle
 
@@ -49,7 +54,27 @@ def run_controller(
     controller = make_controller(spec, scenario, vehicle)
     step = None if progress is None else (lambda k, total: progress(name, k, total))
     traj = simulate(scenario, controller, vehicle, step)
-    return Trajectory(**{**traj.__dict__, "metrics": compute_metrics(traj)})
+    metrics = compute_metrics(traj)
+    metrics["time_bound"] = time_bound(scenario)
+    metrics["settling_ratio"] = metrics["settling_time"] / metrics["time_bound"]
+    return Trajectory(**{**traj.__dict__, "metrics": metrics})
+
+
+_BOUNDS: dict[str, float] = {}
+
+
+def time_bound(scenario: Scenario) -> float:
+    """The minimum time (s) in which the plant's thrusters can bring the vehicle from x0 to
+    rest at the target (:func:`auvdp_cli.bound.minimum_time`, |u_i| <= u_max, no
+    disturbance); NaN if that problem fails. Cached per start, target, limit and plant."""
+    mismatch = scenario.plant.mismatch.model_dump()
+    key = json.dumps([scenario.x0, scenario.target, scenario.limits.u_max, mismatch])
+    if key not in _BOUNDS:
+        try:
+            _BOUNDS[key] = minimum_time(scenario, plant_vehicle(scenario))
+        except SolverError:
+            _BOUNDS[key] = float("nan")
+    return _BOUNDS[key]
 
 
 def run_scenario(
@@ -69,7 +94,7 @@ def run_scenario(
         If ``out_dir`` holds run files of a different scenario and ``force`` is False.
     """
     if out_dir is not None and not force:
-        _refuse_foreign_results(scenario, Path(out_dir))
+        refuse_foreign_results(scenario, Path(out_dir))
     runs = []
     for spec in scenario.controllers:
         traj = run_controller(scenario, spec.name, progress=progress)
@@ -85,7 +110,7 @@ def run_scenario(
     return runs
 
 
-def _refuse_foreign_results(scenario: Scenario, out_dir: Path) -> None:
+def refuse_foreign_results(scenario: Scenario, out_dir: Path) -> None:
     """A folder holds the runs of one scenario: a rerun may replace them (all or some, by
     --only), a different scenario may not mix its runs in."""
     mine = scenario.to_dict()
@@ -166,3 +191,31 @@ def redraw(path: str | Path) -> list[tuple[Path, list[Path]]]:
         axes, rows = load_sweep(folder)
         done.append((folder, plot_sweep(rows, axes, folder)))
     return done
+
+
+def check(scenario: Scenario, bound: bool = False) -> dict[str, Any]:
+    """The paper's conditions for a scenario (:func:`auvdp_cli.theory.check_scenario`) as
+    JSON-able data; with ``bound``, also the minimum times of :mod:`auvdp_cli.bound`."""
+    report = check_scenario(scenario).to_json_dict()
+    if bound:
+        report["bound"] = {
+            "minimum_time": minimum_time(scenario),
+            "minimum_time_with_increments": minimum_time(scenario, with_increments=True),
+        }
+    return report
+
+
+def check_folder(path: str | Path) -> list[dict[str, Any]]:
+    """The a-posteriori check of a run folder or a sweep folder (its ``runs/``)."""
+    folder = Path(path)
+    if (folder / "sweep.yaml").exists():
+        folder = folder / "runs"
+    runs = read_runs(folder)
+    if not runs:
+        raise AuvdpError(f"{path}: no run files (*.h5) in it")
+    return check_runs(runs)
+
+
+def condition_warnings(scenario: Scenario) -> list[str]:
+    """One line per condition of the paper that the scenario violates."""
+    return theory_warnings(check_scenario(scenario))

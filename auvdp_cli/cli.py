@@ -115,6 +115,9 @@ def run(
     with _reported():
         scenario = _scenario(config, overrides, only)
         out_dir = out if out is not None else Path("results") / scenario.name
+        if not force:
+            api.refuse_foreign_results(scenario, out_dir)
+        _warn(api.condition_warnings(scenario))
         with _progress() as advance:
             runs = api.run_scenario(scenario, out_dir, force=force, plots=plots, progress=advance)
         console.print(summary_table(runs, title=f"{scenario.name}: {out_dir}"))
@@ -168,6 +171,7 @@ def sweep(
     with _reported():
         scenario = _scenario(config, overrides, only)
         out_dir = out if out is not None else Path("results") / f"{scenario.name}-sweep"
+        _warn(api.condition_warnings(scenario))
         for note in api.sweep_notes(scenario, grid or [], zipped or []):
             errors.print(Text.assemble(("note: ", "yellow"), note))
         with _sweep_progress() as advance:
@@ -185,6 +189,105 @@ def sweep(
         console.print(sweep_table(rows))
         failed = sum(1 for r in rows if r["status"] != "ok")
         console.print(f"{len(rows)} runs ({failed} not ok): {out_dir}/summary.csv, runs/")
+
+
+@app.command()
+def check(
+    path: Annotated[
+        Path,
+        typer.Argument(
+            help="A scenario YAML, or a finished run or sweep folder.", show_default=False
+        ),
+    ],
+    overrides: SetOpt = None,
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False,
+    bound: Annotated[
+        bool, typer.Option("--bound", help="Also solve the minimum-time problem.")
+    ] = False,
+) -> None:
+    """The paper's feasibility and stability conditions for a scenario (a report: exit 0
+    whether they hold or not), or what the runs of a folder measured against them."""
+    from auvdp_cli import api
+
+    with _reported():
+        if path.is_dir():
+            rows = api.check_folder(path)
+            _print_json(rows) if as_json else console.print(_runs_check_table(rows))
+            return
+        report = api.check(_scenario(path, overrides, None), bound=bound)
+        if as_json:
+            _print_json(report)
+            return
+        console.print(_quantities_table(report))
+        console.print(_conditions_table(report))
+
+
+def _warn(lines: Sequence[str]) -> None:
+    for line in lines:
+        errors.print(Text.assemble(("warning: ", "yellow"), line))
+
+
+def _print_json(data: Any) -> None:
+    import json
+
+    console.out(json.dumps(data, indent=2, allow_nan=True), highlight=False)
+
+
+def _quantities_table(report: dict[str, Any]) -> Table:
+    table = Table(title="derived quantities", box=box.SIMPLE_HEAD, pad_edge=False)
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    for key, value in report["quantities"].items():
+        table.add_row(key, f"{value:.6g}")
+    for key, value in report.get("bound", {}).items():
+        table.add_row(f"{key} [s]", f"{value:.4g}")
+    return table
+
+
+def _conditions_table(report: dict[str, Any]) -> Table:
+    table = Table(title="conditions (lhs <= rhs)", box=box.SIMPLE_HEAD, pad_edge=False)
+    for header, justify in [
+        ("eq", "left"),
+        ("lhs", "right"),
+        ("rhs", "right"),
+        ("holds", "left"),
+        ("meaning / suggestion", "left"),
+    ]:
+        table.add_column(header, justify=justify)  # type: ignore[arg-type]
+    for c in report["conditions"]:
+        note = c["meaning"] + (f"\n→ {c['suggestion']}" if c.get("suggestion") else "")
+        table.add_row(
+            c["eq"], f"{c['lhs']:.5g}", f"{c['rhs']:.5g}", "yes" if c["holds"] else "NO", note
+        )
+    return table
+
+
+def _runs_check_table(rows: Sequence[dict[str, Any]]) -> Table:
+    table = Table(title="measured against the conditions", box=box.SIMPLE_HEAD, pad_edge=False)
+    columns = [
+        ("run", "name"),
+        ("max|Δu| N", "max_abs_du"),
+        ("du_max", "du_max"),
+        ("(18)", "du_holds"),
+        ("max residual W", "max_contraction_residual"),
+        ("(4d)/(19f)", "contraction_holds"),
+        ("V monotone", "V_monotone"),
+        ("fallbacks", "fallback_fraction"),
+    ]
+    for header, _ in columns:
+        table.add_column(header)
+    for r in rows:
+        table.add_row(
+            *(
+                ("yes" if v else "NO")
+                if isinstance(v, bool)
+                else _fmt(v)
+                if isinstance(v, float)
+                else str(v)
+                for v in (r[k] for _, k in columns)
+            )
+        )
+    return table
 
 
 @app.command()

@@ -127,10 +127,63 @@ class Limits(Record):
     du_max: Positive = Field(100.0, description="|u_i(t_k) - u_i(t_k-1)| <= du_max, N (18)")
 
 
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Scale3 = Union[Positive, Annotated[list[Positive], Field(min_length=3, max_length=3)]]
+Scale4 = Union[Positive, Annotated[list[Positive], Field(min_length=4, max_length=4)]]
+
+
+class Mismatch(Record):
+    """The plant's model against the controllers' (the Falcon's): factors on M (inertia
+    with added mass), the linear and the quadratic damping (surge, sway, yaw) and the
+    columns of B (per thruster). All 1: no mismatch."""
+
+    M: Scale3 = 1.0
+    linear_damping: Scale3 = 1.0
+    quadratic_damping: Scale3 = 1.0
+    B: Scale4 = 1.0
+
+
 class Plant(Record):
     """The simulated plant: (3) integrated with RK4 under a zero-order hold."""
 
     substeps: int = Field(20, ge=1, description="RK4 steps per sampling period")
+    mismatch: Mismatch = Mismatch()
+
+
+class Wave(Record):
+    """One sinusoid of a slowly varying force: amplitude * sin(2 pi t / period + phase)."""
+
+    amplitude: Vec3
+    period: Positive = Field(description="s")
+    phase: Finite = 0.0
+
+
+class Disturbance(Record):
+    """The external force w of (1), held over each sampling period: a constant (current
+    load), sinusoids (wave-like) and Gaussian noise (seeded). N, N, N m."""
+
+    frame: Literal["body", "inertial"] = "inertial"
+    constant: Vec3 = [0.0, 0.0, 0.0]
+    waves: list[Wave] = Field(default_factory=list)
+    noise_std: Annotated[list[NonNegative], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+    seed: int = 0
+
+
+class Measurement(Record):
+    """Gaussian noise on the state fed to the controllers (seeded); the plant's true state
+    is what the run logs as ``x``, the measured one as ``x_meas``."""
+
+    noise_std: Annotated[list[NonNegative], Field(min_length=6, max_length=6)] = [0.0] * 6
+    seed: int = 0
+
+
+class Fault(Record):
+    """Thruster ``thruster`` (1..4) delivers ``capacity`` times its command from ``start``."""
+
+    thruster: int = Field(ge=1, le=4)
+    start: NonNegative = Field(0.0, description="s")
+    capacity: Annotated[float, Field(ge=0, le=1)] = 0.0
 
 
 class Metrics(Record):
@@ -138,6 +191,10 @@ class Metrics(Record):
 
     settle_position: Positive = Field(0.1, description="position error tolerance, m")
     settle_heading: Positive = Field(0.05, description="heading error tolerance, rad")
+    steady_window: Positive = Field(10.0, description="steady-state error over the last ..., s")
+    divergence_bound: Positive = Field(
+        1e3, description="a run stops as diverged beyond this ||error||_2"
+    )
 
 
 class Prediction(Record):
@@ -147,6 +204,18 @@ class Prediction(Record):
     substeps: int = Field(1, ge=1, description="integration steps per sampling period")
 
 
+class MonteCarlo(Record):
+    """Random initial errors in a ball around the target (by default the region of
+    attraction (17)) with random disturbance and measurement seeds: one more sweep axis."""
+
+    samples: int = Field(ge=1)
+    seed: int = 0
+    radius: Positive | None = Field(None, description="ball radius; default: (17)")
+    state: Literal["pose", "full"] = Field(
+        "pose", description="pose: x, y, psi in the ball, at rest; full: all six states"
+    )
+
+
 class SweepSpec(Record):
     """Parameter study for ``auvdp sweep``: the Cartesian product of ``grid`` axes and of
     the ``zip`` group (its keys move together, one axis). Values are lists, or the strings
@@ -154,6 +223,7 @@ class SweepSpec(Record):
 
     grid: dict[str, Union[list[Any], str]] = Field(default_factory=dict)
     zip: dict[str, Union[list[Any], str]] = Field(default_factory=dict)
+    montecarlo: MonteCarlo | None = None
 
 
 class ControllerSpec(Record):
@@ -213,6 +283,9 @@ class Scenario(Record):
     auxiliary: Auxiliary = Auxiliary()
     limits: Limits = Limits()
     plant: Plant = Plant()
+    disturbance: Disturbance = Disturbance()
+    measurement: Measurement = Measurement()
+    faults: list[Fault] = Field(default_factory=list)
     metrics: Metrics = Metrics()
     controllers: Annotated[list[Controller], Field(min_length=1)]
     sweep: SweepSpec | None = None

@@ -34,7 +34,8 @@ def compute_metrics(traj: Trajectory) -> dict[str, float]:
     -------
     dict
         ``settling_time`` (s), ``iae`` (integral of the position error norm, m s),
-        ``final_position_error`` (m), ``max_abs_u`` (N), ``max_abs_du`` (N, between
+        ``final_position_error`` (m), ``steady_state_error`` (mean position error over the
+        last ``metrics.steady_window`` seconds, m), ``max_abs_u`` (N), ``max_abs_du`` (N, between
         consecutive samples), ``control_energy`` (dt sum_k |u_k|^2, N^2 s), ``fallbacks``,
         ``u_violations`` (samples with some |u_i| > u_max), ``du_violations`` (increments
         with some |Delta u_i| > du_max), ``contraction_violations`` (non-fallback steps where
@@ -52,6 +53,7 @@ def compute_metrics(traj: Trajectory) -> dict[str, float]:
         "settling_time": settling_time(traj.t, e, cfg["settle_position"], cfg["settle_heading"]),
         "iae": float(np.trapezoid(pos, traj.t)),
         "final_position_error": float(pos[-1]),
+        "steady_state_error": float(np.mean(pos[traj.t >= traj.t[-1] - cfg["steady_window"]])),
         "max_abs_u": float(np.abs(traj.u).max(initial=0.0)),
         "max_abs_du": float(du.max(initial=0.0)),
         "control_energy": float(traj.dt * np.sum(traj.u**2)),

@@ -1,7 +1,8 @@
 """The closed loop: the plant integrates (3) accurately, the controller acts on the error.
 
 Each sampling period holds the command constant (zero-order hold) while the plant's RK4
-integrator takes ``plant.substeps`` steps of the same CasADi model the NMPCs predict with.
+integrator takes ``plant.substeps`` steps of the same CasADi model the NMPCs predict with
+(scaled by ``plant.mismatch`` when the scenario asks for a model error).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from auvdp_cli.allocation import generalized_force
 from auvdp_cli.config import Scenario
 from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
 from auvdp_cli.controllers.base import Controller
+from auvdp_cli.plant import Plant
 from auvdp_cli.trajectory import Trajectory, error_state
 from auvdp_cli.vehicle import FALCON, NTAU, NU, Vehicle
 
@@ -32,11 +34,12 @@ def simulate(
     Parameters
     ----------
     scenario : Scenario
-        Start, target, sampling period, plant settings; its resolved form is logged.
+        Start, target, sampling period, plant, disturbance, noise and faults; its resolved
+        form is logged.
     controller : Controller
         Built once by :func:`auvdp_cli.controllers.make_controller`; reset here.
     vehicle : Vehicle
-        The plant's model.
+        The controllers' (nominal) model; the plant is this with ``plant.mismatch``.
     progress : callable, optional
         Called as ``progress(k, K)`` after each step.
 
@@ -46,59 +49,89 @@ def simulate(
         With status ``"ok"``, or ``"diverged: ..."`` and the samples up to that point.
     """
     K = scenario.steps
-    plant = vehicle.discretize(scenario.dt, scenario.plant.substeps, "rk4")
+    plant = Plant(scenario, vehicle)
     law = AuxiliaryLaw(vehicle, scenario.auxiliary)
     target = np.asarray(scenario.target, dtype=float)
-    x = np.zeros((K + 1, 6))
-    x[0] = scenario.x0
-    u = np.zeros((K, NU))
-    w = np.zeros((K, NTAU))
-    fallback = np.zeros(K, dtype=bool)
-    success = np.ones(K, dtype=bool)
-    solve_time = np.zeros(K)
-    iterations = np.zeros(K, dtype=np.int64)
-    V = np.zeros(K + 1)
-    rate = np.zeros(K)
-    rate_aux = np.zeros(K)
+    bound = scenario.metrics.divergence_bound
+    log = _Log(K)
+    log.x[0] = scenario.x0
     status = "ok"
     controller.reset()
+    plant.reset()
     k = 0
     with interrupt.closed_loop():
         for k in range(K):
-            e = error_state(x[k], target)
-            u[k], info = controller.step(e)
-            tau = generalized_force(vehicle, u[k])
-            V[k] = law.lyapunov(e)
-            rate[k] = law.lyapunov_rate(e, tau)
-            rate_aux[k] = law.lyapunov_rate(e, law.tau(e))
-            fallback[k], success[k] = info.fallback, info.success
-            solve_time[k], iterations[k] = info.solve_time, info.iterations
-            x[k + 1] = np.asarray(plant(x[k], tau, w[k])).ravel()
+            t = k * scenario.dt
+            log.x_meas[k] = plant.measure(log.x[k])
+            e = error_state(log.x_meas[k], target)
+            log.u[k], info = controller.step(e)
+            tau = generalized_force(vehicle, log.u[k])
+            log.V[k] = law.lyapunov(e)
+            log.rate[k] = law.lyapunov_rate(e, tau)
+            log.rate_aux[k] = law.lyapunov_rate(e, law.tau(e))
+            log.fallback[k], log.success[k] = info.fallback, info.success
+            log.solve_time[k], log.iterations[k] = info.solve_time, info.iterations
+            log.u_delivered[k] = plant.delivered(t, log.u[k])
+            log.w[k] = plant.external_force(t, log.x[k])
+            log.x[k + 1] = plant.step(log.x[k], log.u_delivered[k], log.w[k])
             interrupt.check()
             if progress is not None:
                 progress(k + 1, K)
-            if not np.all(np.isfinite(x[k + 1])):
-                status = f"diverged: non-finite state at t={(k + 1) * scenario.dt:g} s"
+            status = _diverged(log.x[k + 1], target, bound, t + scenario.dt)
+            if status != "ok":
                 break
     n = k + 1  # steps taken
-    V[n] = law.lyapunov(error_state(x[n], target)) if status == "ok" else np.nan
-    spec = scenario.only([controller.name])
-    return Trajectory(
-        name=controller.name,
-        controller=controller.kind,
-        t=scenario.dt * np.arange(n + 1),
-        x=x[: n + 1],
-        u=u[:n],
-        tau=generalized_force(vehicle, u[:n]),
-        w=w[:n],
-        fallback=fallback[:n],
-        solve_time=solve_time[:n],
-        iterations=iterations[:n],
-        success=success[:n],
-        V=V[: n + 1],
-        lyapunov_rate=rate[:n],
-        lyapunov_rate_aux=rate_aux[:n],
-        target=target,
-        config=spec.to_dict(),
-        status=status,
-    )
+    if status == "ok":
+        log.V[n] = law.lyapunov(error_state(log.x[n], target))
+    return log.trajectory(n, scenario, controller, vehicle, status)
+
+
+def _diverged(x: np.ndarray, target: np.ndarray, bound: float, t: float) -> str:
+    if not np.all(np.isfinite(x)):
+        return f"diverged: non-finite state at t={t:g} s"
+    size = float(np.linalg.norm(error_state(x, target)))
+    return f"diverged: |error| = {size:.3g} > {bound:g} at t={t:g} s" if size > bound else "ok"
+
+
+class _Log:
+    """The arrays a run fills in, sample by sample."""
+
+    def __init__(self, K: int) -> None:
+        self.x = np.zeros((K + 1, 6))
+        self.x_meas = np.zeros((K, 6))
+        self.u = np.zeros((K, NU))
+        self.u_delivered = np.zeros((K, NU))
+        self.w = np.zeros((K, NTAU))
+        self.fallback = np.zeros(K, dtype=bool)
+        self.success = np.ones(K, dtype=bool)
+        self.solve_time = np.zeros(K)
+        self.iterations = np.zeros(K, dtype=np.int64)
+        self.V = np.full(K + 1, np.nan)
+        self.rate = np.zeros(K)
+        self.rate_aux = np.zeros(K)
+
+    def trajectory(
+        self, n: int, scenario: Scenario, controller: Controller, vehicle: Vehicle, status: str
+    ) -> Trajectory:
+        """The first n steps as a Trajectory."""
+        return Trajectory(
+            name=controller.name,
+            controller=controller.kind,
+            t=scenario.dt * np.arange(n + 1),
+            x=self.x[: n + 1],
+            u=self.u[:n],
+            tau=generalized_force(vehicle, self.u[:n]),
+            w=self.w[:n],
+            fallback=self.fallback[:n],
+            solve_time=self.solve_time[:n],
+            iterations=self.iterations[:n],
+            success=self.success[:n],
+            V=self.V[: n + 1],
+            lyapunov_rate=self.rate[:n],
+            lyapunov_rate_aux=self.rate_aux[:n],
+            target=np.asarray(scenario.target, dtype=float),
+            config=scenario.only([controller.name]).to_dict(),
+            status=status,
+            x_meas=self.x_meas[:n],
+            u_delivered=self.u_delivered[:n],
+        )

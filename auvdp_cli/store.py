@@ -43,6 +43,8 @@ _DATASETS = {  # HDF5 path -> Trajectory field
     "lyapunov/rate": "lyapunov_rate",
     "lyapunov/rate_aux": "lyapunov_rate_aux",
     "target": "target",
+    "x_meas": "x_meas",
+    "u_delivered": "u_delivered",
 }
 
 
@@ -61,7 +63,7 @@ def write_run(traj: Trajectory, path: str | Path) -> Path:
             f.attrs["auvdp_version"] = __version__
             for key, attr in _DATASETS.items():
                 f.create_dataset(key, data=np.asarray(getattr(traj, attr)))
-            metrics = f.create_group("metrics")
+            metrics = f.create_group("metrics", track_order=True)
             for key, value in traj.metrics.items():
                 metrics.attrs[key] = value
         os.replace(tmp, path)
@@ -83,7 +85,7 @@ def read_run(path: str | Path) -> Trajectory:
         with h5py.File(path, "r") as f:
             if f.attrs.get("format") != FORMAT:
                 raise StoreError(f"{path}: not an auvdp run file (format {FORMAT!r} expected)")
-            arrays = {attr: np.asarray(f[key][()]) for key, attr in _DATASETS.items()}
+            arrays = {attr: np.asarray(f[k][()]) for k, attr in _DATASETS.items() if k in f}
             metrics = {k: _scalar(v) for k, v in f["metrics"].attrs.items()}
             return Trajectory(
                 name=str(f.attrs["name"]),
@@ -95,7 +97,7 @@ def read_run(path: str | Path) -> Trajectory:
             )
     except FileNotFoundError:
         raise StoreError(f"{path}: no such file") from None
-    except (OSError, KeyError, yaml.YAMLError) as exc:
+    except (OSError, KeyError, TypeError, yaml.YAMLError) as exc:
         raise StoreError(f"{path}: cannot read the run file: {exc}") from None
 
 

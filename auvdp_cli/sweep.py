@@ -28,13 +28,17 @@ import yaml
 from auvdp_cli.config import Scenario, scenario_from_dict, set_path
 from auvdp_cli.errors import AuvdpError, ConfigError
 from auvdp_cli.store import read_run, write_run
+from auvdp_cli.theory import roa_radius
 from auvdp_cli.trajectory import Trajectory
+from auvdp_cli.vehicle import FALCON, rotation
 from auvdp_cli.yamlio import dump_yaml, parse_yaml
 
 #: metrics of the summary table, in this order, after the swept keys
 SUMMARY_METRICS = (
     "settling_time",
+    "settling_ratio",
     "iae",
+    "steady_state_error",
     "max_abs_u",
     "max_abs_du",
     "control_energy",
@@ -148,6 +152,9 @@ def build_axes(
             target[key.strip()] = text
     for key in set(grid) & set(zipped):
         raise ConfigError([(key, "is both a grid axis and in the zip group")], "sweep")
+    montecarlo = (
+        [monte_carlo_axis(scenario)] if scenario.sweep and scenario.sweep.montecarlo else []
+    )
     axes = [
         Axis((k,), tuple((v,) for v in parse_values(k, s, "sweep.grid"))) for k, s in grid.items()
     ]
@@ -158,7 +165,35 @@ def build_axes(
             sizes = ", ".join(f"{k}: {len(v)}" for k, v in columns.items())
             raise ConfigError([("sweep.zip", f"zipped keys need as many values each ({sizes})")])
         axes.append(Axis(tuple(columns), tuple(zip(*columns.values(), strict=True))))
-    return axes
+    return axes + montecarlo
+
+
+def monte_carlo_axis(scenario: Scenario) -> Axis:
+    """``sweep.montecarlo``: x0 uniform in a ball around the target (the region of
+    attraction (17) unless a radius is given), and a disturbance and a measurement seed."""
+    mc = scenario.sweep.montecarlo if scenario.sweep else None
+    if mc is None:
+        raise ConfigError([("sweep.montecarlo", "not set")])
+    kp, kd = (float(np.max(g)) for g in (scenario.auxiliary.kp, scenario.auxiliary.kd))
+    radius = mc.radius or roa_radius(kp, kd, scenario.limits.u_max, FALCON.b_plus)
+    rng = np.random.default_rng(mc.seed)
+    dims = 3 if mc.state == "pose" else 6
+    values = []
+    for _ in range(mc.samples):
+        direction = rng.standard_normal(dims)
+        e = np.zeros(6)
+        e[:dims] = radius * rng.random() ** (1 / dims) * direction / np.linalg.norm(direction)
+        x0 = _from_error(e, np.asarray(scenario.target, dtype=float))
+        values.append(([_tidy(v) for v in x0], int(rng.integers(2**31)), int(rng.integers(2**31))))
+    return Axis(("x0", "disturbance.seed", "measurement.seed"), tuple(values))
+
+
+def _from_error(e: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The inertial state whose error from the target is e (the inverse of error_state)."""
+    x = np.array(e, dtype=float)
+    x[:2] = target[:2] + rotation(float(target[2]))[:2, :2] @ e[:2]
+    x[2] = target[2] + e[2]
+    return x
 
 
 def expand(scenario: Scenario, axes: Sequence[Axis]) -> list[Point]:

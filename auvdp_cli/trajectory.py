@@ -53,6 +53,11 @@ class Trajectory:
         ``"ok"`` or why not.
     metrics : dict
         Scalar metrics of the run (see :mod:`auvdp_cli.metrics`).
+    x_meas : ndarray, shape (K, 6)
+        The state the controller was given at t_k (x plus measurement noise); x[:-1] when
+        not given.
+    u_delivered : ndarray, shape (K, 4)
+        The thrusts the thrusters produced (u, less any thruster fault); u when not given.
     """
 
     name: str
@@ -73,6 +78,14 @@ class Trajectory:
     config: dict[str, Any]
     status: str = "ok"
     metrics: dict[str, float] = field(default_factory=dict)
+    x_meas: np.ndarray = None  # type: ignore[assignment]  # filled in by __post_init__
+    u_delivered: np.ndarray = None  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if self.x_meas is None:
+            object.__setattr__(self, "x_meas", np.array(self.x[:-1]))
+        if self.u_delivered is None:
+            object.__setattr__(self, "u_delivered", np.array(self.u))
 
     @property
     def dt(self) -> float:

@@ -166,7 +166,7 @@ def test_unknown_key_without_close_match_lists_the_known_ones() -> None:
     data["plant"] = {"zzz": 1}
     path, msg = only_problem(data)
     assert path == "plant.zzz"
-    assert msg == "unknown key; known: substeps"
+    assert msg == "unknown key; known: mismatch, substeps"
 
 
 def test_missing_required_key() -> None:
@@ -624,7 +624,14 @@ def test_to_yaml_round_trips(tmp_path: Path, overrides: list[str]) -> None:
 
 def test_to_yaml_is_resolved() -> None:
     data = parse_yaml(load_scenario(SMOKE).to_yaml())
-    assert data["plant"] == {"substeps": 20}
+    assert data["plant"]["substeps"] == 20
+    assert data["plant"]["mismatch"] == {
+        "M": 1.0,
+        "linear_damping": 1.0,
+        "quadratic_damping": 1.0,
+        "B": 1.0,
+    }
+    assert data["disturbance"]["constant"] == [0.0, 0.0, 0.0] and data["faults"] == []
     assert data["target"] == [0.0, 0.0, 0.0]
     assert [c["name"] for c in data["controllers"]] == ["pd", "nmpc", "inmpc"]
     assert data["controllers"][1]["Q"] == [1e4, 1e4, 1e2, 1e1, 1e1, 1e1]

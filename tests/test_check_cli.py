@@ -1,0 +1,75 @@
+"""`auvdp check`: the report on the terminal and as JSON, and the warnings of `run`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from typer.testing import CliRunner
+
+from auvdp_cli.cli import app
+
+runner = CliRunner()
+PAPER = "configs/paper.yaml"
+
+
+def test_check_json_names_every_condition_and_exits_zero_when_some_fail() -> None:
+    result = runner.invoke(app, ["check", PAPER, "--json"])
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    eqs = {c["eq"]: c for c in report["conditions"]}
+    assert {"(11)", "(12)", "(17)", "(21)", "(31)", "(32)"} <= set(eqs)
+    assert eqs["(11)"]["holds"] and eqs["(12)"]["holds"] and eqs["(31)"]["holds"]
+    assert not eqs["(21)"]["holds"] and not eqs["(32)"]["holds"]
+    for c in report["conditions"]:
+        assert c["holds"] == (c["lhs"] <= c["rhs"] * (1 + 1e-9))
+    b_plus = (
+        np.abs(
+            np.linalg.pinv(
+                np.array(
+                    [
+                        [0.7974, 0.8643, 0.8127, 0.8270],
+                        [0.6032, 0.5029, -0.5824, -0.5610],
+                        [0.2945, -0.3302, -0.2847, 0.3505],
+                    ]
+                )
+            )
+        )
+        .sum(axis=1)
+        .max()
+    )
+    assert (
+        report["quantities"]["b_plus"] == np.float64(b_plus).item()
+        or abs(report["quantities"]["b_plus"] - b_plus) < 1e-12
+    )
+
+
+def test_check_applies_overrides_and_bound_adds_minimum_times() -> None:
+    result = runner.invoke(
+        app, ["check", PAPER, "--json", "--bound", "--set", "controllers.inmpc.H=1600"]
+    )
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert {c["eq"]: c for c in report["conditions"]}["(32)"]["holds"]
+    bound = report["bound"]
+    assert 0 < bound["minimum_time"] <= bound["minimum_time_with_increments"] < 28.7
+
+
+def test_check_table_and_bad_input() -> None:
+    result = runner.invoke(app, ["check", PAPER])
+    assert result.exit_code == 0 and "(21)" in result.output and "NO" in result.output
+    bad = runner.invoke(app, ["check", PAPER, "--set", "auxiliary.kpp=1"])
+    assert bad.exit_code == 2 and "did you mean 'kp'" in bad.output
+
+
+def test_check_of_a_run_folder_measures_the_runs(tmp_path: Path) -> None:
+    ran = runner.invoke(app, ["run", "configs/smoke.yaml", "--out", str(tmp_path), "--no-plots"])
+    assert ran.exit_code == 0, ran.output
+    assert "warning: (21) does not hold" in ran.output  # run warns before running
+    result = runner.invoke(app, ["check", str(tmp_path), "--json"])
+    rows = {r["name"]: r for r in json.loads(result.stdout)}
+    assert set(rows) == {"pd", "nmpc", "inmpc"}
+    assert rows["inmpc"]["du_holds"] and not rows["nmpc"]["du_holds"]
+    assert all(r["contraction_holds"] for r in rows.values())
+    assert rows["pd"]["V_monotone"] and rows["pd"]["fallback_fraction"] == 0.0

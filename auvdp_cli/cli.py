@@ -366,10 +366,22 @@ def sweep_table(rows: Sequence[dict[str, Any]], limit: int = 40) -> Table:
     for header in shown.values():
         table.add_column(header, justify="right")
     for r in rows[:limit]:
-        cells = [str(r[k]) for k in ("run_id", "controller", *swept, "status")]
+        cells = [_short(r[k]) for k in ("run_id", "controller", *swept, "status")]
         cells += [_fmt(r[k] * (1e3 if k == "solve_time_median" else 1)) for k in shown]
         table.add_row(*cells)
     return table
+
+
+def _short(value: Any) -> str:
+    """A table cell: lists (such as a swept x0) with 3 significant digits."""
+    if isinstance(value, str) and value.startswith("["):
+        import json
+
+        try:
+            return "[" + ", ".join(f"{v:.3g}" for v in json.loads(value)) + "]"
+        except (ValueError, TypeError):
+            return value
+    return str(value)
 
 
 def summary_table(runs: Sequence[Trajectory], title: str = "") -> Table:

@@ -404,6 +404,8 @@ def _fix_tau_max(q: dict[str, float], s: _Setting) -> str:
 def _fix_gains(q: dict[str, float], s: _Setting) -> str:
     """The largest k = kp = kd with (12) and (31) for this x(0)."""
     n0 = q["x0_norm"]
+    if n0 == 0:  # at the target: every gain satisfies (12) and (31)
+        return ""
     k12 = s.u_max / (SQRT2 * q["b_plus"] * (1 + SQRT2) * n0)
     k31 = s.tau_max / ((SQRT2 + 2) * n0)
     k = _rounded(min(k12, k31), up=False)

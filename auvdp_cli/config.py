@@ -113,11 +113,21 @@ class Record(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
 
 
+_Ki = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
 class Auxiliary(Record):
-    """The auxiliary PD law (5), shared by the PD baseline and the NMPCs' h(x)."""
+    """The auxiliary PD law (5), shared by the PD baseline and the NMPCs' h(x); with
+    ``ki`` > 0 it gains an integral term (the PID-type law of the paper's abstract)."""
 
     kp: Gain = Field(10.0, description="K_p: a number (times I) or 3 diagonal entries")
     kd: Gain = Field(10.0, description="K_d: a number (times I) or 3 diagonal entries")
+    ki: Union[_Ki, Annotated[list[_Ki], Field(min_length=3, max_length=3)]] = Field(
+        0.0, description="K_i of the integral term; 0: the paper's PD law"
+    )
+    integral_limit: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
+        100.0, description="anti-windup: |K_i integral| <= this, per axis, N and N m"
+    )
 
 
 class Limits(Record):

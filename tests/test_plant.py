@@ -138,3 +138,22 @@ def test_monte_carlo_samples_lie_in_the_region_of_attraction() -> None:
     for x0, _, _ in axis.values:
         assert np.linalg.norm(x0) <= radius and np.all(np.asarray(x0)[3:] == 0)
     assert build_axes(load_scenario("configs/montecarlo.yaml"))[0] == axis  # seeded
+
+
+def test_the_integral_term_removes_the_offset_under_a_current() -> None:
+    """PID-type auxiliary law: the 7.07 m offset of the PD law goes to (almost) zero."""
+    s = load_scenario("configs/current.yaml", ["duration=300", "auxiliary.ki=0.5"])
+    r = run_controller(s, "pd")
+    assert r.metrics["steady_state_error"] < 0.05
+    assert r.metrics["max_abs_u"] <= 500.0
+
+
+def test_anti_windup_clamps_the_integral_force() -> None:
+    from auvdp_cli.controllers.integral import IntegralTerm
+
+    s = load_scenario(SMOKE, ["auxiliary.ki=[1, 2, 0]", "auxiliary.integral_limit=5"])
+    term = IntegralTerm(s.auxiliary, 0.1)
+    for _ in range(1000):
+        term.update(np.array([10.0, -10.0, 3.0, 0, 0, 0]))
+    assert np.allclose(term.Ki * term.zeta, [5.0, -5.0, 0.0])
+    assert np.allclose(np.abs(term.force(np.zeros(6))), [5.0, 5.0, 0.0])

@@ -10,11 +10,13 @@ from auvdp_cli.allocation import allocate
 from auvdp_cli.config import PDSpec, Scenario
 from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
 from auvdp_cli.controllers.base import StepInfo
+from auvdp_cli.controllers.integral import IntegralTerm
 from auvdp_cli.vehicle import Vehicle
 
 
 class PD:
-    """u = sat(B+ tau_a(x), u_max): the auxiliary law alone, the paper's baseline."""
+    """u = sat(B+ tau_a(x), u_max): the auxiliary law alone, the paper's baseline (with
+    ``auxiliary.ki`` > 0 the PID-type law: tau_a(x) + tau_i)."""
 
     kind = "pd"
 
@@ -23,12 +25,15 @@ class PD:
         self.vehicle = vehicle
         self.u_max = scenario.limits.u_max
         self.law = AuxiliaryLaw(vehicle, scenario.auxiliary)
+        self.integral = IntegralTerm(scenario.auxiliary, scenario.dt)
 
     def reset(self) -> None:
-        """Nothing to forget: the law is static."""
+        """Zero the integral term (the PD law itself is static)."""
+        self.integral.reset()
 
     def step(self, e: np.ndarray) -> tuple[np.ndarray, StepInfo]:
         """Thrusts for the error state e (6,)."""
         start = time.perf_counter()
-        u = allocate(self.vehicle, self.law.tau(e), self.u_max)
+        u = allocate(self.vehicle, self.law.tau(e) + self.integral.force(e), self.u_max)
+        self.integral.update(e)
         return u, StepInfo(solve_time=time.perf_counter() - start)

@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install run smoke test lint plot figures clean
+.PHONY: install run smoke test lint bench plot figures clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,12 +30,19 @@ lint: $(STAMP)      ## ruff and mypy
 	$(BIN)/ruff format --check auvdp_cli tests
 	$(BIN)/mypy auvdp_cli
 
+bench: $(STAMP)     ## solver backends side by side, horizon scaling, sweep parallel speed-up
+	$(BIN)/auvdp bench configs/paper.yaml --sweep
+
 plot: $(STAMP)      ## redraw every figure under results/
 	$(BIN)/auvdp plot results
 
-figures: run       ## refresh the README's figures from a fresh paper run
+figures: run       ## refresh the README's figures from fresh runs
+	$(BIN)/auvdp run configs/current.yaml --force
+	$(BIN)/auvdp sweep configs/paper-sweep.yaml
 	mkdir -p docs/figures
 	cp results/paper/fig*.png docs/figures/
+	for f in results/current/fig*.png; do cp $$f docs/figures/current_$$(basename $$f); done
+	cp results/paper-sweep/sweep_*.png docs/figures/
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

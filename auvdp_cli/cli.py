@@ -291,6 +291,33 @@ def _runs_check_table(rows: Sequence[dict[str, Any]]) -> Table:
 
 
 @app.command()
+def bench(
+    config: Annotated[Path, typer.Argument(help="Scenario YAML.")] = Path("configs/paper.yaml"),
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False,
+    sweep: Annotated[
+        bool, typer.Option("--sweep/--no-sweep", help="Also time 8 sweep runs on 1 and 2 workers.")
+    ] = False,
+) -> None:
+    """Per-step solve times of each NMPC backend on a scenario, side by side, and the
+    horizon scaling (timing lives here, never in the tests)."""
+    from auvdp_cli.bench import format_bench, run_bench
+    from auvdp_cli.bench_sweep import format_speedup, parallel_speedup
+
+    with _reported():
+        if not config.exists():
+            raise AuvdpError(f"{config}: file not found")
+        result = run_bench(str(config))
+        if sweep:
+            result["sweep"] = parallel_speedup()
+        if as_json:
+            _print_json(result)
+            return
+        console.out(format_bench(result), highlight=False)
+        if sweep:
+            console.out(format_speedup(result["sweep"]), highlight=False)
+
+
+@app.command()
 def plot(
     path: Annotated[
         Path, typer.Argument(help="A run folder, or a folder of them (e.g. results/).")
@@ -392,6 +419,7 @@ def summary_table(runs: Sequence[Trajectory], title: str = "") -> Table:
         ("kind", None),
         ("status", None),
         ("settle s", "settling_time"),
+        ("steady m", "steady_state_error"),
         ("IAE m·s", "iae"),
         ("max|u| N", "max_abs_u"),
         ("max|Δu| N", "max_abs_du"),

@@ -21,7 +21,7 @@ _ZIP = ["auxiliary.kp=5,10", "auxiliary.kd=5,10"]  # 2 x 2 points x 2 controller
 
 
 def parallel_speedup(
-    config: str = "configs/paper-sweep.yaml", duration: float = 30.0, workers: int = 2
+    config: str = "configs/paper-sweep.yaml", duration: float = 60.0, workers: int = 2
 ) -> dict[str, Any]:
     """Wall seconds of 8 sweep runs with ``--workers 1`` and with ``--workers N``."""
     scenario = load_scenario(config, [f"duration={duration}"])

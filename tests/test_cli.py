@@ -384,3 +384,43 @@ def test_installed_script_exit_codes(tmp_path: Path) -> None:
     )
     assert usage.returncode == 2  # click's usage error: missing CONFIG
     assert "Traceback" not in usage.stderr
+
+
+def test_sigterm_during_run_keeps_finished_files_and_no_traceback(tmp_path: Path) -> None:
+    """The first controller's file is complete; the interrupted one leaves no file."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    auvdp = Path(sys.executable).parent / "auvdp"
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [
+            auvdp,
+            "run",
+            "configs/paper.yaml",
+            "--out",
+            out,
+            "--no-plots",
+            "--only",
+            "pd",
+            "--only",
+            "inmpc",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not (out / "pd.h5").exists():
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.02)
+    time.sleep(0.5)  # inside the inmpc run now
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err and "interrupted" in err
+    assert sorted(p.name for p in out.iterdir()) == ["pd.h5"]
+    from auvdp_cli.store import read_run
+
+    assert read_run(out / "pd.h5").status == "ok"

@@ -10,12 +10,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
 from auvdp_cli.allocation import allocate
 from auvdp_cli.config import INMPCSpec, Scenario
-from auvdp_cli.controllers.nmpc import NMPC, _Constraints
+from auvdp_cli.controllers.nmpc import NMPC, Symbolic, _Constraints
 from auvdp_cli.vehicle import NTAU, Vehicle
 
 
@@ -32,12 +31,14 @@ class IncrementalNMPC(NMPC):
     """Problem (19): forces as decision variables, thrusts by pseudo-inverse allocation."""
 
     kind = "inmpc"
-    nz = NTAU
 
     def __init__(self, spec: INMPCSpec, scenario: Scenario, vehicle: Vehicle) -> None:
         self.tau_max, self.dtau_max = derived_limits(spec, scenario, vehicle)
         self.H = spec.H
         super().__init__(spec, scenario, vehicle)
+
+    def _input_size(self) -> int:
+        return NTAU
 
     def _to_tau(self, z: Any) -> Any:
         return z
@@ -45,11 +46,14 @@ class IncrementalNMPC(NMPC):
     def _input_bound(self) -> float:
         return self.tau_max  # (19c)
 
-    def _stage_constraints(self, k: int, x: ca.MX, tau: ca.MX, c: _Constraints) -> None:
+    def _input_scale(self) -> float:
+        return self.tau_max
+
+    def _stage_constraints(self, k: int, x: Symbolic, tau: Symbolic, c: _Constraints) -> None:
         if k == 0:
             c.add(tau - self.law.tau_a(x), -self.dtau_max, self.dtau_max)  # (19e)
             self._contraction(x, tau, c)  # (19f)
-        c.add(self.vehicle.dynamics(x, tau, ca.DM.zeros(NTAU)), -self.H, self.H)  # (19d)
+        c.add(self.vehicle.dynamics(x, tau, np.zeros(NTAU)), -self.H, self.H)  # (19d)
 
     def _thrusts(self, z0: np.ndarray) -> np.ndarray:
         return allocate(self.vehicle, z0)  # (10)
@@ -57,3 +61,6 @@ class IncrementalNMPC(NMPC):
     def _candidate_input(self, x: np.ndarray) -> np.ndarray:
         """The feasible candidate (33), tau_a(x), within the box (19c)."""
         return np.clip(self.law.tau(x), -self.tau_max, self.tau_max)
+
+    def _fallback_thrusts(self, x: np.ndarray) -> np.ndarray:
+        return allocate(self.vehicle, self._candidate_input(x))

@@ -1,10 +1,24 @@
 """The Lyapunov-based NMPC of problem (4), and the shared machinery of problem (19).
 
 The NLP is a multiple-shooting transcription with stage-wise ordered variables
-``[z_0, x_1, z_1, x_2, ..., z_{N-1}, x_N]`` (z the decision input of a stage), built once
+``[z_0, x_1, z_1, x_2, ..., z_{N-1}, x_N]`` (z the decision input of a stage) and
+constraints ``[x_1 - F(x_0, z_0), path_0, x_2 - F(x_1, z_1), path_1, ...]``, built once
 with the parameter x(t); each step only passes the measured error state and a warm start.
 The cost integral (4a) is discretized with the rectangle rule over the piecewise-constant
 inputs S(delta):  J = delta sum_k (|x_k|_Q^2 + |tau_k|_R^2) + |x_N|_P^2.
+
+The NLP comes in two forms with the same solutions (see :mod:`.backends`):
+
+- *as written*, for the ``ipopt`` backend: z in newtons, the weights as constants.
+- *scaled*, for the structure-exploiting backends ``sqp`` and ``fatrop``: z in units of
+  an input scale, the objective scaled to order one, the contraction row divided by
+  |dV/dtau| (it defines the same half-space, but its coefficients vanish near the target),
+  and the weights and scales as parameters, so that one compiled code serves every
+  weighting. In this form (4) is solved over the forces tau = B u: (4) fixes only B u (u
+  and u + s n cost the same for n spanning the null space of B, which leaves the NLP
+  without isolated solutions), so the decision is tau within the attainable set
+  {B u : |u_i| <= u_max} = {tau : |G tau|_inf <= u_max}, and the applied thrusts are the
+  least-norm u with B u = tau*(0) and |u_i| <= u_max.
 """
 
 from __future__ import annotations
@@ -19,43 +33,69 @@ import numpy as np
 from auvdp_cli.allocation import allocate
 from auvdp_cli.config import NMPCSpec, Scenario, as_matrix
 from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
+from auvdp_cli.controllers.backends import Problem, Solver, Stages, make_solver
 from auvdp_cli.controllers.base import StepInfo
-from auvdp_cli.errors import SolverError
 from auvdp_cli.vehicle import NTAU, NU, NX, Vehicle
 
-_IPOPT_DEFAULTS: dict[str, object] = {
-    "print_level": 0,
-    "sb": "yes",
-    "max_iter": 200,
-    "bound_relax_factor": 0.0,  # bounds (4c)/(19c) held exactly, not within 1e-8
-    "warm_start_init_point": "yes",
-}
+Symbolic = Any  # ca.SX or ca.MX expression
+_NTHETA = 2 + NX * NX + NTAU * NTAU + NX * NX  # [objective scale, input scale, Q, R, P]
 
 
 @dataclass
 class _Constraints:
     """Rows g of the NLP with their bounds, gathered while transcribing."""
 
-    g: list[ca.MX] = field(default_factory=list)
+    g: list[Symbolic] = field(default_factory=list)
     lb: list[float] = field(default_factory=list)
     ub: list[float] = field(default_factory=list)
 
-    def add(self, expr: ca.MX, lb: float, ub: float) -> None:
+    def add(self, expr: Symbolic, lb: Any, ub: Any) -> None:
+        """Rows ``lb <= expr <= ub``; a bound is a number or one per row."""
+        n = expr.numel()
         self.g.append(expr)
-        self.lb += [lb] * expr.numel()
-        self.ub += [ub] * expr.numel()
+        self.lb += list(np.broadcast_to(np.asarray(lb, dtype=float), (n,)))
+        self.ub += list(np.broadcast_to(np.asarray(ub, dtype=float), (n,)))
+
+
+def null_direction(vehicle: Vehicle) -> np.ndarray:
+    """Unit vector n spanning the null space of B (B n = 0), shape (4,)."""
+    return np.linalg.svd(vehicle.B_matrix)[2][-1]
+
+
+def attainable_rows(vehicle: Vehicle) -> np.ndarray:
+    """G, shape (6, 3), with {B u : |u_i| <= u_max} = {tau : |G tau|_inf <= u_max}.
+
+    u = B+ tau + s n spans the thrusts producing tau; each |u_i| <= u_max bounds s to an
+    interval [lo_i(tau), hi_i(tau)], and a feasible s exists iff lo_i <= hi_j for all
+    pairs (Fourier-Motzkin elimination of s): one row per pair i < j.
+    """
+    n, b_plus = null_direction(vehicle), vehicle.B_pinv
+    rows = []
+    for i in range(NU):
+        for j in range(i + 1, NU):
+            width = 1 / abs(n[i]) + 1 / abs(n[j])
+            rows.append((b_plus[j] / n[j] - b_plus[i] / n[i]) / width)
+    return np.array(rows)
+
+
+def least_norm_thrusts(vehicle: Vehicle, tau: np.ndarray, u_max: float) -> np.ndarray:
+    """argmin |u|_2 s.t. B u = tau, |u_i| <= u_max, for an attainable tau; shape (4,)."""
+    n, a = null_direction(vehicle), vehicle.B_pinv @ np.asarray(tau, dtype=float)
+    lo = np.max(-u_max / np.abs(n) - a / n)
+    hi = np.min(u_max / np.abs(n) - a / n)
+    s = float(np.clip(0.0, lo, hi)) if lo <= hi else 0.5 * (lo + hi)  # (hi < lo: rounding)
+    return np.clip(a + s * n, -u_max, u_max)
 
 
 class NMPC:
-    """Problem (4): the thrusts u over the horizon are the decision variables.
+    """Problem (4): the thrusts over the horizon decide, |u_i| <= u_max, contraction (4d).
 
     Subclasses change what a stage's decision variable is (:meth:`_to_tau`), its bounds
-    (:meth:`_input_bound`), the stage constraints (:meth:`_stage_constraints`), and how the
-    first input becomes thrusts (:meth:`_thrusts`).
+    (:meth:`_input_bound`), the stage constraints (:meth:`_stage_constraints`), how the
+    first input becomes thrusts (:meth:`_thrusts`), and the candidate solution.
     """
 
     kind = "nmpc"
-    nz = NU
 
     def __init__(self, spec: NMPCSpec, scenario: Scenario, vehicle: Vehicle) -> None:
         self.name = spec.name
@@ -65,78 +105,133 @@ class NMPC:
         self.u_max = scenario.limits.u_max
         self.law = AuxiliaryLaw(vehicle, scenario.auxiliary)
         self.horizon = spec.horizon
+        self.backend = spec.solver
+        self.scaled = self.backend != "ipopt"  # the scaled form, see the module docstring
+        self.nz = self._input_size()
         self.predict = vehicle.discretize(
             scenario.dt, spec.prediction.substeps, spec.prediction.method
         )
-        self._solver, self._lbx, self._ubx, self._lbg, self._ubg = self._build()
+        self._problem = self._transcribe()
+        self.solver: Solver = make_solver(
+            self.backend, f"{self.kind}_{self.name}", self._problem, spec.solver_options
+        )
         self.reset()
 
     # --- the parts (19) changes ------------------------------------------------------
 
+    def _input_size(self) -> int:
+        """Thrusts u as written, forces tau in the scaled form."""
+        return NTAU if self.scaled else NU
+
     def _to_tau(self, z: Any) -> Any:
-        """Generalized force of a stage's decision variable (MX or DM): tau = B u."""
-        return ca.mtimes(ca.DM(self.vehicle.B_matrix), z)
+        """Generalized force of a stage's decision variable (symbolic or DM)."""
+        return z if self.scaled else ca.mtimes(ca.DM(self.vehicle.B_matrix), z)
 
     def _input_bound(self) -> float:
-        """Box bound of every decision input: |u_i| <= u_max, (4c)."""
-        return self.u_max
+        """Box of every decision input: |u_i| <= u_max (4c); none on tau (rows instead)."""
+        return np.inf if self.scaled else self.u_max
 
-    def _stage_constraints(self, k: int, x: ca.MX, tau: ca.MX, c: _Constraints) -> None:
-        """Constraints of stage k beyond the dynamics; (4) has only the contraction (4d)."""
+    def _input_scale(self) -> float:
+        """Unit of the scaled inputs: u_max / ||B+||_inf, a force every direction attains."""
+        return self.u_max / self.vehicle.b_plus
+
+    def _stage_constraints(self, k: int, x: Symbolic, tau: Symbolic, c: _Constraints) -> None:
+        """Stage k's constraints beyond the dynamics: the contraction (4d) at k = 0, and in
+        the scaled form the attainable set of the forces (4c)."""
+        if self.scaled:
+            c.add(ca.mtimes(ca.DM(attainable_rows(self.vehicle)), tau), -self.u_max, self.u_max)
         if k == 0:
             self._contraction(x, tau, c)
 
     def _thrusts(self, z0: np.ndarray) -> np.ndarray:
         """Thrusts to apply from the first decision input."""
-        return z0
+        return least_norm_thrusts(self.vehicle, z0, self.u_max) if self.scaled else z0
 
     def _candidate_input(self, x: np.ndarray) -> np.ndarray:
-        """The theorem's feasible candidate at x: h(x) = B+ tau_a(x), (13)."""
+        """The theorem's feasible candidate at x, h(x) = B+ tau_a(x) (13), as a decision."""
+        u = allocate(self.vehicle, self.law.tau(x), self.u_max)
+        return self.vehicle.B_matrix @ u if self.scaled else u
+
+    def _fallback_thrusts(self, x: np.ndarray) -> np.ndarray:
+        """Thrusts of the candidate, applied when the solve fails."""
         return allocate(self.vehicle, self.law.tau(x), self.u_max)
 
-    # --- shared ----------------------------------------------------------------------
+    # --- transcription ---------------------------------------------------------------
 
-    def _contraction(self, x0: ca.MX, tau0: ca.MX, c: _Constraints) -> None:
+    def _contraction(self, x0: Symbolic, tau0: Symbolic, c: _Constraints) -> None:
         """(4d)/(19f): dV/dx f(x(0), tau(0)) <= dV/dx f(x(0), tau_a(x(0)))."""
-        c.add(self.law.rate(x0, tau0) - self.law.rate(x0, self.law.tau_a(x0)), -ca.inf, 0.0)
+        gap = self.law.rate(x0, tau0) - self.law.rate(x0, self.law.tau_a(x0))
+        if self.scaled:  # gap is affine in tau(0): divide by its gradient's norm
+            x, tau = ca.SX.sym("x", NX), ca.SX.sym("tau", NTAU)
+            slope = ca.Function("slope", [x, tau], [ca.jacobian(self.law.rate(x, tau), tau)])
+            gap = gap / (ca.norm_2(slope(x0, ca.DM.zeros(NTAU))) + 1e-6)
+        c.add(gap, -ca.inf, 0.0)
 
-    def _build(self) -> tuple[ca.Function, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        Q = ca.DM(as_matrix(self.spec.Q, NX))
-        R = ca.DM(as_matrix(self.spec.R, NTAU))
-        P = ca.DM(as_matrix(self.spec.P, NX))
-        x0 = ca.MX.sym("x0", NX)
-        w = ca.DM.zeros(NTAU)
-        variables, lbx, ubx = [], [], []
+    def _weights(self) -> list[np.ndarray]:
+        """Q, R, P as matrices."""
+        return [
+            as_matrix(self.spec.Q, NX),
+            as_matrix(self.spec.R, NTAU),
+            as_matrix(self.spec.P, NX),
+        ]
+
+    def _theta(self) -> np.ndarray:
+        """Parameters of the scaled form: objective scale, input scale, Q, R, P."""
+        Q, R, P = self._weights()
+        objective = 1.0 / max(1.0, self.dt * self.horizon * np.abs(Q).max() + np.abs(P).max())
+        flat = [m.ravel("F") for m in (Q, R, P)]
+        return np.concatenate([[objective, self._input_scale()], *flat])
+
+    def _symbolic_weights(self, theta: Symbolic) -> list[Symbolic]:
+        """Q, R, P: constants as written, slices of the parameter theta when scaled."""
+        if not self.scaled:
+            return [ca.DM(m) for m in self._weights()]
+        spans = ((2, 2 + NX * NX, NX), (38, 38 + NTAU * NTAU, NTAU), (47, _NTHETA, NX))
+        return [ca.reshape(theta[a:b], n, n) for a, b, n in spans]
+
+    def _transcribe(self) -> Problem:
+        """The NLP in this backend's form (see the module docstring)."""
+        sym: Any = ca.SX if self.scaled else ca.MX
+        values = self._theta() if self.scaled else np.zeros(0)
+        x0, theta = sym.sym("x0", NX), sym.sym("theta", values.size)
+        Q, R, P = self._symbolic_weights(theta)
+        f_scale, z_scale = (theta[0], theta[1]) if self.scaled else (1.0, 1.0)
+        z_unit = float(values[1]) if self.scaled else 1.0
+        bound = self._input_bound() / z_unit
+        variables, lbx, ubx, scale, ng = [], [], [], [], []
         c = _Constraints()
-        cost = ca.MX(0)
+        cost: Symbolic = 0
         xk = x0
-        bound = self._input_bound()
         for k in range(self.horizon):
-            zk = ca.MX.sym(f"z{k}", self.nz)
-            x_next = ca.MX.sym(f"x{k + 1}", NX)
+            zk, x_next = sym.sym(f"z{k}", self.nz), sym.sym(f"x{k + 1}", NX)
             variables += [zk, x_next]
             lbx += [-bound] * self.nz + [-np.inf] * NX
             ubx += [bound] * self.nz + [np.inf] * NX
-            tau = self._to_tau(zk)
+            scale += [z_unit] * self.nz + [1.0] * NX
+            tau = self._to_tau(z_scale * zk)
             cost += self.dt * (ca.bilin(Q, xk, xk) + ca.bilin(R, tau, tau))
+            c.add(x_next - self.predict(xk, tau, np.zeros(NTAU)), 0.0, 0.0)
+            rows = len(c.lb)
             self._stage_constraints(k, xk, tau, c)
-            c.add(self.predict(xk, tau, w) - x_next, 0.0, 0.0)
+            ng.append(len(c.lb) - rows)
             xk = x_next
         cost += ca.bilin(P, xk, xk)
-        nlp = {"x": ca.vertcat(*variables), "p": x0, "f": cost, "g": ca.vertcat(*c.g)}
-        ipopt = {**_IPOPT_DEFAULTS, **self.spec.solver_options}
-        opts: dict[str, Any] = {"print_time": False, "ipopt": ipopt}
-        try:
-            solver = ca.nlpsol(f"{self.kind}_{self.name}", "ipopt", nlp, opts)
-        except RuntimeError as exc:
-            raise SolverError(f"controller {self.name!r}: cannot build the solver: {exc}") from None
-        return solver, *(np.array(a, dtype=float) for a in (lbx, ubx, c.lb, c.ub))  # type: ignore[return-value]
+        nlp = {
+            "x": ca.vertcat(*variables),
+            "p": ca.vertcat(x0, theta),
+            "f": f_scale * cost,
+            "g": ca.vertcat(*c.g),
+        }
+        N = self.horizon
+        stages = Stages(nx=(0, *[NX] * N), nu=(*[self.nz] * N, 0), ng=(*ng, 0))
+        lbx_, ubx_, lbg, ubg = (np.array(a, dtype=float) for a in (lbx, ubx, c.lb, c.ub))
+        return Problem(nlp, lbx_, ubx_, lbg, ubg, stages, values, np.array(scale))
+
+    # --- stepping --------------------------------------------------------------------
 
     def reset(self) -> None:
         """Forget the warm start."""
-        self._guess: np.ndarray | None = None
-        self._lam_x: np.ndarray | None = None
-        self._lam_g: np.ndarray | None = None
+        self.solver.reset()
 
     def _rollout(self, x: np.ndarray) -> np.ndarray:
         """Initial guess: the candidate solution (13)/(33), the auxiliary law rolled out."""
@@ -146,45 +241,23 @@ class NMPC:
             tau = self._to_tau(ca.DM(z))
             x = np.asarray(self.predict(x, tau, np.zeros(NTAU))).ravel()
             guess += [z, x]
-        return np.concatenate(guess)
-
-    def _shift(self, v: np.ndarray) -> np.ndarray:
-        """Drop the first stage [z_0, x_1] of a stage-ordered vector and repeat the last."""
-        stage = self.nz + NX
-        return np.concatenate([v[stage:], v[-stage:]])
+        return np.concatenate(guess) / self._problem.scale
 
     def step(self, e: np.ndarray) -> tuple[np.ndarray, StepInfo]:
-        """Solve the NLP at the error state e (6,); thrusts of the first stage."""
+        """Solve the NLP at the error state e (6,); thrusts of the first stage.
+
+        The solver starts from its previous solution shifted by one stage, or after a
+        reset (or a failure) from the rolled-out candidate.
+        """
         e = np.asarray(e, dtype=float)
-        if self._guess is None:
-            self._guess = self._rollout(e)
-        args: dict[str, Any] = {
-            "x0": self._guess,
-            "p": e,
-            "lbx": self._lbx,
-            "ubx": self._ubx,
-            "lbg": self._lbg,
-            "ubg": self._ubg,
-        }
-        if self._lam_x is not None:
-            args |= {"lam_x0": self._lam_x, "lam_g0": self._lam_g}
+        guess = None if self.solver.warm else self._rollout(e)
         start = time.perf_counter()
-        result = self._solver(**args)
+        sol = self.solver.solve(e, guess)
         elapsed = time.perf_counter() - start
-        stats = self._solver.stats()
-        sol = np.asarray(result["x"], dtype=float).ravel()
-        ok = bool(stats["success"]) and bool(np.all(np.isfinite(sol)))
         info = dict(
-            solve_time=elapsed,
-            iterations=int(stats.get("iter_count", 0)),
-            success=ok,
-            status=str(stats.get("return_status", "")),
+            solve_time=elapsed, iterations=sol.iterations, success=sol.success, status=sol.status
         )
-        if not ok:
-            self.reset()
-            u = self._thrusts(self._candidate_input(e))
-            return u, StepInfo(fallback=True, **info)  # type: ignore[arg-type]
-        self._guess = self._shift(sol)
-        self._lam_x = self._shift(np.asarray(result["lam_x"]).ravel())
-        self._lam_g = np.asarray(result["lam_g"]).ravel()  # rows are not uniform per stage
-        return self._thrusts(sol[: self.nz]), StepInfo(**info)  # type: ignore[arg-type]
+        if not sol.success:
+            return self._fallback_thrusts(e), StepInfo(fallback=True, **info)  # type: ignore[arg-type]
+        z0 = sol.x[: self.nz] * self._problem.scale[: self.nz]
+        return self._thrusts(z0), StepInfo(**info)  # type: ignore[arg-type]

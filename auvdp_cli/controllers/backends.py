@@ -1,0 +1,348 @@
+"""NLP backends of the NMPCs: IPOPT (the reference), fatrop, and SQP with HPIPM.
+
+A controller transcribes its NLP once into a :class:`Problem` (variables and constraints
+ordered stage by stage) and asks :func:`make_solver` for a :class:`Solver`. Backends:
+
+``ipopt``
+    IPOPT on the NLP as written (the first implementation's formulation).
+``fatrop``
+    fatrop, a structure-exploiting interior-point method (Riccati recursion over the
+    stages), on the scaled NLP with the stage structure declared explicitly.
+``sqp``
+    CasADi's ``sqpmethod`` with the exact Hessian of the Lagrangian and HPIPM (a
+    Riccati-based QP solver) for the subproblems, on the scaled NLP; warm-started SQP
+    typically converges in one or two iterations. A step it fails is solved again by
+    fatrop before the controller falls back to the auxiliary law.
+
+The two fast backends evaluate the NLP's functions as C code compiled with the system
+compiler once per problem and cached on disk (:func:`cache_dir`), keyed by a hash of the
+generated source: a second build of the same problem, in this process or another, loads
+the cached library. Without a C compiler they run in CasADi's virtual machine.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from auvdp_cli.errors import SolverError
+
+BACKENDS = ("sqp", "fatrop", "ipopt")
+DEFAULT_BACKEND = "sqp"
+
+#: Compiler and flags; the hash of the cached libraries includes them.
+COMPILER = os.environ.get("CC", "gcc")
+CFLAGS = ("-O2", "-fPIC", "-shared")
+
+_IPOPT: dict[str, object] = {
+    "print_level": 0,
+    "sb": "yes",
+    "max_iter": 200,
+    "bound_relax_factor": 0.0,  # bounds (4c)/(19c) held exactly, not within 1e-8
+    "warm_start_init_point": "yes",
+}
+_FATROP: dict[str, object] = {"print_level": 0, "max_iter": 200, "tolerance": 1e-6, "mu_init": 1e-2}
+_SQP: dict[str, object] = {
+    "max_iter": 6,  # warm-started, it converges in 1 to 3; beyond, fatrop takes over
+    "tol_pr": 1e-6,  # the scaled NLP: objective of order 1 to 100, inputs within [-1, 1]
+    "tol_du": 1e-6,
+    "print_header": False,
+    "print_iteration": False,
+    "print_status": False,
+}
+# HPIPM aims at residuals 1e-8, below the SQP tolerances (its defaults are too loose for
+# the multipliers); the SQP iteration checks the NLP's own optimality either way.
+_HPIPM: dict[str, object] = {
+    "mode": "speed",
+    "iter_max": 30,
+    "res_g_max": 1e-8,
+    "res_b_max": 1e-8,
+    "res_d_max": 1e-8,
+    "res_m_max": 1e-8,
+}
+
+_compiled: list[Path] = []  # libraries this process compiled, in order
+
+
+@dataclass(frozen=True)
+class Stages:
+    """Stage structure of a multiple-shooting OCP, as fatrop and HPIPM read it.
+
+    Variables are ordered ``[x_0, u_0, x_1, u_1, ..., x_N, u_N]`` with ``nx[k]`` states and
+    ``nu[k]`` inputs at stage k; constraints ``[x_1 - F_0, path_0, x_2 - F_1, path_1, ...,
+    path_N]`` with ``ng[k]`` path rows at stage k, each depending on stage k only.
+    """
+
+    nx: tuple[int, ...]
+    nu: tuple[int, ...]
+    ng: tuple[int, ...]
+
+    @property
+    def N(self) -> int:
+        """Number of intervals."""
+        return len(self.nx) - 1
+
+    def options(self) -> dict[str, Any]:
+        """The ``N``, ``nx``, ``nu``, ``ng`` options of CasADi's fatrop and HPIPM plugins."""
+        return {"N": self.N, "nx": list(self.nx), "nu": list(self.nu), "ng": list(self.ng)}
+
+
+@dataclass(frozen=True)
+class Problem:
+    """min f(z, p) s.t. lbx <= z <= ubx, lbg <= g(z, p) <= ubg, with p = [x(t), theta].
+
+    Attributes
+    ----------
+    nlp : dict
+        CasADi NLP ``{"x": z, "p": p, "f": f, "g": g}`` (SX or MX).
+    lbx, ubx, lbg, ubg : ndarray
+        Bounds of the decision vector z and of the constraints g.
+    stages : Stages
+        The stage layout of z and g.
+    theta : ndarray
+        Values of the parameters after the measured state (weights, scales); may be empty.
+    scale : ndarray
+        Physical value of each decision variable per unit of z (ones when unscaled).
+    """
+
+    nlp: dict[str, Any]
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    stages: Stages
+    theta: np.ndarray
+    scale: np.ndarray
+
+
+@dataclass(frozen=True)
+class Solution:
+    """What one solve returns: the primal solution and how the solver ended.
+
+    ``x`` is the decision vector in the problem's (scaled) units, NaN after a failure.
+    """
+
+    x: np.ndarray
+    success: bool
+    iterations: int
+    status: str
+
+
+class Solver:
+    """A chain of CasADi NLP solvers for one :class:`Problem`; the first success wins.
+
+    The solver keeps its warm start: after a success, the primal-dual solution shifted by
+    one stage (the last stage repeated); after a failure or :meth:`reset`, none, and the
+    next solve needs an initial guess. The warm start stays in CasADi's matrices between
+    steps, since every numpy conversion costs about as much as a small solve's iteration.
+
+    Attributes
+    ----------
+    backend : str
+        The backend name.
+    chain : list of (str, casadi.Function)
+        The solvers tried in order, with their names.
+    rescues : int
+        Solves that a later solver of the chain completed after the first one failed.
+    """
+
+    def __init__(self, backend: str, problem: Problem, chain: list[tuple[str, ca.Function]]):
+        self.backend = backend
+        self.chain = chain
+        self.rescues = 0
+        self._theta = np.asarray(problem.theta, dtype=float)
+        self._bounds = {
+            "lbx": ca.DM(problem.lbx),
+            "ubx": ca.DM(problem.ubx),
+            "lbg": ca.DM(problem.lbg),
+            "ubg": ca.DM(problem.ubg),
+        }
+        stage = problem.stages.nu[0] + problem.stages.nx[1]
+        z = ca.SX.sym("z", problem.lbx.size)
+        lam = ca.SX.sym("lam", problem.lbx.size)
+        shifted = [ca.vertcat(v[stage:], v[-stage:]) for v in (z, lam)]
+        self._shift = ca.Function("shift", [z, lam], shifted)
+        self._start: dict[str, ca.DM] = {}
+
+    @property
+    def warm(self) -> bool:
+        """Whether the next solve starts from the previous solution."""
+        return bool(self._start)
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self._start = {}
+
+    def solve(self, x0: np.ndarray, guess: np.ndarray | None = None) -> Solution:
+        """Solve at the measured state x0, from the warm start or else from ``guess``."""
+        if not self._start:
+            if guess is None:
+                raise ValueError("no warm start: an initial guess is needed")
+            self._start = {"x0": ca.DM(guess)}
+        args: dict[str, Any] = {**self._start, **self._bounds}
+        args["p"] = np.concatenate([x0, self._theta])
+        statuses, iterations = [], 0
+        for i, (name, function) in enumerate(self.chain):
+            result = function.call(args)
+            success, its, status = _outcome(function.stats())
+            x = np.array(result["x"].nonzeros())
+            success = success and bool(np.all(np.isfinite(x)))
+            iterations += its
+            statuses.append(f"{name}: {status}" if len(self.chain) > 1 else status)
+            if success:
+                self.rescues += i > 0
+                z, lam_x = self._shift(result["x"], result["lam_x"])
+                self._start = {"x0": z, "lam_x0": lam_x, "lam_g0": result["lam_g"]}
+                return Solution(x, True, iterations, "; ".join(statuses))
+        self.reset()
+        return Solution(np.full(x.size, np.nan), False, iterations, "; ".join(statuses))
+
+
+def _outcome(stats: Mapping[str, Any]) -> tuple[bool, int, str]:
+    """(success, iterations, status) from a CasADi solver's stats.
+
+    ``success`` is the flag to trust: when its QP fails, ``sqpmethod`` reports
+    ``success=False`` but leaves ``return_status`` at the previous solve's value, so the
+    unified status is shown instead in that case; fatrop's status is a number.
+    """
+    success = bool(stats.get("success", False))
+    status = str(stats.get("return_status", ""))
+    if status.lstrip("-").isdigit():  # fatrop's return flag: 0 on success
+        status = "Solve_Succeeded" if success else f"return flag {status}"
+    elif not success and status in ("", "Solve_Succeeded"):
+        status = str(stats.get("unified_return_status", "failed"))
+    return success, int(stats.get("iter_count", 0)), status
+
+
+# --- building ------------------------------------------------------------------------
+
+
+def make_solver(backend: str, name: str, problem: Problem, options: Mapping[str, object]) -> Solver:
+    """The backend's solver of ``problem``.
+
+    Parameters
+    ----------
+    backend : {"sqp", "fatrop", "ipopt"}
+    name : str
+        Name of the CasADi functions (and a part of the cache file names).
+    problem : Problem
+        A stage-wise NLP; ``sqp`` and ``fatrop`` need ``problem.stages`` to be exact.
+    options : mapping
+        Options of the backend's own solver: IPOPT options, fatrop options, or
+        ``sqpmethod`` options. ``max_iter`` also bounds the rescue of ``sqp``.
+
+    Raises
+    ------
+    SolverError
+        If the backend is unknown or CasADi refuses the problem or an option.
+    """
+    options = dict(options)
+    try:
+        if backend == "ipopt":
+            opts: dict[str, Any] = {"print_time": False, "ipopt": {**_IPOPT, **options}}
+            return Solver(
+                backend, problem, [("ipopt", ca.nlpsol(name, "ipopt", problem.nlp, opts))]
+            )
+        if backend == "fatrop":
+            fatrop = _nlpsol(name, "fatrop", problem, _fatrop_options(problem, options))
+            return Solver(backend, problem, [("fatrop", fatrop)])
+        if backend == "sqp":
+            sqp = _nlpsol(name, "sqpmethod", problem, _sqp_options(problem, options))
+            cap = {"max_iter": options["max_iter"]} if "max_iter" in options else {}
+            rescue = _nlpsol(f"{name}_rescue", "fatrop", problem, _fatrop_options(problem, cap))
+            return Solver(backend, problem, [("sqp", sqp), ("fatrop", rescue)])
+    except RuntimeError as exc:
+        raise SolverError(
+            f"controller {name!r}: cannot build the {backend} solver: {exc}"
+        ) from None
+    raise SolverError(f"unknown NLP backend {backend!r}; known: {', '.join(BACKENDS)}")
+
+
+def _fatrop_options(problem: Problem, options: Mapping[str, object]) -> dict[str, Any]:
+    return {
+        "print_time": False,
+        "structure_detection": "manual",
+        **problem.stages.options(),
+        "fatrop": {**_FATROP, **options},
+    }
+
+
+def _sqp_options(problem: Problem, options: Mapping[str, object]) -> dict[str, Any]:
+    hpipm = {"error_on_fail": False, **problem.stages.options(), "hpipm": dict(_HPIPM)}
+    return {"print_time": False, "qpsol": "hpipm", "qpsol_options": hpipm, **_SQP, **options}
+
+
+# --- compiled functions, cached ------------------------------------------------------
+
+
+def cache_dir() -> Path:
+    """Folder of the compiled libraries: ``$AUVDP_CACHE_DIR``, else ``~/.cache/auvdp``."""
+    return Path(os.environ.get("AUVDP_CACHE_DIR") or Path.home() / ".cache" / "auvdp")
+
+
+def compiled_libraries() -> tuple[Path, ...]:
+    """The libraries this process has compiled so far (not those loaded from the cache)."""
+    return tuple(_compiled)
+
+
+def _nlpsol(name: str, plugin: str, problem: Problem, opts: dict[str, Any]) -> ca.Function:
+    """``nlpsol`` whose NLP functions are compiled C, built once per problem and cached."""
+    solver = ca.nlpsol(name, plugin, problem.nlp, opts)
+    library = _library(solver, plugin)
+    return solver if library is None else ca.nlpsol(name, plugin, str(library), opts)
+
+
+def _source(solver: ca.Function) -> str:
+    """C source of the solver's NLP functions (what ``generate_dependencies`` writes)."""
+    generator = ca.CodeGenerator("auvdp_nlp", {"with_header": False})
+    generator.add(solver.oracle())
+    for function in solver.get_function():
+        generator.add(solver.get_function(function))
+    return str(generator.dump())
+
+
+def _library(solver: ca.Function, plugin: str) -> Path | None:
+    """The compiled library of the solver's NLP functions, from the cache or compiled now;
+    None (with a warning) when there is no working compiler."""
+    source = _source(solver)
+    tag = "\n".join([source, COMPILER, *CFLAGS, ca.CasadiMeta.version(), platform.machine()])
+    library = cache_dir() / f"{plugin}-{hashlib.sha256(tag.encode()).hexdigest()[:20]}.so"
+    if library.exists():
+        return library
+    problem = (
+        f"no C compiler {COMPILER!r}"
+        if shutil.which(COMPILER) is None
+        else _compile(source, library)
+    )
+    if problem:
+        warnings.warn(f"{problem}: the {plugin} solver runs uncompiled (slower)", stacklevel=4)
+        return None
+    return library
+
+
+def _compile(source: str, library: Path) -> str:
+    """Compile into the cache under a temporary name, then rename, so that concurrent
+    builds of the same problem are safe; the error message, or "" on success."""
+    library.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
+        code, partial = Path(tmp, "auvdp_nlp.c"), Path(tmp, library.name)
+        code.write_text(source)
+        command = [COMPILER, *CFLAGS, str(code), "-o", str(partial), "-lm"]
+        done = subprocess.run(command, capture_output=True, text=True, check=False)
+        if done.returncode != 0:
+            return f"compiling the NLP functions failed: {done.stderr.strip()[:300]}"
+        os.replace(partial, library)
+    _compiled.append(library)
+    return ""

@@ -1,0 +1,166 @@
+"""The NLP backends: each solves (4) and (19) as IPOPT does, failures are detected, and the
+compiled code is cached. No timing here: timing lives in ``auvdp bench``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auvdp_cli.api import load_scenario, run_controller
+from auvdp_cli.controllers import backends, make_controller
+from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
+from auvdp_cli.controllers.backends import BACKENDS, DEFAULT_BACKEND
+from auvdp_cli.controllers.nmpc import attainable_rows, least_norm_thrusts, null_direction
+from auvdp_cli.vehicle import FALCON
+from tests.test_controllers import STATES, TOL, tau_a_hand
+
+FAST = [b for b in BACKENDS if b != "ipopt"]
+B = FALCON.B_matrix
+
+
+def build(name: str, backend: str, *overrides: str):
+    s = load_scenario("configs/paper.yaml", [f"controllers.{name}.solver={backend}", *overrides])
+    (spec,) = s.only([name]).controllers
+    return make_controller(spec, s), s
+
+
+@pytest.fixture(scope="module")
+def ipopt_steps() -> dict[str, list[np.ndarray]]:
+    """IPOPT's first-step force tau*(0) at each state, for both NMPCs."""
+    out = {}
+    for name in ("nmpc", "inmpc"):
+        ctrl, _ = build(name, "ipopt")
+        out[name] = []
+        for e in STATES:
+            ctrl.reset()
+            u, info = ctrl.step(e)
+            assert info.success
+            out[name].append(B @ u)
+    return out
+
+
+def test_default_backend_is_a_fast_one() -> None:
+    s = load_scenario("configs/paper.yaml")
+    assert {c.solver for c in s.controllers if c.kind != "pd"} == {DEFAULT_BACKEND}
+    assert DEFAULT_BACKEND in FAST
+
+
+@pytest.mark.parametrize("backend", FAST)
+@pytest.mark.parametrize("k", range(len(STATES)))
+def test_nmpc_step_holds_4c_4d_and_agrees_with_ipopt(
+    backend: str, k: int, ipopt_steps: dict[str, list[np.ndarray]]
+) -> None:
+    e = STATES[k]
+    ctrl, s = build("nmpc", backend)
+    u, info = ctrl.step(e)
+    assert info.success and not info.fallback and info.iterations > 0
+    assert np.max(np.abs(u)) <= s.limits.u_max + TOL  # (4c)
+    law = AuxiliaryLaw(FALCON, s.auxiliary)
+    tau = B @ u
+    assert law.lyapunov_rate(e, tau) <= law.lyapunov_rate(e, law.tau(e)) + TOL  # (4d)
+    # (4) fixes tau = B u only; the thrusts are the least-norm ones producing it
+    assert np.allclose(tau, ipopt_steps["nmpc"][k], atol=0.1)
+    assert np.allclose(u, least_norm_thrusts(FALCON, tau, s.limits.u_max), atol=1e-9)
+
+
+@pytest.mark.parametrize("backend", FAST)
+@pytest.mark.parametrize("k", range(len(STATES)))
+def test_inmpc_step_holds_19c_to_19f_and_agrees_with_ipopt(
+    backend: str, k: int, ipopt_steps: dict[str, list[np.ndarray]]
+) -> None:
+    e = STATES[k]
+    ctrl, s = build("inmpc", backend)
+    u, info = ctrl.step(e)
+    assert info.success and not info.fallback
+    tau = B @ u
+    assert np.allclose(u, np.linalg.pinv(B) @ tau)  # (10)
+    assert np.max(np.abs(tau)) <= 318.0 + TOL  # (19c)
+    xdot = np.asarray(FALCON.dynamics(e, tau, np.zeros(3))).ravel()
+    assert np.max(np.abs(xdot)) <= 200.0 + TOL  # (19d) at s = 0
+    assert np.max(np.abs(tau - tau_a_hand(e))) <= 31.8 + TOL  # (19e)
+    law = AuxiliaryLaw(FALCON, s.auxiliary)
+    assert law.lyapunov_rate(e, tau) <= law.lyapunov_rate(e, law.tau(e)) + TOL  # (19f)
+    assert np.allclose(tau, ipopt_steps["inmpc"][k], atol=0.1)
+
+
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_default_backend_closed_loop_follows_ipopt(name: str) -> None:
+    """5 s of the paper scenario: the same states and forces as IPOPT's closed loop."""
+    runs = {}
+    for backend in ("ipopt", DEFAULT_BACKEND):
+        s = load_scenario(
+            "configs/paper.yaml", ["duration=5", f"controllers.{name}.solver={backend}"]
+        )
+        runs[backend] = run_controller(s, name)
+    ref, fast = runs["ipopt"], runs[DEFAULT_BACKEND]
+    assert fast.metrics["fallbacks"] == 0 and fast.metrics["contraction_violations"] == 0
+    assert np.max(np.abs(fast.x - ref.x)) < 1e-3
+    assert np.max(np.abs(fast.tau - ref.tau)) < 0.5  # N, against forces up to 318 N
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_failed_solve_is_detected_and_falls_back(backend: str, name: str) -> None:
+    ctrl, _ = build(name, backend, f"controllers.{name}.solver_options.max_iter=0")
+    e = STATES[1]
+    u, info = ctrl.step(e)
+    assert info.fallback and not info.success
+    assert "Solve_Succeeded" not in info.status  # sqpmethod keeps a stale status on failure
+    assert np.allclose(u, np.linalg.pinv(B) @ tau_a_hand(e))
+    assert not ctrl.solver.warm  # the next step starts again from the candidate
+
+
+@pytest.mark.parametrize("backend", FAST)
+def test_fast_backends_are_deterministic_after_reset(backend: str) -> None:
+    ctrl, _ = build("inmpc", backend)
+    first = [ctrl.step(e)[0] for e in STATES]
+    ctrl.reset()
+    again = [ctrl.step(e)[0] for e in STATES]
+    assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
+
+
+def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None:
+    """The first build compiles into the cache, the second (same problem, other limits and
+    weights) only loads: no new compilation, the library files untouched."""
+    if not backends.shutil.which(backends.COMPILER):
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
+    before = len(backends.compiled_libraries())
+    build("inmpc", "sqp", "controllers.inmpc.horizon=2")
+    built = backends.compiled_libraries()[before:]
+    assert len(built) == 2  # the SQP's and its fatrop rescue's functions
+    assert sorted(tmp_path.glob("*.so")) == sorted(built)
+    stamps = {p: p.stat().st_mtime_ns for p in built}
+    ctrl, _ = build(
+        "inmpc",
+        "sqp",
+        "controllers.inmpc.horizon=2",
+        "limits.u_max=400",
+        "controllers.inmpc.Q=[1, 1, 1, 1, 1, 1]",
+    )
+    assert backends.compiled_libraries()[before:] == built
+    assert {p: p.stat().st_mtime_ns for p in built} == stamps
+    assert ctrl.step(STATES[1])[1].success
+
+
+def test_attainable_rows_describe_the_thrust_box() -> None:
+    """|G B u|_inf <= u_max for thrusts in the box, and a force with |G tau| <= u_max has
+    least-norm thrusts in the box producing it."""
+    rng = np.random.default_rng(0)
+    G, u_max = attainable_rows(FALCON), 500.0
+    assert np.allclose(B @ null_direction(FALCON), 0.0)
+    for _ in range(200):
+        u = rng.uniform(-u_max, u_max, 4)
+        assert np.max(np.abs(G @ B @ u)) <= u_max * (1 + 1e-12)
+        u_min = least_norm_thrusts(FALCON, B @ u, u_max)
+        assert np.allclose(B @ u_min, B @ u) and np.max(np.abs(u_min)) <= u_max
+        assert np.linalg.norm(u_min) <= np.linalg.norm(u) + 1e-9
+    tau = rng.normal(size=(200, 3)) * 800.0
+    inside = np.max(np.abs(tau @ G.T), axis=1) <= u_max
+    assert 0 < inside.sum() < len(tau)
+    for t in tau[inside]:
+        assert np.allclose(B @ least_norm_thrusts(FALCON, t, u_max), t)
+    for t in tau[~inside]:  # outside: no thrusts in the box produce it
+        assert not np.allclose(B @ least_norm_thrusts(FALCON, t, u_max), t, atol=1e-6)

@@ -297,16 +297,32 @@ def bench(
     sweep: Annotated[
         bool, typer.Option("--sweep/--no-sweep", help="Also time 8 sweep runs on 1 and 2 workers.")
     ] = False,
+    backends: Annotated[
+        Optional[list[str]], typer.Option("--backend", help="Only this backend (repeatable).")
+    ] = None,
+    horizons: Annotated[
+        str, typer.Option("--horizons", help="Horizons N of the scaling table, comma-separated.")
+    ] = "5,10,20,40",
 ) -> None:
     """Per-step solve times of each NMPC backend on a scenario, side by side, and the
     horizon scaling (timing lives here, never in the tests)."""
     from auvdp_cli.bench import format_bench, run_bench
     from auvdp_cli.bench_sweep import format_speedup, parallel_speedup
+    from auvdp_cli.controllers.backends import BACKENDS
 
     with _reported():
         if not config.exists():
             raise AuvdpError(f"{config}: file not found")
-        result = run_bench(str(config))
+        try:
+            ns = [int(n) for n in horizons.split(",")]
+        except ValueError:
+            raise AuvdpError(
+                f"--horizons: expected whole numbers like 5,10,20, got {horizons!r}"
+            ) from None
+        unknown = [b for b in backends or [] if b not in BACKENDS]
+        if unknown:
+            raise AuvdpError(f"--backend: unknown {', '.join(unknown)}; use {', '.join(BACKENDS)}")
+        result = run_bench(str(config), backends, ns)
         if sweep:
             result["sweep"] = parallel_speedup()
         if as_json:

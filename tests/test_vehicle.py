@@ -28,6 +28,9 @@ states = st.lists(finite, min_size=6, max_size=6).map(np.array)
 forces = st.lists(st.floats(-400.0, 400.0), min_size=3, max_size=3).map(np.array)
 
 
+PLANT = FALCON.discretize(0.1, load_scenario("configs/paper.yaml").plant.substeps)
+
+
 def f_hand(x: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """Eq. (3) written out element by element."""
     psi, (u, v, r) = x[2], x[3:]
@@ -102,8 +105,7 @@ def test_external_force_enters_like_tau() -> None:
 @given(states, forces)
 def test_plant_step_matches_fine_rk4(x: np.ndarray, tau: np.ndarray) -> None:
     """The issue's accuracy contract: one logged step within 1e-4 of a fine integration."""
-    plant = FALCON.discretize(0.1, load_scenario("configs/paper.yaml").plant.substeps)
-    got = np.asarray(plant(x, tau, np.zeros(3))).ravel()
+    got = np.asarray(PLANT(x, tau, np.zeros(3))).ravel()
     assert np.max(np.abs(got - rk4_hand(x, tau, 0.1, 2000))) < 1e-4
 
 

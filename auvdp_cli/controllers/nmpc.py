@@ -164,7 +164,8 @@ class NMPC:
         if self.scaled:  # gap is affine in tau(0): divide by its gradient's norm
             x, tau = ca.SX.sym("x", NX), ca.SX.sym("tau", NTAU)
             slope = ca.Function("slope", [x, tau], [ca.jacobian(self.law.rate(x, tau), tau)])
-            gap = gap / (ca.norm_2(slope(x0, ca.DM.zeros(NTAU))) + 1e-6)
+            grad = slope(x0, ca.DM.zeros(NTAU))  # smooth at v = 0, unlike norm_2 + eps
+            gap = gap / ca.sqrt(ca.sumsqr(grad) + 1e-12)
         c.add(gap, -ca.inf, 0.0)
 
     def _weights(self) -> list[np.ndarray]:

@@ -20,8 +20,6 @@ from auvdp_cli.errors import AuvdpError, SolverError
 from auvdp_cli.executors import make_executor
 from auvdp_cli.metrics import compute_metrics
 from auvdp_cli.plant import plant_vehicle
-from auvdp_cli.plots import plot_runs
-from auvdp_cli.plots_sweep import plot_sweep
 from auvdp_cli.simulate import simulate
 from auvdp_cli.store import read_run, read_runs, run_files, write_run, write_summary
 from auvdp_cli.sweep import SweepProgress, build_axes, expand, load_sweep, run_sweep
@@ -102,6 +100,8 @@ def run_scenario(
             write_run(traj, Path(out_dir) / f"{traj.name}.h5")
         runs.append(traj)
     if out_dir is not None:  # the folder's table and figures show all of its runs
+        from auvdp_cli.plots import plot_runs  # matplotlib: not in sweep workers
+
         order = {c.name: i for i, c in enumerate(scenario.controllers)}
         stored = sorted(read_runs(out_dir), key=lambda r: (order.get(r.name, len(order)), r.name))
         write_summary(stored, Path(out_dir) / "summary.csv")
@@ -152,6 +152,8 @@ def sweep_scenario(
     out = Path(out_dir)
     rows = run_sweep(points, axes, out, make_executor(executor, workers, scheduler), progress)
     if plots:
+        from auvdp_cli.plots_sweep import plot_sweep
+
         plot_sweep(rows, axes, out)
     return rows
 
@@ -178,6 +180,9 @@ def sweep_notes(
 def redraw(path: str | Path) -> list[tuple[Path, list[Path]]]:
     """Redraw the figures of every run folder and sweep folder at or below ``path``, from
     the stored files alone; returns each folder with the files written."""
+    from auvdp_cli.plots import plot_runs
+    from auvdp_cli.plots_sweep import plot_sweep
+
     root = Path(path)
     if not root.is_dir():
         raise AuvdpError(f"{root}: no such folder")

@@ -271,6 +271,9 @@ class NMPCSpec(ControllerSpec):
         "(compiled), or ipopt (the NLP as written); see auvdp_cli/controllers/backends.py",
     )
     solver_options: dict[str, Union[bool, int, float, str]] = Field(default_factory=dict)
+    max_solve_time: Positive | None = Field(
+        None, description="time budget of a step, s: a slower solve is not applied (fallback)"
+    )
 
 
 class INMPCSpec(NMPCSpec):

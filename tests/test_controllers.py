@@ -134,3 +134,15 @@ def test_euler_prediction_is_selectable() -> None:
     u, info = ctrl.step(STATES[1])
     assert info.success and ctrl.horizon == 3
     assert not np.allclose(u, rk4.step(STATES[1])[0], atol=1e-3)
+
+
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_a_step_over_its_time_budget_falls_back(name: str) -> None:
+    """max_solve_time: a solve slower than the budget is not applied; the candidate is."""
+    ctrl, _ = build(name, f"controllers.{name}.max_solve_time=1e-9")
+    e = STATES[1]
+    u, info = ctrl.step(e)
+    assert info.fallback and "time budget" in info.status
+    assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau_a_hand(e))
+    roomy, _ = build(name, f"controllers.{name}.max_solve_time=100")
+    assert not roomy.step(e)[1].fallback

@@ -258,6 +258,10 @@ class NMPC:
         info = dict(
             solve_time=elapsed, iterations=sol.iterations, success=sol.success, status=sol.status
         )
+        budget = self.spec.max_solve_time
+        if budget is not None and elapsed > budget:  # too late to apply: the candidate instead
+            info["status"] = f"over the time budget ({elapsed:.3g} s > {budget:g} s)"
+            return self._fallback_thrusts(e), StepInfo(fallback=True, **info)  # type: ignore[arg-type]
         if not sol.success:
             return self._fallback_thrusts(e), StepInfo(fallback=True, **info)  # type: ignore[arg-type]
         z0 = sol.x[: self.nz] * self._problem.scale[: self.nz]

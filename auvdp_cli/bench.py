@@ -162,31 +162,33 @@ def horizon_scaling(
 ) -> dict[str, Any]:
     """Median step time at each horizon, and the exponent p of median ~ N^p (least squares
     in log-log)."""
-    medians, fallbacks = [], []
-    for N in horizons:
-        run = run_summary(_with(scenario, name, backend, horizon=N), name)
-        medians.append(run["solve_ms"]["median"])
-        fallbacks.append(run["fallbacks"])
-    exponent = (
-        float(np.polyfit(np.log(horizons), np.log(medians), 1)[0]) if len(horizons) > 1 else None
-    )
+    runs = [run_summary(_with(scenario, name, backend, horizon=N), name) for N in horizons]
+    medians = [r["solve_ms"]["median"] for r in runs]
+    fit = np.polyfit(np.log(horizons), np.log(medians), 1) if len(horizons) > 1 else None
     return {
         "horizons": list(horizons),
         "median_ms": medians,
-        "fallbacks": fallbacks,
-        "exponent": exponent,
+        "fallbacks": [r["fallbacks"] for r in runs],
+        "rescues": [r["rescues"] for r in runs],
+        "exponent": None if fit is None else float(fit[0]),
     }
 
 
 def format_bench(result: dict[str, Any]) -> str:
     """The report as plain-text tables."""
     m = result["machine"]
-    lines = [
+    header = [
         f"machine: {m['cpu_model']}, {m['cpu_count']} CPUs, {m['platform']}, casadi {m['casadi']}",
         f"load average at start/end: {_fmt_load(m['load_average_start'])} / "
         f"{_fmt_load(m.get('load_average_end'))}",
         f"scenario: {result['scenario']['config']} ({result['scenario']['duration_s']:g} s)",
-        "",
+    ]
+    blocks = [_time_lines(result), _residual_lines(result), _scaling_lines(result)]
+    return "\n\n".join("\n".join(b) for b in [header, *blocks])
+
+
+def _time_lines(result: dict[str, Any]) -> list[str]:
+    lines = [
         "solve time per step [ms] (first step apart), closed loop",
         f"{'ctrl':6} {'backend':7} {'median':>7} {'p95':>7} {'p99':>7} {'max':>7} {'first':>7}"
         f" {'speedup':>8} {'iter':>5} {'fb':>3} {'resc':>4} {'cost J':>13} {'dJ/J_ref':>9}"
@@ -202,20 +204,31 @@ def format_bench(result: dict[str, Any]) -> str:
                 f" {r['closed_loop_cost']:13.1f} {_fmt(r.get('cost_change'), '+9.2e')}"
                 f" {r['real_time_factor']:6.0f}"
             )
-    lines += ["", "largest constraint residual over the run (<= 0: held)"]
+    return lines
+
+
+def _residual_lines(result: dict[str, Any]) -> list[str]:
+    lines = ["largest constraint residual over the run (<= 0: held)"]
     for kind, runs in result["runs"].items():
         for backend, r in runs.items():
             cells = "  ".join(f"{k} {v:+.3g}" for k, v in r["residuals"].items())
             lines.append(f"{kind:6} {backend:7} {cells}")
-    lines += ["", "median solve time [ms] against the horizon N, and the fitted exponent"]
+    return lines
+
+
+def _scaling_lines(result: dict[str, Any]) -> list[str]:
+    lines = ["median solve time [ms] against the horizon N, and the fitted exponent"]
     for kind, table in result["scaling"].items():
         for backend, s in table.items():
             cells = " ".join(
                 f"N={n}: {t:7.3f}" for n, t in zip(s["horizons"], s["median_ms"], strict=True)
             )
-            fb = "" if not any(s["fallbacks"]) else f"  (fallbacks {s['fallbacks']})"
-            lines.append(f"{kind:6} {backend:7} {cells}  exponent {_fmt(s['exponent'], '.2f')}{fb}")
-    return "\n".join(lines)
+            notes = [f"{k} {s[k]}" for k in ("fallbacks", "rescues") if any(s.get(k, []))]
+            tail = f"  ({'; '.join(notes)})" if notes else ""
+            lines.append(
+                f"{kind:6} {backend:7} {cells}  exponent {_fmt(s['exponent'], '.2f')}{tail}"
+            )
+    return lines
 
 
 # --- helpers -------------------------------------------------------------------------

@@ -265,10 +265,10 @@ class NMPCSpec(ControllerSpec):
     R: R3 = [5e-3, 5e-3, 5e-2]
     P: P6 = [1e3, 1e3, 1e1, 1.0, 1.0, 1.0]
     prediction: Prediction = Prediction()
-    solver: Literal["sqp", "fatrop", "ipopt"] = Field(
+    solver: Literal["sqp", "ipopt"] = Field(
         "sqp",
-        description="NLP backend: sqp (SQP with HPIPM, fatrop rescue; compiled), fatrop "
-        "(compiled), or ipopt (the NLP as written); see auvdp_cli/controllers/backends.py",
+        description="NLP backend: sqp (SQP with HPIPM on the scaled NLP, compiled, IPOPT "
+        "rescue) or ipopt (the NLP as written); see auvdp_cli/controllers/backends.py",
     )
     solver_options: dict[str, Union[bool, int, float, str]] = Field(default_factory=dict)
     max_solve_time: Positive | None = Field(

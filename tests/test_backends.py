@@ -5,13 +5,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.controllers import backends, make_controller
 from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
-from auvdp_cli.controllers.backends import BACKENDS, DEFAULT_BACKEND
+from auvdp_cli.controllers.backends import BACKENDS, DEFAULT_BACKEND, Problem, Solver, Stages
 from auvdp_cli.controllers.nmpc import attainable_rows, least_norm_thrusts, null_direction
 from auvdp_cli.vehicle import FALCON
 from tests.test_controllers import STATES, TOL, tau_a_hand
@@ -130,7 +131,7 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
     before = len(backends.compiled_libraries())
     build("inmpc", "sqp", "controllers.inmpc.horizon=2")
     built = backends.compiled_libraries()[before:]
-    assert len(built) == 2  # the SQP's and its fatrop rescue's functions
+    assert len(built) == 2  # the SQP's functions and its IPOPT rescue's
     assert sorted(tmp_path.glob("*.so")) == sorted(built)
     stamps = {p: p.stat().st_mtime_ns for p in built}
     ctrl, _ = build(
@@ -164,3 +165,46 @@ def test_attainable_rows_describe_the_thrust_box() -> None:
         assert np.allclose(B @ least_norm_thrusts(FALCON, t, u_max), t)
     for t in tau[~inside]:  # outside: no thrusts in the box produce it
         assert not np.allclose(B @ least_norm_thrusts(FALCON, t, u_max), t, atol=1e-6)
+
+
+class _FakeSolver:
+    """Stands for a CasADi nlpsol: succeeds or fails as told, counts its calls."""
+
+    def __init__(self, succeed: list[bool]) -> None:
+        self.succeed, self.calls = succeed, 0
+
+    def call(self, args: dict) -> dict:
+        self.calls += 1
+        n = args["lbx"].numel()
+        return {"x": ca.DM.ones(n), "lam_x": ca.DM.zeros(n), "lam_g": ca.DM.zeros(0)}
+
+    def stats(self) -> dict:
+        ok = self.succeed[min(self.calls, len(self.succeed)) - 1]
+        return {"success": ok, "iter_count": 1, "return_status": "x" if ok else "failed"}
+
+
+def test_solver_backs_off_from_a_failing_first_solver() -> None:
+    """After the SQP fails twice in a row, 1, 2, 4, ... solves go straight to the rescue;
+    a single failure skips nothing; a success of the SQP resets the back-off."""
+    problem = Problem(
+        nlp={},
+        lbx=np.zeros(3),
+        ubx=np.ones(3),
+        lbg=np.zeros(0),
+        ubg=np.zeros(0),
+        stages=Stages(nx=(0, 2), nu=(1, 0), ng=(0, 0)),
+        theta=np.zeros(0),
+        scale=np.ones(3),
+    )
+    first, rescue = _FakeSolver([False] * 3 + [True] * 10), _FakeSolver([True] * 20)
+    solver = Solver("sqp", problem, [("sqp", first), ("ipopt", rescue)])  # type: ignore[list-item]
+    tried = []
+    for _ in range(14):
+        before = first.calls
+        sol = solver.solve(np.zeros(6), np.zeros(3))
+        assert sol.success
+        tried.append(first.calls > before)
+    # fails at solves 1, 2, 4 (skipping 0, 1, 2 solves after them), succeeds from 7 on
+    assert tried == [True, True, False, True, False, False] + [True] * 8
+    assert solver.rescues == 6
+    assert first.calls == 11 and rescue.calls == 6

@@ -1,23 +1,22 @@
-"""NLP backends of the NMPCs: IPOPT (the reference), fatrop, and SQP with HPIPM.
+"""NLP backends of the NMPCs: SQP with HPIPM (the default), and IPOPT (the reference).
 
 A controller transcribes its NLP once into a :class:`Problem` (variables and constraints
 ordered stage by stage) and asks :func:`make_solver` for a :class:`Solver`. Backends:
 
+``sqp``
+    CasADi's ``sqpmethod`` with the exact Hessian of the Lagrangian and HPIPM, a
+    Riccati-based interior-point QP solver (linear in the horizon), for the subproblems,
+    on the scaled NLP. Warm-started, it converges in one to three iterations. The exact
+    Hessian can be indefinite (then a QP may have no minimizer HPIPM finds): a step the SQP
+    does not finish within ``max_iter`` iterations is solved again by IPOPT on the same
+    scaled NLP, from the same start, before the controller falls back to the auxiliary law.
 ``ipopt``
     IPOPT on the NLP as written (the first implementation's formulation).
-``fatrop``
-    fatrop, a structure-exploiting interior-point method (Riccati recursion over the
-    stages), on the scaled NLP with the stage structure declared explicitly.
-``sqp``
-    CasADi's ``sqpmethod`` with the exact Hessian of the Lagrangian and HPIPM (a
-    Riccati-based QP solver) for the subproblems, on the scaled NLP; warm-started SQP
-    typically converges in one or two iterations. A step it fails is solved again by
-    fatrop before the controller falls back to the auxiliary law.
 
-The two fast backends evaluate the NLP's functions as C code compiled with the system
-compiler once per problem and cached on disk (:func:`cache_dir`), keyed by a hash of the
-generated source: a second build of the same problem, in this process or another, loads
-the cached library. Without a C compiler they run in CasADi's virtual machine.
+``sqp`` evaluates the NLP's functions as C code compiled with the system compiler once
+per problem and cached on disk (:func:`cache_dir`), keyed by a hash of the generated
+source: a second build of the same problem, in this process or another, loads the cached
+library. Without a working C compiler it runs in CasADi's virtual machine.
 """
 
 from __future__ import annotations
@@ -39,7 +38,7 @@ import numpy as np
 
 from auvdp_cli.errors import SolverError
 
-BACKENDS = ("sqp", "fatrop", "ipopt")
+BACKENDS = ("sqp", "ipopt")
 DEFAULT_BACKEND = "sqp"
 
 #: Compiler and flags; the hash of the cached libraries includes them.
@@ -53,9 +52,8 @@ _IPOPT: dict[str, object] = {
     "bound_relax_factor": 0.0,  # bounds (4c)/(19c) held exactly, not within 1e-8
     "warm_start_init_point": "yes",
 }
-_FATROP: dict[str, object] = {"print_level": 0, "max_iter": 200, "tolerance": 1e-6, "mu_init": 1e-2}
 _SQP: dict[str, object] = {
-    "max_iter": 6,  # warm-started, it converges in 1 to 3; beyond, fatrop takes over
+    "max_iter": 6,  # warm-started, it converges in 1 to 3; beyond, IPOPT takes over
     "tol_pr": 1e-6,  # the scaled NLP: objective of order 1 to 100, inputs within [-1, 1]
     "tol_du": 1e-6,
     "print_header": False,
@@ -78,7 +76,7 @@ _compiled: list[Path] = []  # libraries this process compiled, in order
 
 @dataclass(frozen=True)
 class Stages:
-    """Stage structure of a multiple-shooting OCP, as fatrop and HPIPM read it.
+    """Stage structure of a multiple-shooting OCP, as HPIPM (and fatrop) read it.
 
     Variables are ordered ``[x_0, u_0, x_1, u_1, ..., x_N, u_N]`` with ``nx[k]`` states and
     ``nu[k]`` inputs at stage k; constraints ``[x_1 - F_0, path_0, x_2 - F_1, path_1, ...,
@@ -95,7 +93,7 @@ class Stages:
         return len(self.nx) - 1
 
     def options(self) -> dict[str, Any]:
-        """The ``N``, ``nx``, ``nu``, ``ng`` options of CasADi's fatrop and HPIPM plugins."""
+        """The ``N``, ``nx``, ``nu``, ``ng`` options of CasADi's HPIPM (and fatrop) plugins."""
         return {"N": self.N, "nx": list(self.nx), "nu": list(self.nu), "ng": list(self.ng)}
 
 
@@ -148,6 +146,12 @@ class Solver:
     next solve needs an initial guess. The warm start stays in CasADi's matrices between
     steps, since every numpy conversion costs about as much as a small solve's iteration.
 
+    When the first solver fails twice in a row, the next solves skip it (1, then 2, 4, ...
+    up to :attr:`MAX_SKIP` of them while it keeps failing): a hard stretch, such as the
+    first seconds of a long horizon, then costs the second solver only. A single failure
+    skips nothing, since the warm start the rescue leaves usually lets the first solver
+    succeed on the next step.
+
     Attributes
     ----------
     backend : str
@@ -155,8 +159,10 @@ class Solver:
     chain : list of (str, casadi.Function)
         The solvers tried in order, with their names.
     rescues : int
-        Solves that a later solver of the chain completed after the first one failed.
+        Solves that a later solver of the chain completed.
     """
+
+    MAX_SKIP = 32
 
     def __init__(self, backend: str, problem: Problem, chain: list[tuple[str, ca.Function]]):
         self.backend = backend
@@ -175,6 +181,8 @@ class Solver:
         shifted = [ca.vertcat(v[stage:], v[-stage:]) for v in (z, lam)]
         self._shift = ca.Function("shift", [z, lam], shifted)
         self._start: dict[str, ca.DM] = {}
+        self._skip = 0  # solves left that start at the second solver
+        self._backoff = 0  # the next skip length after a failure of the first
 
     @property
     def warm(self) -> bool:
@@ -182,7 +190,7 @@ class Solver:
         return bool(self._start)
 
     def reset(self) -> None:
-        """Forget the warm start."""
+        """Forget the warm start (the back-off from the first solver stays)."""
         self._start = {}
 
     def solve(self, x0: np.ndarray, guess: np.ndarray | None = None) -> Solution:
@@ -193,14 +201,18 @@ class Solver:
             self._start = {"x0": ca.DM(guess)}
         args: dict[str, Any] = {**self._start, **self._bounds}
         args["p"] = np.concatenate([x0, self._theta])
+        first = 1 if self._skip > 0 else 0
+        self._skip = max(0, self._skip - 1)
         statuses, iterations = [], 0
-        for i, (name, function) in enumerate(self.chain):
+        for i, (name, function) in enumerate(self.chain[first:], start=first):
             result = function.call(args)
             success, its, status = _outcome(function.stats())
             x = np.array(result["x"].nonzeros())
             success = success and bool(np.all(np.isfinite(x)))
             iterations += its
             statuses.append(f"{name}: {status}" if len(self.chain) > 1 else status)
+            if i == 0:
+                self._after_first(success)
             if success:
                 self.rescues += i > 0
                 z, lam_x = self._shift(result["x"], result["lam_x"])
@@ -209,19 +221,28 @@ class Solver:
         self.reset()
         return Solution(np.full(x.size, np.nan), False, iterations, "; ".join(statuses))
 
+    def _after_first(self, success: bool) -> None:
+        """Back off from the first solver after two failures in a row, doubling while it
+        keeps failing."""
+        if len(self.chain) == 1:
+            return
+        if success:
+            self._backoff = 0
+        else:
+            self._skip = self._backoff
+            self._backoff = min(max(1, 2 * self._backoff), self.MAX_SKIP)
+
 
 def _outcome(stats: Mapping[str, Any]) -> tuple[bool, int, str]:
     """(success, iterations, status) from a CasADi solver's stats.
 
     ``success`` is the flag to trust: when its QP fails, ``sqpmethod`` reports
     ``success=False`` but leaves ``return_status`` at the previous solve's value, so the
-    unified status is shown instead in that case; fatrop's status is a number.
+    unified status is shown instead in that case.
     """
     success = bool(stats.get("success", False))
     status = str(stats.get("return_status", ""))
-    if status.lstrip("-").isdigit():  # fatrop's return flag: 0 on success
-        status = "Solve_Succeeded" if success else f"return flag {status}"
-    elif not success and status in ("", "Solve_Succeeded"):
+    if not success and status in ("", "Solve_Succeeded"):
         status = str(stats.get("unified_return_status", "failed"))
     return success, int(stats.get("iter_count", 0)), status
 
@@ -234,14 +255,14 @@ def make_solver(backend: str, name: str, problem: Problem, options: Mapping[str,
 
     Parameters
     ----------
-    backend : {"sqp", "fatrop", "ipopt"}
+    backend : {"sqp", "ipopt"}
     name : str
-        Name of the CasADi functions (and a part of the cache file names).
+        Name of the CasADi functions.
     problem : Problem
-        A stage-wise NLP; ``sqp`` and ``fatrop`` need ``problem.stages`` to be exact.
+        A stage-wise NLP; ``sqp`` needs ``problem.stages`` to be exact.
     options : mapping
-        Options of the backend's own solver: IPOPT options, fatrop options, or
-        ``sqpmethod`` options. ``max_iter`` also bounds the rescue of ``sqp``.
+        Options of the backend's own solver: ``sqpmethod`` options, or IPOPT options.
+        ``max_iter`` also bounds the rescue of ``sqp``.
 
     Raises
     ------
@@ -255,28 +276,17 @@ def make_solver(backend: str, name: str, problem: Problem, options: Mapping[str,
             return Solver(
                 backend, problem, [("ipopt", ca.nlpsol(name, "ipopt", problem.nlp, opts))]
             )
-        if backend == "fatrop":
-            fatrop = _nlpsol(name, "fatrop", problem, _fatrop_options(problem, options))
-            return Solver(backend, problem, [("fatrop", fatrop)])
         if backend == "sqp":
             sqp = _nlpsol(name, "sqpmethod", problem, _sqp_options(problem, options))
             cap = {"max_iter": options["max_iter"]} if "max_iter" in options else {}
-            rescue = _nlpsol(f"{name}_rescue", "fatrop", problem, _fatrop_options(problem, cap))
-            return Solver(backend, problem, [("sqp", sqp), ("fatrop", rescue)])
+            rescue_opts = {"print_time": False, "ipopt": {**_IPOPT, **cap}}
+            rescue = _nlpsol(f"{name}_rescue", "ipopt", problem, rescue_opts)
+            return Solver(backend, problem, [("sqp", sqp), ("ipopt", rescue)])
     except RuntimeError as exc:
         raise SolverError(
             f"controller {name!r}: cannot build the {backend} solver: {exc}"
         ) from None
     raise SolverError(f"unknown NLP backend {backend!r}; known: {', '.join(BACKENDS)}")
-
-
-def _fatrop_options(problem: Problem, options: Mapping[str, object]) -> dict[str, Any]:
-    return {
-        "print_time": False,
-        "structure_detection": "manual",
-        **problem.stages.options(),
-        "fatrop": {**_FATROP, **options},
-    }
 
 
 def _sqp_options(problem: Problem, options: Mapping[str, object]) -> dict[str, Any]:

@@ -10,15 +10,15 @@ inputs S(delta):  J = delta sum_k (|x_k|_Q^2 + |tau_k|_R^2) + |x_N|_P^2.
 The NLP comes in two forms with the same solutions (see :mod:`.backends`):
 
 - *as written*, for the ``ipopt`` backend: z in newtons, the weights as constants.
-- *scaled*, for the structure-exploiting backends ``sqp`` and ``fatrop``: z in units of
-  an input scale, the objective scaled to order one, the contraction row divided by
-  |dV/dtau| (it defines the same half-space, but its coefficients vanish near the target),
-  and the weights and scales as parameters, so that one compiled code serves every
-  weighting. In this form (4) is solved over the forces tau = B u: (4) fixes only B u (u
-  and u + s n cost the same for n spanning the null space of B, which leaves the NLP
-  without isolated solutions), so the decision is tau within the attainable set
-  {B u : |u_i| <= u_max} = {tau : |G tau|_inf <= u_max}, and the applied thrusts are the
-  least-norm u with B u = tau*(0) and |u_i| <= u_max.
+- *scaled*, for the structure-exploiting ``sqp`` backend: z in units of an input scale,
+  the objective scaled to order one, the contraction row divided by |dV/dtau| (the same
+  half-space, but its coefficients vanish near the target), and the weights and scales as
+  parameters, so that one compiled code serves every weighting and every limit. In this
+  form (4) is solved over the forces tau = B u: (4) fixes only B u (u and u + s n cost the
+  same for n spanning the null space of B, which leaves the NLP without isolated
+  solutions), so the decision is tau within the attainable set {B u : |u_i| <= u_max} =
+  {tau : |G tau|_inf <= u_max}, and the applied thrusts are the least-norm u with
+  B u = tau*(0) and |u_i| <= u_max.
 """
 
 from __future__ import annotations
@@ -38,7 +38,6 @@ from auvdp_cli.controllers.base import StepInfo
 from auvdp_cli.vehicle import NTAU, NU, NX, Vehicle
 
 Symbolic = Any  # ca.SX or ca.MX expression
-_NTHETA = 2 + NX * NX + NTAU * NTAU + NX * NX  # [objective scale, input scale, Q, R, P]
 
 
 @dataclass
@@ -187,8 +186,11 @@ class NMPC:
         """Q, R, P: constants as written, slices of the parameter theta when scaled."""
         if not self.scaled:
             return [ca.DM(m) for m in self._weights()]
-        spans = ((2, 2 + NX * NX, NX), (38, 38 + NTAU * NTAU, NTAU), (47, _NTHETA, NX))
-        return [ca.reshape(theta[a:b], n, n) for a, b, n in spans]
+        out, start = [], 2
+        for n in (NX, NTAU, NX):
+            out.append(ca.reshape(theta[start : start + n * n], n, n))
+            start += n * n
+        return out
 
     def _transcribe(self) -> Problem:
         """The NLP in this backend's form (see the module docstring)."""

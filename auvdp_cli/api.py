@@ -84,7 +84,8 @@ def run_scenario(
     progress: RunProgress | None = None,
 ) -> list[Trajectory]:
     """Run every controller of a scenario; with ``out_dir``, write the run files
-    ``<name>.h5``, ``summary.csv`` and (unless ``plots=False``) the three figures.
+    ``<name>.h5``, ``summary.csv`` and (unless ``plots=False``) the three figures (four
+    under a disturbance).
 
     Raises
     ------

@@ -121,10 +121,12 @@ def run(
         with _progress() as advance:
             runs = api.run_scenario(scenario, out_dir, force=force, plots=plots, progress=advance)
         console.print(summary_table(runs, title=f"{scenario.name}: {out_dir}"))
-        console.print(
-            f"wrote {len(runs)} run files, summary.csv"
-            f"{' and 3 figures' if plots else ''} to {out_dir}/"
-        )
+        figures = ""
+        if plots:
+            from auvdp_cli.plots import has_disturbance
+
+            figures = f" and {4 if has_disturbance(runs) else 3} figures"
+        console.print(f"wrote {len(runs)} run files, summary.csv{figures} to {out_dir}/")
 
 
 @app.command()

@@ -256,6 +256,16 @@ class PDSpec(ControllerSpec):
     kind: Literal["pd"]
 
 
+class DisturbanceEstimate(Record):
+    """An estimate w_hat of a constant external force, fed to the NMPC's prediction model
+    and h(x) for offset-free DP (see auvdp_cli/controllers/observer.py)."""
+
+    gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = Field(
+        0.2, description="observer gain L in (0, 1]; 1: a constant force in one sample"
+    )
+    limit: Positive | None = Field(None, description="clamp |w_hat_i| <= limit, N and N m")
+
+
 class NMPCSpec(ControllerSpec):
     """Problem (4): thrusts as decision variables, |u_i| <= u_max, contraction (4d)."""
 
@@ -271,6 +281,9 @@ class NMPCSpec(ControllerSpec):
         "rescue) or ipopt (the NLP as written); see auvdp_cli/controllers/backends.py",
     )
     solver_options: dict[str, Union[bool, int, float, str]] = Field(default_factory=dict)
+    disturbance_estimate: DisturbanceEstimate | None = Field(
+        None, description="offset-free NMPC: estimate a constant force (off by default)"
+    )
     max_solve_time: Positive | None = Field(
         None, description="time budget of a step, s: a slower solve is not applied (fallback)"
     )

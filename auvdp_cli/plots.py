@@ -2,7 +2,8 @@
 
 Fig. 1 the x-y footprints with headings, Fig. 2 the error state, Fig. 3 the thrust
 increments against +-Delta u_max; the controllers share each figure (pd black, nmpc blue,
-inmpc red). Figures are pyplot-free Agg :class:`~matplotlib.figure.Figure` objects, so
+inmpc red). Runs under an external force get a fourth: the force and the NMPCs' estimates
+of it. Figures are pyplot-free Agg :class:`~matplotlib.figure.Figure` objects, so
 nothing is shown and nothing is kept alive by a global registry.
 """
 
@@ -25,6 +26,8 @@ LOOKALIKES = {"#1f77b4", "#d62728"}  # tab:blue, tab:red: skipped for other runs
 LINESTYLES = ("-", "--", "-.", ":")
 STATE_LABELS = ("x [m]", "y [m]", r"$\psi$ [rad]", "u [m/s]", "v [m/s]", "r [rad/s]")
 FILE_NAMES = ("fig1_footprints.png", "fig2_states.png", "fig3_increments.png")
+DISTURBANCE_FILE = "fig4_disturbance.png"
+FORCE_LABELS = ("X [N]", "Y [N]", "N [N m]")
 DPI = 120
 N_HEADINGS = 12  # heading arrows per run along the footprint
 BAND_GID = "du_max"
@@ -217,8 +220,55 @@ def increments_figure(runs: Sequence[Trajectory]) -> Figure:
     return fig
 
 
+def target_frame_force(traj: Trajectory) -> np.ndarray:
+    """The external force w of a run in the target frame, R(psi) w_b, shape (K, 3)."""
+    psi = traj.error[: len(traj.w), 2]
+    c, s = np.cos(psi), np.sin(psi)
+    w = np.asarray(traj.w)
+    return np.column_stack([c * w[:, 0] - s * w[:, 1], s * w[:, 0] + c * w[:, 1], w[:, 2]])
+
+
+def has_disturbance(runs: Sequence[Trajectory]) -> bool:
+    """Whether any run had an external force or an estimate of one."""
+    return any(np.any(r.w) or np.any(r.w_hat) for r in runs)
+
+
+def disturbance_figure(runs: Sequence[Trajectory]) -> Figure:
+    """Fig. 4: the external force w and each estimating run's w_hat, target frame.
+
+    Parameters
+    ----------
+    runs : sequence of Trajectory
+        The runs to compare.
+
+    Returns
+    -------
+    Figure
+        Three axes (X, Y, N): w of each run in gray, w_hat of each run that estimates it.
+    """
+    _check(runs)
+    fig = _new_figure((9.0, 6.5))
+    axes = fig.subplots(3, 1, sharex=True)
+    styles = run_styles(runs)
+    for traj, style in zip(runs, styles, strict=True):
+        t = traj.t[: len(traj.w)]
+        w = target_frame_force(traj)
+        for j, ax in enumerate(axes):
+            ax.plot(t, w[:, j], color="gray", lw=2.5, alpha=0.5, gid="w")
+            if np.any(traj.w_hat):
+                ax.plot(t, traj.w_hat[:, j], lw=1.2, label=rf"{traj.name} $\hat w$", **style)
+    for ax, label in zip(axes, FORCE_LABELS, strict=True):
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].plot([], [], color="gray", lw=2.5, alpha=0.5, label="w (true)")
+    axes[0].legend(loc="best", fontsize="small")
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle("External force and its estimates (target frame)")
+    return fig
+
+
 def plot_runs(runs: Sequence[Trajectory], out_dir: Path) -> list[Path]:
-    """Write the three figures as PNG files.
+    """Write the three figures (four under a disturbance) as PNG files.
 
     Parameters
     ----------
@@ -230,14 +280,17 @@ def plot_runs(runs: Sequence[Trajectory], out_dir: Path) -> list[Path]:
     Returns
     -------
     list of Path
-        ``fig1_footprints.png``, ``fig2_states.png``, ``fig3_increments.png`` in out_dir.
+        ``fig1_footprints.png``, ``fig2_states.png``, ``fig3_increments.png`` in out_dir,
+        and ``fig4_disturbance.png`` when a run has an external force or an estimate.
     """
     _check(runs)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
-    makers = (footprints_figure, states_figure, increments_figure)
-    for make, name in zip(makers, FILE_NAMES, strict=True):
+    makers = [*zip((footprints_figure, states_figure, increments_figure), FILE_NAMES, strict=True)]
+    if has_disturbance(runs):
+        makers.append((disturbance_figure, DISTURBANCE_FILE))
+    for make, name in makers:
         fig = make(runs)
         fig.savefig(out_dir / name, dpi=DPI)
         fig.clear()  # drop the artists now rather than at the next garbage collection

@@ -16,6 +16,7 @@ from auvdp_cli.allocation import generalized_force
 from auvdp_cli.config import Scenario
 from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
 from auvdp_cli.controllers.base import Controller
+from auvdp_cli.controllers.observer import body_force
 from auvdp_cli.plant import Plant
 from auvdp_cli.trajectory import Trajectory, error_state
 from auvdp_cli.vehicle import FALCON, NTAU, NU, Vehicle
@@ -68,7 +69,10 @@ def simulate(
             tau = generalized_force(vehicle, log.u[k])
             log.V[k] = law.lyapunov(e)
             log.rate[k] = law.lyapunov_rate(e, tau)
-            log.rate_aux[k] = law.lyapunov_rate(e, law.tau(e))
+            if info.w_hat is not None:  # the controller's h(x) = tau_a(x) - R^T w_hat
+                log.w_hat[k] = info.w_hat
+            h = law.tau(e) - body_force(log.w_hat[k], e[2])
+            log.rate_aux[k] = law.lyapunov_rate(e, h)
             log.fallback[k], log.success[k] = info.fallback, info.success
             log.solve_time[k], log.iterations[k] = info.solve_time, info.iterations
             log.u_delivered[k] = plant.delivered(t, log.u[k])
@@ -102,6 +106,7 @@ class _Log:
         self.u = np.zeros((K, NU))
         self.u_delivered = np.zeros((K, NU))
         self.w = np.zeros((K, NTAU))
+        self.w_hat = np.zeros((K, NTAU))
         self.fallback = np.zeros(K, dtype=bool)
         self.success = np.ones(K, dtype=bool)
         self.solve_time = np.zeros(K)
@@ -134,4 +139,5 @@ class _Log:
             status=status,
             x_meas=self.x_meas[:n],
             u_delivered=self.u_delivered[:n],
+            w_hat=self.w_hat[:n],
         )

@@ -3,7 +3,8 @@
 One file per closed-loop run. Root attributes: ``format``, ``controller`` (the kind),
 ``name``, ``config`` (the resolved scenario with this controller only, YAML text),
 ``status``, ``auvdp_version``. Datasets: ``t`` (K+1), ``x`` (K+1, 6), ``u`` (K, 4),
-``tau`` (K, 3), ``w`` (K, 3), ``fallback`` (K), ``solver/time``, ``solver/iterations``,
+``tau`` (K, 3), ``w`` (K, 3), ``x_meas`` (K, 6), ``u_delivered`` (K, 4), ``w_hat`` (K, 3),
+``fallback`` (K), ``solver/time``, ``solver/iterations``,
 ``solver/success`` (K), ``lyapunov/V`` (K+1), ``lyapunov/rate``, ``lyapunov/rate_aux`` (K),
 ``target`` (3). Group ``metrics``: one attribute per metric.
 Files are written under a temporary name and renamed, so a final name is never a half
@@ -45,6 +46,7 @@ _DATASETS = {  # HDF5 path -> Trajectory field
     "target": "target",
     "x_meas": "x_meas",
     "u_delivered": "u_delivered",
+    "w_hat": "w_hat",
 }
 
 

@@ -44,7 +44,9 @@ class Trajectory:
     lyapunov_rate : ndarray, shape (K,)
         dV/dx f(x_k, tau_k): the rate under the applied force, W.
     lyapunov_rate_aux : ndarray, shape (K,)
-        dV/dx f(x_k, tau_a(x_k)): the rate under the auxiliary law, W.
+        dV/dx f(x_k, h(x_k)): the rate under the candidate h(x) = tau_a(x) - R^T w_hat, the
+        right-hand side of (4d)/(19f) as the controller enforced it (w_hat = 0: the
+        auxiliary law), W.
     target : ndarray, shape (3,)
         DP target pose [x, y, psi].
     config : dict
@@ -58,6 +60,9 @@ class Trajectory:
         not given.
     u_delivered : ndarray, shape (K, 4)
         The thrusts the thrusters produced (u, less any thruster fault); u when not given.
+    w_hat : ndarray, shape (K, 3)
+        The controller's estimate of a constant external force, target frame (zeros when
+        it has none, and when not given).
     """
 
     name: str
@@ -80,12 +85,15 @@ class Trajectory:
     metrics: dict[str, float] = field(default_factory=dict)
     x_meas: np.ndarray = None  # type: ignore[assignment]  # filled in by __post_init__
     u_delivered: np.ndarray = None  # type: ignore[assignment]
+    w_hat: np.ndarray = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         if self.x_meas is None:
             object.__setattr__(self, "x_meas", np.array(self.x[:-1]))
         if self.u_delivered is None:
             object.__setattr__(self, "u_delivered", np.array(self.u))
+        if self.w_hat is None:
+            object.__setattr__(self, "w_hat", np.zeros((len(self.u), 3)))
 
     @property
     def dt(self) -> float:

@@ -193,14 +193,15 @@ class Solver:
         """Forget the warm start (the back-off from the first solver stays)."""
         self._start = {}
 
-    def solve(self, x0: np.ndarray, guess: np.ndarray | None = None) -> Solution:
-        """Solve at the measured state x0, from the warm start or else from ``guess``."""
+    def solve(self, p: np.ndarray, guess: np.ndarray | None = None) -> Solution:
+        """Solve with the step's parameters p (the measured state, the force estimate),
+        from the warm start or else from ``guess``."""
         if not self._start:
             if guess is None:
                 raise ValueError("no warm start: an initial guess is needed")
             self._start = {"x0": ca.DM(guess)}
         args: dict[str, Any] = {**self._start, **self._bounds}
-        args["p"] = np.concatenate([x0, self._theta])
+        args["p"] = np.concatenate([p, self._theta])
         first = 1 if self._skip > 0 else 0
         self._skip = max(0, self._skip - 1)
         statuses, iterations = [], 0

@@ -24,6 +24,9 @@ class StepInfo:
         Whether the step applied the auxiliary law instead of a solver result.
     status : str
         The solver's return status, or ``"closed-form"``.
+    w_hat : ndarray of shape (3,), optional
+        The controller's estimate of a constant external force (target frame) this step
+        used, when it has one; its h(x) is then tau_a(x) - R(psi)^T w_hat.
     """
 
     solve_time: float
@@ -31,6 +34,7 @@ class StepInfo:
     success: bool = True
     fallback: bool = False
     status: str = "closed-form"
+    w_hat: np.ndarray | None = None
 
 
 class Controller(Protocol):

@@ -49,18 +49,20 @@ class IncrementalNMPC(NMPC):
     def _input_scale(self) -> float:
         return self.tau_max
 
-    def _stage_constraints(self, k: int, x: Symbolic, tau: Symbolic, c: _Constraints) -> None:
-        if k == 0:
-            c.add(tau - self.law.tau_a(x), -self.dtau_max, self.dtau_max)  # (19e)
-            self._contraction(x, tau, c)  # (19f)
-        c.add(self.vehicle.dynamics(x, tau, np.zeros(NTAU)), -self.H, self.H)  # (19d)
+    def _stage_constraints(
+        self, k: int, x: Symbolic, tau: Symbolic, w: Symbolic, c: _Constraints
+    ) -> None:
+        if k == 0:  # h(x) = tau_a(x) - w, the paper's tau_a for w = 0
+            c.add(tau + w - self.law.tau_a(x), -self.dtau_max, self.dtau_max)  # (19e)
+            self._contraction(x, tau, w, c)  # (19f)
+        c.add(self.vehicle.dynamics(x, tau, w), -self.H, self.H)  # (19d)
 
     def _thrusts(self, z0: np.ndarray) -> np.ndarray:
         return allocate(self.vehicle, z0)  # (10)
 
-    def _candidate_input(self, x: np.ndarray) -> np.ndarray:
-        """The feasible candidate (33), tau_a(x), within the box (19c)."""
-        return np.clip(self.law.tau(x), -self.tau_max, self.tau_max)
+    def _candidate_input(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """The feasible candidate (33), h(x) = tau_a(x) - w, within the box (19c)."""
+        return np.clip(self.law.tau(x) - w, -self.tau_max, self.tau_max)
 
-    def _fallback_thrusts(self, x: np.ndarray) -> np.ndarray:
-        return allocate(self.vehicle, self._candidate_input(x))
+    def _fallback_thrusts(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        return allocate(self.vehicle, self._candidate_input(x, w))

@@ -3,9 +3,16 @@
 The NLP is a multiple-shooting transcription with stage-wise ordered variables
 ``[z_0, x_1, z_1, x_2, ..., z_{N-1}, x_N]`` (z the decision input of a stage) and
 constraints ``[x_1 - F(x_0, z_0), path_0, x_2 - F(x_1, z_1), path_1, ...]``, built once
-with the parameter x(t); each step only passes the measured error state and a warm start.
-The cost integral (4a) is discretized with the rectangle rule over the piecewise-constant
-inputs S(delta):  J = delta sum_k (|x_k|_Q^2 + |tau_k|_R^2) + |x_N|_P^2.
+with the parameters x(t) and w_hat; each step only passes the measured error state, the
+force estimate and a warm start. The cost integral (4a) is discretized with the rectangle
+rule over the piecewise-constant inputs S(delta):
+J = delta sum_k (|x_k|_Q^2 + |tau_k + w_k|_R^2) + |x_N|_P^2.
+
+w_k = R(psi_k)^T w_hat is the body-frame force of an estimate w_hat of a constant
+disturbance (:mod:`.observer`), zero unless ``disturbance_estimate`` is set, and then the
+paper's NLP exactly. With an estimate, the prediction model carries w_k, R weighs the
+force beyond the one that holds the vehicle at rest (tau = -w), and h(x) of the
+contraction (4d)/(19f) and of (19e) is shifted to tau_a(x) - w: offset-free DP.
 
 The NLP comes in two forms with the same solutions (see :mod:`.backends`):
 
@@ -35,6 +42,7 @@ from auvdp_cli.config import NMPCSpec, Scenario, as_matrix
 from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
 from auvdp_cli.controllers.backends import Problem, Solver, Stages, make_solver
 from auvdp_cli.controllers.base import StepInfo
+from auvdp_cli.controllers.observer import DisturbanceObserver, body_force
 from auvdp_cli.vehicle import NTAU, NU, NX, Vehicle
 
 Symbolic = Any  # ca.SX or ca.MX expression
@@ -110,6 +118,12 @@ class NMPC:
         self.predict = vehicle.discretize(
             scenario.dt, spec.prediction.substeps, spec.prediction.method
         )
+        estimate = spec.disturbance_estimate
+        self.observer = (
+            None
+            if estimate is None
+            else DisturbanceObserver(estimate, vehicle, self.predict, scenario.dt)
+        )
         self._problem = self._transcribe()
         self.solver: Solver = make_solver(
             self.backend, f"{self.kind}_{self.name}", self._problem, spec.solver_options
@@ -134,32 +148,38 @@ class NMPC:
         """Unit of the scaled inputs: u_max / ||B+||_inf, a force every direction attains."""
         return self.u_max / self.vehicle.b_plus
 
-    def _stage_constraints(self, k: int, x: Symbolic, tau: Symbolic, c: _Constraints) -> None:
+    def _stage_constraints(
+        self, k: int, x: Symbolic, tau: Symbolic, w: Symbolic, c: _Constraints
+    ) -> None:
         """Stage k's constraints beyond the dynamics: the contraction (4d) at k = 0, and in
-        the scaled form the attainable set of the forces (4c)."""
+        the scaled form the attainable set of the forces (4c); w is the force estimate in
+        the body frame (zero without an estimate)."""
         if self.scaled:
             c.add(ca.mtimes(ca.DM(attainable_rows(self.vehicle)), tau), -self.u_max, self.u_max)
         if k == 0:
-            self._contraction(x, tau, c)
+            self._contraction(x, tau, w, c)
 
     def _thrusts(self, z0: np.ndarray) -> np.ndarray:
         """Thrusts to apply from the first decision input."""
         return least_norm_thrusts(self.vehicle, z0, self.u_max) if self.scaled else z0
 
-    def _candidate_input(self, x: np.ndarray) -> np.ndarray:
-        """The theorem's feasible candidate at x, h(x) = B+ tau_a(x) (13), as a decision."""
-        u = allocate(self.vehicle, self.law.tau(x), self.u_max)
+    def _candidate_input(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """The theorem's feasible candidate at x, h(x) = B+ (tau_a(x) - w) (13), as a
+        decision (w: the body-frame force estimate, zero without one)."""
+        u = allocate(self.vehicle, self.law.tau(x) - w, self.u_max)
         return self.vehicle.B_matrix @ u if self.scaled else u
 
-    def _fallback_thrusts(self, x: np.ndarray) -> np.ndarray:
+    def _fallback_thrusts(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Thrusts of the candidate, applied when the solve fails."""
-        return allocate(self.vehicle, self.law.tau(x), self.u_max)
+        return allocate(self.vehicle, self.law.tau(x) - w, self.u_max)
 
     # --- transcription ---------------------------------------------------------------
 
-    def _contraction(self, x0: Symbolic, tau0: Symbolic, c: _Constraints) -> None:
-        """(4d)/(19f): dV/dx f(x(0), tau(0)) <= dV/dx f(x(0), tau_a(x(0)))."""
-        gap = self.law.rate(x0, tau0) - self.law.rate(x0, self.law.tau_a(x0))
+    def _contraction(self, x0: Symbolic, tau0: Symbolic, w0: Symbolic, c: _Constraints) -> None:
+        """(4d)/(19f): dV/dx f(x(0), tau(0), w) <= dV/dx f(x(0), h(x(0)), w) with the shifted
+        h(x) = tau_a(x) - w of an estimate w (the paper's (4d) for w = 0). The force enters f
+        as tau + w, so the right-hand side is dV/dx f(x(0), tau_a(x(0)), 0)."""
+        gap = self.law.rate(x0, tau0 + w0) - self.law.rate(x0, self.law.tau_a(x0))
         if self.scaled:  # gap is affine in tau(0): divide by its gradient's norm
             x, tau = ca.SX.sym("x", NX), ca.SX.sym("tau", NTAU)
             slope = ca.Function("slope", [x, tau], [ca.jacobian(self.law.rate(x, tau), tau)])
@@ -196,7 +216,8 @@ class NMPC:
         """The NLP in this backend's form (see the module docstring)."""
         sym: Any = ca.SX if self.scaled else ca.MX
         values = self._theta() if self.scaled else np.zeros(0)
-        x0, theta = sym.sym("x0", NX), sym.sym("theta", values.size)
+        x0, w_hat = sym.sym("x0", NX), sym.sym("w_hat", NTAU)
+        theta = sym.sym("theta", values.size)
         Q, R, P = self._symbolic_weights(theta)
         f_scale, z_scale = (theta[0], theta[1]) if self.scaled else (1.0, 1.0)
         z_unit = float(values[1]) if self.scaled else 1.0
@@ -212,16 +233,17 @@ class NMPC:
             ubx += [bound] * self.nz + [np.inf] * NX
             scale += [z_unit] * self.nz + [1.0] * NX
             tau = self._to_tau(z_scale * zk)
-            cost += self.dt * (ca.bilin(Q, xk, xk) + ca.bilin(R, tau, tau))
-            c.add(x_next - self.predict(xk, tau, np.zeros(NTAU)), 0.0, 0.0)
+            w = body_force(w_hat, xk[2])  # rest needs tau = -w: R weighs tau + w
+            cost += self.dt * (ca.bilin(Q, xk, xk) + ca.bilin(R, tau + w, tau + w))
+            c.add(x_next - self.predict(xk, tau, w), 0.0, 0.0)
             rows = len(c.lb)
-            self._stage_constraints(k, xk, tau, c)
+            self._stage_constraints(k, xk, tau, w, c)
             ng.append(len(c.lb) - rows)
             xk = x_next
         cost += ca.bilin(P, xk, xk)
         nlp = {
             "x": ca.vertcat(*variables),
-            "p": ca.vertcat(x0, theta),
+            "p": ca.vertcat(x0, w_hat, theta),
             "f": f_scale * cost,
             "g": ca.vertcat(*c.g),
         }
@@ -233,16 +255,19 @@ class NMPC:
     # --- stepping --------------------------------------------------------------------
 
     def reset(self) -> None:
-        """Forget the warm start."""
+        """Forget the warm start and the force estimate."""
         self.solver.reset()
+        if self.observer is not None:
+            self.observer.reset()
 
-    def _rollout(self, x: np.ndarray) -> np.ndarray:
+    def _rollout(self, x: np.ndarray, w_hat: np.ndarray) -> np.ndarray:
         """Initial guess: the candidate solution (13)/(33), the auxiliary law rolled out."""
         guess = []
         for _ in range(self.horizon):
-            z = self._candidate_input(x)
+            w = body_force(w_hat, x[2])
+            z = self._candidate_input(x, w)
             tau = self._to_tau(ca.DM(z))
-            x = np.asarray(self.predict(x, tau, np.zeros(NTAU))).ravel()
+            x = np.asarray(self.predict(x, tau, w)).ravel()
             guess += [z, x]
         return np.concatenate(guess) / self._problem.scale
 
@@ -253,9 +278,10 @@ class NMPC:
         reset (or a failure) from the rolled-out candidate.
         """
         e = np.asarray(e, dtype=float)
-        guess = None if self.solver.warm else self._rollout(e)
+        w_hat = np.zeros(NTAU) if self.observer is None else self.observer.update(e)
+        guess = None if self.solver.warm else self._rollout(e, w_hat)
         start = time.perf_counter()
-        sol = self.solver.solve(e, guess)
+        sol = self.solver.solve(np.concatenate([e, w_hat]), guess)
         elapsed = time.perf_counter() - start
         info = dict(
             solve_time=elapsed, iterations=sol.iterations, success=sol.success, status=sol.status
@@ -263,8 +289,14 @@ class NMPC:
         budget = self.spec.max_solve_time
         if budget is not None and elapsed > budget:  # too late to apply: the candidate instead
             info["status"] = f"over the time budget ({elapsed:.3g} s > {budget:g} s)"
-            return self._fallback_thrusts(e), StepInfo(fallback=True, **info)  # type: ignore[arg-type]
-        if not sol.success:
-            return self._fallback_thrusts(e), StepInfo(fallback=True, **info)  # type: ignore[arg-type]
-        z0 = sol.x[: self.nz] * self._problem.scale[: self.nz]
-        return self._thrusts(z0), StepInfo(**info)  # type: ignore[arg-type]
+            info["fallback"] = True
+        elif not sol.success:
+            info["fallback"] = True
+        if info.get("fallback"):
+            u = self._fallback_thrusts(e, body_force(w_hat, e[2]))
+        else:
+            u = self._thrusts(sol.x[: self.nz] * self._problem.scale[: self.nz])
+        if self.observer is None:
+            return u, StepInfo(**info)  # type: ignore[arg-type]
+        self.observer.applied(e, self.vehicle.B_matrix @ u)
+        return u, StepInfo(w_hat=w_hat, **info)  # type: ignore[arg-type]

@@ -8,18 +8,16 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from auvdp_cli.bound import minimum_time
+from auvdp_cli.bound import minimum_time, with_time_bound
 from auvdp_cli.config import Scenario, load_scenario
 from auvdp_cli.controllers import make_controller
-from auvdp_cli.errors import AuvdpError, SolverError
+from auvdp_cli.errors import AuvdpError
 from auvdp_cli.executors import make_executor
 from auvdp_cli.metrics import compute_metrics
-from auvdp_cli.plant import plant_vehicle
 from auvdp_cli.simulate import simulate
 from auvdp_cli.store import read_run, read_runs, run_files, write_run, write_summary
 from auvdp_cli.sweep import SweepProgress, build_axes, expand, load_sweep, run_sweep
@@ -46,33 +44,16 @@ def run_controller(
     name: str,
     vehicle: Vehicle = FALCON,
     progress: RunProgress | None = None,
+    bound: bool = True,
 ) -> Trajectory:
-    """Build the named controller of the scenario, run its closed loop, add the metrics."""
+    """Build the named controller of the scenario, run its closed loop, add the metrics
+    (without ``bound``, all but the two of :func:`with_time_bound`)."""
     (spec,) = scenario.only([name]).controllers
     controller = make_controller(spec, scenario, vehicle)
     step = None if progress is None else (lambda k, total: progress(name, k, total))
     traj = simulate(scenario, controller, vehicle, step)
-    metrics = compute_metrics(traj)
-    metrics["time_bound"] = time_bound(scenario)
-    metrics["settling_ratio"] = metrics["settling_time"] / metrics["time_bound"]
-    return Trajectory(**{**traj.__dict__, "metrics": metrics})
-
-
-_BOUNDS: dict[str, float] = {}
-
-
-def time_bound(scenario: Scenario) -> float:
-    """The minimum time (s) in which the plant's thrusters can bring the vehicle from x0 to
-    rest at the target (:func:`auvdp_cli.bound.minimum_time`, |u_i| <= u_max, no
-    disturbance); NaN if that problem fails. Cached per start, target, limit and plant."""
-    mismatch = scenario.plant.mismatch.model_dump()
-    key = json.dumps([scenario.x0, scenario.target, scenario.limits.u_max, mismatch])
-    if key not in _BOUNDS:
-        try:
-            _BOUNDS[key] = minimum_time(scenario, plant_vehicle(scenario))
-        except SolverError:
-            _BOUNDS[key] = float("nan")
-    return _BOUNDS[key]
+    traj = Trajectory(**{**traj.__dict__, "metrics": compute_metrics(traj)})
+    return with_time_bound(traj, scenario) if bound else traj
 
 
 def run_scenario(

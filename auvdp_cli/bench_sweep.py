@@ -1,7 +1,8 @@
 """Benchmark of the sweep executors: the same 8 runs with 1 and with 2 local workers.
 
 ``python -m auvdp_cli.bench_sweep`` (part of ``make bench``) prints the wall times and their
-ratio; process start-up and solver construction are included, as a user sees them.
+ratio; process start-up, solver construction and the sweep client's time bound are
+included, as a user sees them.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from auvdp_cli import bound
 from auvdp_cli.config import load_scenario
 from auvdp_cli.executors import make_executor
 from auvdp_cli.sweep import build_axes, expand, run_sweep
@@ -29,6 +31,7 @@ def parallel_speedup(
     points = expand(scenario, axes)
     seconds = {}
     for n in (1, workers):
+        bound.clear_cache()  # each measurement computes the time bound once, as a user's would
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
             rows = run_sweep(points, axes, Path(tmp), make_executor("local", n, None))

@@ -39,6 +39,7 @@ configs/paper.yaml: 3.52 s without increments; 3.9 s (39 samples) with du_max = 
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -50,7 +51,8 @@ from auvdp_cli.allocation import allocate
 from auvdp_cli.config import Scenario
 from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
 from auvdp_cli.errors import SolverError
-from auvdp_cli.trajectory import error_state
+from auvdp_cli.plant import plant_vehicle
+from auvdp_cli.trajectory import Trajectory, error_state
 from auvdp_cli.vehicle import FALCON, NTAU, NU, NX, Vehicle
 
 _IPOPT: dict[str, Any] = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}
@@ -319,3 +321,35 @@ def _fewest_samples(problem: _Samples, free: MinimumTime) -> MinimumTime:
         trial = problem.solve(mid, best)
         lo, hi, best = (lo, mid, trial) if trial is not None else (mid, hi, best)
     return best
+
+
+def with_time_bound(traj: Trajectory, scenario: Scenario) -> Trajectory:
+    """The run with the metrics ``time_bound`` (:func:`time_bound`) and ``settling_ratio``
+    (settling time over it) added. A sweep's client adds them, once per distinct bound,
+    rather than every worker computing the same bound."""
+    metrics = dict(traj.metrics)
+    metrics["time_bound"] = time_bound(scenario)
+    metrics["settling_ratio"] = metrics["settling_time"] / metrics["time_bound"]
+    return Trajectory(**{**traj.__dict__, "metrics": metrics})
+
+
+_BOUNDS: dict[str, float] = {}
+
+
+def clear_cache() -> None:
+    """Forget the time bounds computed so far in this process."""
+    _BOUNDS.clear()
+
+
+def time_bound(scenario: Scenario) -> float:
+    """The minimum time (s) in which the plant's thrusters can bring the vehicle from x0 to
+    rest at the target (:func:`minimum_time`, |u_i| <= u_max, no
+    disturbance); NaN if that problem fails. Cached per start, target, limit and plant."""
+    mismatch = scenario.plant.mismatch.model_dump()
+    key = json.dumps([scenario.x0, scenario.target, scenario.limits.u_max, mismatch])
+    if key not in _BOUNDS:
+        try:
+            _BOUNDS[key] = minimum_time(scenario, plant_vehicle(scenario))
+        except SolverError:
+            _BOUNDS[key] = float("nan")
+    return _BOUNDS[key]

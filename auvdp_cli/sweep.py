@@ -25,6 +25,7 @@ import h5py
 import numpy as np
 import yaml
 
+from auvdp_cli.bound import with_time_bound
 from auvdp_cli.config import Scenario, scenario_from_dict, set_path
 from auvdp_cli.errors import AuvdpError, ConfigError
 from auvdp_cli.store import read_run, write_run
@@ -251,7 +252,8 @@ def run_point(run_id: str, config: dict[str, Any]) -> Outcome:
     with _ONE_SOLVE_AT_A_TIME:
         try:
             scenario = scenario_from_dict(config, source=f"run {run_id}")
-            return Outcome(run_id, run_controller(scenario, scenario.controllers[0].name))
+            name = scenario.controllers[0].name
+            return Outcome(run_id, run_controller(scenario, name, bound=False))
         except Exception as exc:  # one failing point never stops the sweep
             return Outcome(run_id, None, f"error: {type(exc).__name__}: {exc}")
 
@@ -271,12 +273,15 @@ def run_sweep(
     done = {p.run_id: t for p in points if (t := _finished(runs_dir / f"{p.run_id}.h5"))}
     errors: dict[str, str] = {}
     todo = [p for p in points if p.run_id not in done]
+    configs = {p.run_id: p.config for p in todo}
     if progress:
         progress(len(done), len(points), 0)
     for outcome in executor(todo):
         if outcome.trajectory is not None:
-            write_run(outcome.trajectory, runs_dir / f"{outcome.run_id}.h5")
-            done[outcome.run_id] = outcome.trajectory
+            scenario = scenario_from_dict(configs[outcome.run_id])  # it ran: it is valid
+            traj = with_time_bound(outcome.trajectory, scenario)
+            write_run(traj, runs_dir / f"{outcome.run_id}.h5")
+            done[outcome.run_id] = traj
         else:
             errors[outcome.run_id] = outcome.error
         if progress:

@@ -28,6 +28,7 @@ from auvdp_cli.controllers import make_controller
 from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
 from auvdp_cli.controllers.backends import BACKENDS
 from auvdp_cli.controllers.incremental import derived_limits
+from auvdp_cli.controllers.observer import body_force
 from auvdp_cli.metrics import compute_metrics
 from auvdp_cli.simulate import simulate
 from auvdp_cli.trajectory import Trajectory
@@ -136,7 +137,7 @@ def residuals(traj: Trajectory, scenario: Scenario, spec: Any) -> dict[str, floa
 
     ``u``: max |u_i| - u_max (N); ``contraction``: max of dV/dx f(x, tau) - dV/dx f(x,
     tau_a) over the non-fallback steps (W); for ``inmpc`` also ``du``: max |Delta u_i| -
-    du_max (N), ``dtau``: max |tau - tau_a(x)| - Delta tau_max (19e), ``tau``: max
+    du_max (N), ``dtau``: max |tau - h(x)| - Delta tau_max (19e), ``tau``: max
     |tau_i| - tau_max (19c).
     """
     solved = ~traj.fallback
@@ -148,7 +149,9 @@ def residuals(traj: Trajectory, scenario: Scenario, spec: Any) -> dict[str, floa
     if spec.kind == "inmpc":
         tau_max, dtau_max = derived_limits(spec, scenario, FALCON)
         law = AuxiliaryLaw(FALCON, scenario.auxiliary)
-        tau_a = np.array([law.tau(e) for e in traj.error[:-1]])
+        pairs = zip(traj.error[:-1], traj.w_hat, strict=True)
+        h = [law.tau(e) - body_force(w, e[2]) for e, w in pairs]
+        tau_a = np.array(h)  # h(x) = tau_a(x) - R^T w_hat, tau_a without an estimate
         out |= {
             "du": float(np.abs(traj.du).max(initial=0.0) - scenario.limits.du_max),
             "dtau": float(np.abs(traj.tau - tau_a)[solved].max(initial=-np.inf) - dtau_max),

@@ -1,0 +1,73 @@
+"""The benchmark's plumbing and its formulas, on tiny runs (no timing is asserted)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from auvdp_cli import bench_sweep
+from auvdp_cli.api import load_scenario, run_controller
+from auvdp_cli.bench import closed_loop_cost, format_bench, residuals, run_bench
+from auvdp_cli.cli import app
+
+SMOKE = "configs/smoke.yaml"
+
+
+def test_report_of_every_backend_and_horizon() -> None:
+    result = run_bench(SMOKE, None, (2, 3))
+    assert set(result["runs"]) == {"nmpc", "inmpc"}
+    for kind, runs in result["runs"].items():
+        assert set(runs) == {"sqp", "ipopt"}
+        for r in runs.values():
+            assert r["status"] == "ok" and r["fallbacks"] == 0
+            assert all(v <= 1e-6 for v in r["residuals"].values()), (kind, r["residuals"])
+        assert runs["ipopt"]["speedup"] == pytest.approx(1.0)
+        scaling = result["scaling"][kind]["sqp"]
+        assert scaling["horizons"] == [2, 3] and len(scaling["median_ms"]) == 2
+        assert np.isfinite(scaling["exponent"])
+    text = format_bench(result)
+    assert "solve time per step" in text and "exponent" in text
+    json.dumps(result)  # JSON-able
+
+
+def test_closed_loop_cost_by_hand() -> None:
+    """(4a) without the terminal term: dt sum_k e_k^T Q e_k + tau_k^T R tau_k."""
+    s = load_scenario(SMOKE, ["duration=0.5"])
+    traj = run_controller(s, "inmpc")
+    (spec,) = s.only(["inmpc"]).controllers
+    Q, R = np.diag(spec.Q), np.diag(spec.R)
+    by_hand = sum(
+        traj.dt * (traj.error[k] @ Q @ traj.error[k] + traj.tau[k] @ R @ traj.tau[k])
+        for k in range(len(traj.u))
+    )
+    assert closed_loop_cost(traj, spec) == pytest.approx(by_hand, rel=1e-12)
+    assert residuals(traj, s, spec)["dtau"] <= 1e-9
+
+
+def test_bench_cli_json_and_bad_input() -> None:
+    runner = CliRunner()
+    done = runner.invoke(app, ["bench", SMOKE, "--backend", "sqp", "--horizons", "2", "--json"])
+    assert done.exit_code == 0, done.output
+    assert json.loads(done.output)["backends"] == ["sqp"]
+    bad = runner.invoke(app, ["bench", SMOKE, "--horizons", "5,x"])
+    assert bad.exit_code == 2 and "--horizons" in bad.output
+    bad = runner.invoke(app, ["bench", SMOKE, "--backend", "fatrop"])
+    assert bad.exit_code == 2 and "unknown fatrop" in bad.output
+
+
+def test_sweep_benchmark_runs_its_eight_points() -> None:
+    seconds = bench_sweep.time_runs("configs/paper-sweep.yaml", 0.3, 1)
+    assert seconds > 0
+    result = {
+        "runs": 8,
+        "duration_s": 60.0,
+        "workers": 2,
+        "repeats": 5,
+        "run_phase": {"seconds_1_worker": 8.0, "seconds_2_workers": 4.4, "ratio": 0.55},
+        "command": {"seconds_1_worker": 9.0, "seconds_2_workers": 5.6, "ratio": 0.62},
+    }
+    text = bench_sweep.format_speedup(result)
+    assert "run phase" in text and "ratio 0.55" in text and "ratio 0.62" in text

@@ -86,13 +86,15 @@ def test_inmpc_step_holds_19c_to_19f_and_agrees_with_ipopt(
     assert np.allclose(tau, ipopt_steps["inmpc"][k], atol=0.1)
 
 
+@pytest.mark.parametrize("gains", [[], ["auxiliary.kp=[5, 6, 7]", "auxiliary.kd=4"]])
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
-def test_default_backend_closed_loop_follows_ipopt(name: str) -> None:
-    """5 s of the paper scenario: the same states and forces as IPOPT's closed loop."""
+def test_default_backend_closed_loop_follows_ipopt(name: str, gains: list[str]) -> None:
+    """5 s of the paper scenario: the same states and forces as IPOPT's closed loop (also
+    with other gains, parameters of the compiled NLP, constants of IPOPT's)."""
     runs = {}
     for backend in ("ipopt", DEFAULT_BACKEND):
         s = load_scenario(
-            "configs/paper.yaml", ["duration=5", f"controllers.{name}.solver={backend}"]
+            "configs/paper.yaml", ["duration=5", f"controllers.{name}.solver={backend}", *gains]
         )
         runs[backend] = run_controller(s, name)
     ref, fast = runs["ipopt"], runs[DEFAULT_BACKEND]
@@ -123,8 +125,9 @@ def test_fast_backends_are_deterministic_after_reset(backend: str) -> None:
 
 
 def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None:
-    """The first build compiles into the cache, the second (same problem, other limits and
-    weights) only loads: no new compilation, the library files untouched."""
+    """The first build compiles into the cache, the second (same problem, other limits,
+    weights and gains: a sweep's next point) only loads: no new compilation, the library
+    files untouched."""
     if not backends.shutil.which(backends.COMPILER):
         pytest.skip("no C compiler")
     monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
@@ -139,7 +142,10 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
         "sqp",
         "controllers.inmpc.horizon=2",
         "limits.u_max=400",
+        "limits.du_max=50",
         "controllers.inmpc.Q=[1, 1, 1, 1, 1, 1]",
+        "auxiliary.kp=[5, 6, 7]",
+        "auxiliary.kd=3",
     )
     assert backends.compiled_libraries()[before:] == built
     assert {p: p.stat().st_mtime_ns for p in built} == stamps

@@ -53,7 +53,7 @@ class IncrementalNMPC(NMPC):
         self, k: int, x: Symbolic, tau: Symbolic, w: Symbolic, c: _Constraints
     ) -> None:
         if k == 0:  # h(x) = tau_a(x) - w, the paper's tau_a for w = 0
-            c.add(tau + w - self.law.tau_a(x), -self.dtau_max, self.dtau_max)  # (19e)
+            c.add(tau + w - self._tau_a(x), -self.dtau_max, self.dtau_max)  # (19e)
             self._contraction(x, tau, w, c)  # (19f)
         c.add(self.vehicle.dynamics(x, tau, w), -self.H, self.H)  # (19d)
 

@@ -19,8 +19,9 @@ The NLP comes in two forms with the same solutions (see :mod:`.backends`):
 - *as written*, for the ``ipopt`` backend: z in newtons, the weights as constants.
 - *scaled*, for the structure-exploiting ``sqp`` backend: z in units of an input scale,
   the objective scaled to order one, the contraction row divided by |dV/dtau| (the same
-  half-space, but its coefficients vanish near the target), and the weights and scales as
-  parameters, so that one compiled code serves every weighting and every limit. In this
+  half-space, but its coefficients vanish near the target), and the weights, scales and
+  gains of h(x) as parameters, so that one compiled code serves every weighting, every
+  gain and every limit (a sweep over kp, kd, du_max or Q compiles nothing new). In this
   form (4) is solved over the forces tau = B u: (4) fixes only B u (u and u + s n cost the
   same for n spanning the null space of B, which leaves the NLP without isolated
   solutions), so the decision is tau within the attainable set {B u : |u_i| <= u_max} =
@@ -179,11 +180,11 @@ class NMPC:
         """(4d)/(19f): dV/dx f(x(0), tau(0), w) <= dV/dx f(x(0), h(x(0)), w) with the shifted
         h(x) = tau_a(x) - w of an estimate w (the paper's (4d) for w = 0). The force enters f
         as tau + w, so the right-hand side is dV/dx f(x(0), tau_a(x(0)), 0)."""
-        gap = self.law.rate(x0, tau0 + w0) - self.law.rate(x0, self.law.tau_a(x0))
+        gap = self._rate(x0, tau0 + w0) - self._rate(x0, self._tau_a(x0))
         if self.scaled:  # gap is affine in tau(0): divide by its gradient's norm
             x, tau = ca.SX.sym("x", NX), ca.SX.sym("tau", NTAU)
             slope = ca.Function("slope", [x, tau], [ca.jacobian(self.law.rate(x, tau), tau)])
-            grad = slope(x0, ca.DM.zeros(NTAU))  # smooth at v = 0, unlike norm_2 + eps
+            grad = slope(x0, ca.DM.zeros(NTAU))  # v^T M M^-1 = v^T: free of the gains
             gap = gap / ca.sqrt(ca.sumsqr(grad) + 1e-12)
         c.add(gap, -ca.inf, 0.0)
 
@@ -196,11 +197,24 @@ class NMPC:
         ]
 
     def _theta(self) -> np.ndarray:
-        """Parameters of the scaled form: objective scale, input scale, Q, R, P."""
+        """Parameters of the scaled form: objective scale, input scale, Q, R, P, and the
+        gains of h(x) (diagonals of K_p and K_d)."""
         Q, R, P = self._weights()
         objective = 1.0 / max(1.0, self.dt * self.horizon * np.abs(Q).max() + np.abs(P).max())
         flat = [m.ravel("F") for m in (Q, R, P)]
-        return np.concatenate([[objective, self._input_scale()], *flat])
+        return np.concatenate([[objective, self._input_scale()], *flat, self.law.gains])
+
+    def _tau_a(self, x: Symbolic) -> Symbolic:
+        """tau_a(x) of (5) in the NLP: with the gains as parameters in the scaled form."""
+        if self._gains is None:
+            return self.law.tau_a(x)
+        return self.law.tau_a_of(x, *self._gains)
+
+    def _rate(self, x: Symbolic, tau: Symbolic) -> Symbolic:
+        """dV/dx f(x, tau) in the NLP: with K_p as a parameter in the scaled form."""
+        if self._gains is None:
+            return self.law.rate(x, tau)
+        return self.law.rate_of(x, tau, self._gains[0])
 
     def _symbolic_weights(self, theta: Symbolic) -> list[Symbolic]:
         """Q, R, P: constants as written, slices of the parameter theta when scaled."""
@@ -219,6 +233,7 @@ class NMPC:
         x0, w_hat = sym.sym("x0", NX), sym.sym("w_hat", NTAU)
         theta = sym.sym("theta", values.size)
         Q, R, P = self._symbolic_weights(theta)
+        self._gains = (theta[-6:-3], theta[-3:]) if self.scaled else None
         f_scale, z_scale = (theta[0], theta[1]) if self.scaled else (1.0, 1.0)
         z_unit = float(values[1]) if self.scaled else 1.0
         bound = self._input_bound() / z_unit

@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import math
 import re
+import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -487,10 +488,17 @@ def _model_at(path: list[Any], data: dict[str, Any]) -> type[BaseModel] | None:
             i += 2
             continue
         field = model.model_fields.get(str(path[i]))
-        ann = field.annotation if field else None
-        model = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+        model = _record_of(field.annotation) if field else None
         i += 1
     return model
+
+
+def _record_of(annotation: Any) -> type[BaseModel] | None:
+    """The model of a field's annotation: the model itself, or the one of ``Model | None``."""
+    for ann in (annotation, *typing.get_args(annotation)):
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            return ann
+    return None
 
 
 # --- error messages ------------------------------------------------------------------
@@ -537,6 +545,8 @@ def _message(err: Any, loc: list[Any], data: dict[str, Any]) -> str:
         "literal_error",
         "greater_than",
         "greater_than_equal",
+        "less_than",
+        "less_than_equal",
         "too_short",
         "too_long",
         "finite_number",

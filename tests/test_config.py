@@ -152,6 +152,26 @@ def test_unknown_nested_key() -> None:
     assert msg.startswith("unknown key") and "'u_max'" in msg
 
 
+def test_unknown_key_in_an_optional_section() -> None:
+    data = paper()
+    data["controllers"][2]["disturbance_estimate"] = {"gian": 0.3}
+    assert only_problem(data) == (
+        "controllers.2.disturbance_estimate.gian",
+        "unknown key (did you mean 'gain'?)",
+    )
+    _, msg = only_problem(paper(), ["controllers.inmpc.disturbance_estimate.gian=0.3"])
+    assert msg.endswith("(did you mean 'gain'?)")
+
+
+def test_a_value_above_its_bound_names_the_value() -> None:
+    data = paper()
+    data["controllers"][1]["disturbance_estimate"] = {"gain": 2.0}
+    assert only_problem(data) == (
+        "controllers.1.disturbance_estimate.gain",
+        "Input should be less than or equal to 1 (got 2.0)",
+    )
+
+
 def test_unknown_key_in_a_controller() -> None:
     data = paper()
     data["controllers"][2]["tau_mx"] = 1.0

@@ -298,20 +298,23 @@ class NMPC:
         start = time.perf_counter()
         sol = self.solver.solve(np.concatenate([e, w_hat]), guess)
         elapsed = time.perf_counter() - start
-        info = dict(
-            solve_time=elapsed, iterations=sol.iterations, success=sol.success, status=sol.status
-        )
-        budget = self.spec.max_solve_time
-        if budget is not None and elapsed > budget:  # too late to apply: the candidate instead
-            info["status"] = f"over the time budget ({elapsed:.3g} s > {budget:g} s)"
-            info["fallback"] = True
-        elif not sol.success:
-            info["fallback"] = True
-        if info.get("fallback"):
+        status, budget = sol.status, self.spec.max_solve_time
+        late = budget is not None and elapsed > budget  # too late to apply: the candidate
+        if late:
+            status = f"over the time budget ({elapsed:.3g} s > {budget:g} s)"
+        fallback = late or not sol.success
+        if fallback:
             u = self._fallback_thrusts(e, body_force(w_hat, e[2]))
         else:
             u = self._thrusts(sol.x[: self.nz] * self._problem.scale[: self.nz])
-        if self.observer is None:
-            return u, StepInfo(**info)  # type: ignore[arg-type]
-        self.observer.applied(e, self.vehicle.B_matrix @ u)
-        return u, StepInfo(w_hat=w_hat, **info)  # type: ignore[arg-type]
+        if self.observer is not None:
+            self.observer.applied(e, self.vehicle.B_matrix @ u)
+        info = StepInfo(
+            solve_time=elapsed,
+            iterations=sol.iterations,
+            success=sol.success,
+            fallback=fallback,
+            status=status,
+            w_hat=None if self.observer is None else w_hat,
+        )
+        return u, info

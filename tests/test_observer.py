@@ -130,3 +130,11 @@ def test_the_gain_must_be_in_0_1() -> None:
     for gain in (0.0, 1.5):
         with pytest.raises(ConfigError, match=r"disturbance_estimate\.gain"):
             load_scenario(CURRENT, estimating(("nmpc",), gain))
+
+
+def test_the_ipopt_backend_takes_the_estimate_too() -> None:
+    """The NLP as written (MX, unscaled) carries w_hat as the scaled one does."""
+    sets = [*estimating(("inmpc",)), "controllers.inmpc.solver=ipopt", "duration=50"]
+    r = run_controller(load_scenario(CURRENT, sets), "inmpc")
+    assert r.metrics["fallbacks"] == 0 and r.metrics["contraction_violations"] == 0
+    assert r.metrics["steady_state_error"] < 1e-2

@@ -2,4 +2,5 @@
 
 from auvdp_cli.cli import app
 
-app(prog_name="auvdp")
+if __name__ == "__main__":  # not in the spawned workers of a sweep
+    app(prog_name="auvdp")

@@ -20,6 +20,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from auvdp_cli.trajectory import Trajectory
+from auvdp_cli.vehicle import rotation
 
 KIND_COLOURS = {"pd": "black", "nmpc": "blue", "inmpc": "red"}
 LOOKALIKES = {"#1f77b4", "#d62728"}  # tab:blue, tab:red: skipped for other runs
@@ -223,9 +224,7 @@ def increments_figure(runs: Sequence[Trajectory]) -> Figure:
 def target_frame_force(traj: Trajectory) -> np.ndarray:
     """The external force w of a run in the target frame, R(psi) w_b, shape (K, 3)."""
     psi = traj.error[: len(traj.w), 2]
-    c, s = np.cos(psi), np.sin(psi)
-    w = np.asarray(traj.w)
-    return np.column_stack([c * w[:, 0] - s * w[:, 1], s * w[:, 0] + c * w[:, 1], w[:, 2]])
+    return np.array([rotation(p) @ w for p, w in zip(psi, traj.w, strict=True)]).reshape(-1, 3)
 
 
 def has_disturbance(runs: Sequence[Trajectory]) -> bool:

@@ -173,3 +173,23 @@ def test_no_pyplot_figures_leak(runs: list[Trajectory], tmp_path: Path) -> None:
         plots.plot_runs(runs, tmp_path)
     assert isinstance(plots.footprints_figure(runs), Figure)
     assert len(plt.get_fignums()) == before
+
+
+def test_a_force_adds_the_fourth_figure_in_the_target_frame(tmp_path: Path) -> None:
+    """w is logged in the body frame; Fig. 4 draws R(psi) w, against the estimate w_hat."""
+    import dataclasses
+
+    base = make_traj("inmpc")
+    psi = base.error[:K, 2]
+    w_target = np.array([50.0, -20.0, 3.0])
+    w_body = np.array([[c * 50.0 + s * -20.0, -s * 50.0 + c * -20.0, 3.0] for c, s in
+                       zip(np.cos(psi), np.sin(psi), strict=True)])  # fmt: skip
+    run = dataclasses.replace(base, w=w_body, w_hat=np.tile(w_target, (K, 1)))
+    assert np.allclose(plots.target_frame_force(run), w_target)
+    paths = plots.plot_runs([run], tmp_path)
+    assert [p.name for p in paths] == [*plots.FILE_NAMES, plots.DISTURBANCE_FILE]
+    fig = plots.disturbance_figure([run])
+    x_axis = fig.axes[0]
+    assert [ln.get_gid() for ln in x_axis.get_lines()][:2] == ["w", None]
+    assert np.allclose(ydata(x_axis.get_lines()[0]), 50.0)  # the true force, target frame
+    assert not plots.has_disturbance([base])

@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install run smoke test lint bench plot figures clean
+.PHONY: install run smoke test test-fast lint bench plot figures docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -25,13 +25,20 @@ smoke: $(STAMP)     ## a 3-second run of the three controllers
 test: $(STAMP)      ## the whole test suite
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
-lint: $(STAMP)      ## ruff and mypy
+test-fast: $(STAMP) ## everything but the long closed loops and Dask clusters (about a minute)
+	MPLBACKEND=Agg $(BIN)/python -m pytest -m "not slow"
+
+lint: $(STAMP)      ## ruff, mypy and the import layers (import-linter)
 	$(BIN)/ruff check auvdp_cli tests
 	$(BIN)/ruff format --check auvdp_cli tests
 	$(BIN)/mypy auvdp_cli
+	$(BIN)/lint-imports
 
 bench: $(STAMP)     ## solver backends side by side, horizon scaling, sweep parallel speed-up
 	$(BIN)/auvdp bench configs/paper.yaml --sweep
+
+docs: $(STAMP)      ## regenerate docs/configuration.md from the scenario schema
+	$(BIN)/python -m auvdp_cli.scenario.reference
 
 plot: $(STAMP)      ## redraw every figure under results/
 	$(BIN)/auvdp plot results

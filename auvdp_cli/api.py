@@ -8,26 +8,25 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from auvdp_cli.bound import minimum_time, with_time_bound
-from auvdp_cli.config import Scenario, load_scenario
-from auvdp_cli.controllers import make_controller
+from auvdp_cli.analysis.check import RunCheck, check_runs
+from auvdp_cli.analysis.conditions import check_scenario
+from auvdp_cli.analysis.conditions import warnings as theory_warnings
+from auvdp_cli.analysis.minimum_time import minimum_time, with_time_bound
 from auvdp_cli.errors import AuvdpError
-from auvdp_cli.executors import make_executor
-from auvdp_cli.metrics import compute_metrics
-from auvdp_cli.simulate import simulate
-from auvdp_cli.store import read_run, read_runs, run_files, write_run, write_summary
-from auvdp_cli.sweep import SweepProgress, build_axes, expand, load_sweep, run_sweep
-from auvdp_cli.theory import check_runs, check_scenario
-from auvdp_cli.theory import warnings as theory_warnings
-from auvdp_cli.trajectory import Trajectory
-from auvdp_cli.vehicle import FALCON, Vehicle
-
-#: progress(controller name, steps done, steps in all)
-RunProgress = Callable[[str, int, int], None]
+from auvdp_cli.experiment.run import RunProgress
+from auvdp_cli.experiment.run import run_controller as experiment_run
+from auvdp_cli.experiment.trajectory import Trajectory
+from auvdp_cli.model.vehicle import FALCON, Vehicle
+from auvdp_cli.scenario.load import load_scenario
+from auvdp_cli.scenario.schema import Scenario
+from auvdp_cli.store.runs import read_run, read_runs, run_files, write_run
+from auvdp_cli.store.summary import run_rows, write_summary
+from auvdp_cli.study.executors import make_executor
+from auvdp_cli.study.sweep import SweepProgress, build_axes, expand, load_sweep, run_sweep
 
 __all__ = [
     "load_scenario",
@@ -48,11 +47,7 @@ def run_controller(
 ) -> Trajectory:
     """Build the named controller of the scenario, run its closed loop, add the metrics
     (without ``bound``, all but the two of :func:`with_time_bound`)."""
-    (spec,) = scenario.only([name]).controllers
-    controller = make_controller(spec, scenario, vehicle)
-    step = None if progress is None else (lambda k, total: progress(name, k, total))
-    traj = simulate(scenario, controller, vehicle, step)
-    traj = Trajectory(**{**traj.__dict__, "metrics": compute_metrics(traj)})
+    traj = experiment_run(scenario, name, vehicle, progress)
     return with_time_bound(traj, scenario) if bound else traj
 
 
@@ -65,8 +60,8 @@ def run_scenario(
     progress: RunProgress | None = None,
 ) -> list[Trajectory]:
     """Run every controller of a scenario; with ``out_dir``, write the run files
-    ``<name>.h5``, ``summary.csv`` and (unless ``plots=False``) the three figures (four
-    under a disturbance).
+    ``<name>.h5``, ``summary.csv`` (:mod:`auvdp_cli.store.summary`) and (unless
+    ``plots=False``) the three figures (four under a disturbance).
 
     Raises
     ------
@@ -82,11 +77,11 @@ def run_scenario(
             write_run(traj, Path(out_dir) / f"{traj.name}.h5")
         runs.append(traj)
     if out_dir is not None:  # the folder's table and figures show all of its runs
-        from auvdp_cli.plots import plot_runs  # matplotlib: not in sweep workers
+        from auvdp_cli.viz.figures import plot_runs  # matplotlib: not in sweep workers
 
         order = {c.name: i for i, c in enumerate(scenario.controllers)}
         stored = sorted(read_runs(out_dir), key=lambda r: (order.get(r.name, len(order)), r.name))
-        write_summary(stored, Path(out_dir) / "summary.csv")
+        write_summary(run_rows(stored), out_dir)
         if plots:
             plot_runs(stored, Path(out_dir))
     return runs
@@ -123,7 +118,7 @@ def sweep_scenario(
     plots: bool = True,
     progress: SweepProgress | None = None,
 ) -> list[dict[str, Any]]:
-    """Run a parameter study (see :mod:`auvdp_cli.sweep`); returns the summary rows.
+    """Run a parameter study (see :mod:`auvdp_cli.study.sweep`); returns the summary rows.
 
     ``grids`` and ``zips`` are ``KEY=V1,V2,...`` items adding to (or replacing keys of) the
     scenario's ``sweep:`` section. Finished points (files in ``out_dir/runs``) are not run
@@ -134,7 +129,7 @@ def sweep_scenario(
     out = Path(out_dir)
     rows = run_sweep(points, axes, out, make_executor(executor, workers, scheduler), progress)
     if plots:
-        from auvdp_cli.plots_sweep import plot_sweep
+        from auvdp_cli.viz.sweep_figures import plot_sweep
 
         plot_sweep(rows, axes, out)
     return rows
@@ -162,8 +157,8 @@ def sweep_notes(
 def redraw(path: str | Path) -> list[tuple[Path, list[Path]]]:
     """Redraw the figures of every run folder and sweep folder at or below ``path``, from
     the stored files alone; returns each folder with the files written."""
-    from auvdp_cli.plots import plot_runs
-    from auvdp_cli.plots_sweep import plot_sweep
+    from auvdp_cli.viz.figures import plot_runs
+    from auvdp_cli.viz.sweep_figures import plot_sweep
 
     root = Path(path)
     if not root.is_dir():
@@ -181,8 +176,8 @@ def redraw(path: str | Path) -> list[tuple[Path, list[Path]]]:
 
 
 def check(scenario: Scenario, bound: bool = False) -> dict[str, Any]:
-    """The paper's conditions for a scenario (:func:`auvdp_cli.theory.check_scenario`) as
-    JSON-able data; with ``bound``, also the minimum times of :mod:`auvdp_cli.bound`."""
+    """The paper's conditions for a scenario (:func:`check_scenario`) as JSON-able data;
+    with ``bound``, also the minimum times of :mod:`auvdp_cli.analysis.minimum_time`."""
     report = check_scenario(scenario).to_json_dict()
     if bound:
         report["bound"] = {
@@ -192,7 +187,7 @@ def check(scenario: Scenario, bound: bool = False) -> dict[str, Any]:
     return report
 
 
-def check_folder(path: str | Path) -> list[dict[str, Any]]:
+def check_folder(path: str | Path) -> list[RunCheck]:
     """The a-posteriori check of a run folder or a sweep folder (its ``runs/``)."""
     folder = Path(path)
     if (folder / "sweep.yaml").exists():

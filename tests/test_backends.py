@@ -10,19 +10,21 @@ import numpy as np
 import pytest
 
 from auvdp_cli.api import load_scenario, run_controller
-from auvdp_cli.controllers import backends, make_controller
-from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
-from auvdp_cli.controllers.backends import BACKENDS, DEFAULT_BACKEND, Problem, Solver, Stages
-from auvdp_cli.controllers.nmpc import attainable_rows, least_norm_thrusts, null_direction
-from auvdp_cli.vehicle import FALCON
-from tests.test_controllers import STATES, TOL, tau_a_hand
+from auvdp_cli.control import make_controller
+from auvdp_cli.control.nlp import backends
+from auvdp_cli.control.nlp.backends import BACKENDS, DEFAULT_BACKEND, Problem, Solver, Stages
+from auvdp_cli.control.nmpc import attainable_rows, least_norm_thrusts, null_direction
+from auvdp_cli.model.lyapunov import AuxiliaryLaw
+from auvdp_cli.model.vehicle import FALCON
+from tests.conftest import CONFIGS, STATES, TOL, tau_a_hand
 
 FAST = [b for b in BACKENDS if b != "ipopt"]
 B = FALCON.B_matrix
+PAPER = str(CONFIGS / "paper.yaml")
 
 
 def build(name: str, backend: str, *overrides: str):
-    s = load_scenario("configs/paper.yaml", [f"controllers.{name}.solver={backend}", *overrides])
+    s = load_scenario(PAPER, [f"controllers.{name}.solver={backend}", *overrides])
     (spec,) = s.only([name]).controllers
     return make_controller(spec, s), s
 
@@ -42,8 +44,25 @@ def ipopt_steps() -> dict[str, list[np.ndarray]]:
     return out
 
 
+@pytest.fixture(scope="module")
+def fresh():
+    """``fresh(name, backend)``: the paper scenario's controller, built once for the module
+    and reset at each call, so that a test gets it as if just built (that a reset controller
+    repeats a new one's steps: test_fast_backends_are_deterministic_after_reset)."""
+    built: dict = {}
+
+    def get(name: str, backend: str):
+        if (name, backend) not in built:
+            built[(name, backend)] = build(name, backend)
+        ctrl, s = built[(name, backend)]
+        ctrl.reset()
+        return ctrl, s
+
+    return get
+
+
 def test_default_backend_is_a_fast_one() -> None:
-    s = load_scenario("configs/paper.yaml")
+    s = load_scenario(PAPER)
     assert {c.solver for c in s.controllers if c.kind != "pd"} == {DEFAULT_BACKEND}
     assert DEFAULT_BACKEND in FAST
 
@@ -51,10 +70,10 @@ def test_default_backend_is_a_fast_one() -> None:
 @pytest.mark.parametrize("backend", FAST)
 @pytest.mark.parametrize("k", range(len(STATES)))
 def test_nmpc_step_holds_4c_4d_and_agrees_with_ipopt(
-    backend: str, k: int, ipopt_steps: dict[str, list[np.ndarray]]
+    backend: str, k: int, ipopt_steps: dict[str, list[np.ndarray]], fresh
 ) -> None:
     e = STATES[k]
-    ctrl, s = build("nmpc", backend)
+    ctrl, s = fresh("nmpc", backend)
     u, info = ctrl.step(e)
     assert info.success and not info.fallback and info.iterations > 0
     assert np.max(np.abs(u)) <= s.limits.u_max + TOL  # (4c)
@@ -69,10 +88,10 @@ def test_nmpc_step_holds_4c_4d_and_agrees_with_ipopt(
 @pytest.mark.parametrize("backend", FAST)
 @pytest.mark.parametrize("k", range(len(STATES)))
 def test_inmpc_step_holds_19c_to_19f_and_agrees_with_ipopt(
-    backend: str, k: int, ipopt_steps: dict[str, list[np.ndarray]]
+    backend: str, k: int, ipopt_steps: dict[str, list[np.ndarray]], fresh
 ) -> None:
     e = STATES[k]
-    ctrl, s = build("inmpc", backend)
+    ctrl, s = fresh("inmpc", backend)
     u, info = ctrl.step(e)
     assert info.success and not info.fallback
     tau = B @ u
@@ -93,9 +112,7 @@ def test_default_backend_closed_loop_follows_ipopt(name: str, gains: list[str]) 
     with other gains, parameters of the compiled NLP, constants of IPOPT's)."""
     runs = {}
     for backend in ("ipopt", DEFAULT_BACKEND):
-        s = load_scenario(
-            "configs/paper.yaml", ["duration=5", f"controllers.{name}.solver={backend}", *gains]
-        )
+        s = load_scenario(PAPER, ["duration=5", f"controllers.{name}.solver={backend}", *gains])
         runs[backend] = run_controller(s, name)
     ref, fast = runs["ipopt"], runs[DEFAULT_BACKEND]
     assert fast.metrics["fallbacks"] == 0 and fast.metrics["contraction_violations"] == 0
@@ -115,9 +132,10 @@ def test_failed_solve_is_detected_and_falls_back(backend: str, name: str) -> Non
     assert not ctrl.solver.warm  # the next step starts again from the candidate
 
 
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
 @pytest.mark.parametrize("backend", FAST)
-def test_fast_backends_are_deterministic_after_reset(backend: str) -> None:
-    ctrl, _ = build("inmpc", backend)
+def test_fast_backends_are_deterministic_after_reset(backend: str, name: str) -> None:
+    ctrl, _ = build(name, backend)  # a new controller, not the fixture's
     first = [ctrl.step(e)[0] for e in STATES]
     ctrl.reset()
     again = [ctrl.step(e)[0] for e in STATES]

@@ -8,29 +8,33 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from auvdp_cli import bench_sweep
 from auvdp_cli.api import load_scenario, run_controller
-from auvdp_cli.bench import closed_loop_cost, format_bench, residuals, run_bench
-from auvdp_cli.cli import app
+from auvdp_cli.bench import sweep as bench_sweep
+from auvdp_cli.bench.solvers import closed_loop_cost, format_bench, residuals, run_bench
+from auvdp_cli.cli.app import app
+from tests.conftest import CONFIGS
 
-SMOKE = "configs/smoke.yaml"
+SMOKE = str(CONFIGS / "smoke.yaml")
 
 
 def test_report_of_every_backend_and_horizon() -> None:
     result = run_bench(SMOKE, None, (2, 3))
-    assert set(result["runs"]) == {"nmpc", "inmpc"}
-    for kind, runs in result["runs"].items():
+    assert set(result.runs) == {"nmpc", "inmpc"}
+    for kind, runs in result.runs.items():
         assert set(runs) == {"sqp", "ipopt"}
         for r in runs.values():
-            assert r["status"] == "ok" and r["fallbacks"] == 0
-            assert all(v <= 1e-6 for v in r["residuals"].values()), (kind, r["residuals"])
-        assert runs["ipopt"]["speedup"] == pytest.approx(1.0)
-        scaling = result["scaling"][kind]["sqp"]
-        assert scaling["horizons"] == [2, 3] and len(scaling["median_ms"]) == 2
-        assert np.isfinite(scaling["exponent"])
+            assert r.status == "ok" and r.fallbacks == 0
+            assert all(v <= 1e-6 for v in r.residuals.values()), (kind, r.residuals)
+        assert runs["ipopt"].speedup == pytest.approx(1.0)
+        assert runs["ipopt"].rescues == 0  # a chain of one solver has nothing to rescue with
+        scaling = result.scaling[kind]["sqp"]
+        assert scaling.horizons == [2, 3] and len(scaling.median_ms) == 2
+        assert np.isfinite(scaling.exponent)
     text = format_bench(result)
     assert "solve time per step" in text and "exponent" in text
-    json.dumps(result)  # JSON-able
+    data = json.loads(json.dumps(result.to_json_dict()))  # JSON-able
+    assert data["runs"]["inmpc"]["sqp"]["solve_ms"]["median"] > 0
+    assert "sweep" not in data
 
 
 def test_closed_loop_cost_by_hand() -> None:
@@ -59,7 +63,7 @@ def test_bench_cli_json_and_bad_input() -> None:
 
 
 def test_sweep_benchmark_runs_its_eight_points() -> None:
-    seconds = bench_sweep.time_runs("configs/paper-sweep.yaml", 0.3, 1)
+    seconds = bench_sweep.time_runs(str(CONFIGS / "paper-sweep.yaml"), 0.3, 1)
     assert seconds > 0
     result = {
         "runs": 8,

@@ -9,12 +9,13 @@ import itertools
 import numpy as np
 import pytest
 
-from auvdp_cli.bound import MinimumTime, minimum_time, solve_minimum_time
-from auvdp_cli.config import load_scenario
+from auvdp_cli.analysis.minimum_time import MinimumTime, minimum_time, solve_minimum_time
 from auvdp_cli.errors import SolverError
-from auvdp_cli.vehicle import FALCON
+from auvdp_cli.model.vehicle import FALCON
+from auvdp_cli.scenario.load import load_scenario
+from tests.conftest import CONFIGS
 
-PAPER = "configs/paper.yaml"
+PAPER = str(CONFIGS / "paper.yaml")
 SETTLING = {"pd": 57.5, "nmpc": 28.7, "inmpc": 30.1}  # README, configs/paper.yaml, s
 B = np.array(
     [

@@ -8,10 +8,12 @@ from pathlib import Path
 import numpy as np
 from typer.testing import CliRunner
 
-from auvdp_cli.cli import app
+from auvdp_cli.cli.app import app
+from tests.conftest import CONFIGS
 
 runner = CliRunner()
-PAPER = "configs/paper.yaml"
+PAPER = str(CONFIGS / "paper.yaml")
+SMOKE = str(CONFIGS / "smoke.yaml")
 
 
 def test_check_json_names_every_condition_and_exits_zero_when_some_fail() -> None:
@@ -64,7 +66,7 @@ def test_check_table_and_bad_input() -> None:
 
 
 def test_check_of_a_run_folder_measures_the_runs(tmp_path: Path) -> None:
-    ran = runner.invoke(app, ["run", "configs/smoke.yaml", "--out", str(tmp_path), "--no-plots"])
+    ran = runner.invoke(app, ["run", SMOKE, "--out", str(tmp_path), "--no-plots"])
     assert ran.exit_code == 0, ran.output
     assert "warning: (21) does not hold" in ran.output  # run warns before running
     result = runner.invoke(app, ["check", str(tmp_path), "--json"])

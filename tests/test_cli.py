@@ -1,4 +1,4 @@
-"""Tests of the ``auvdp`` command line (:mod:`auvdp_cli.cli`) on short smoke runs."""
+"""Tests of the ``auvdp`` command line (:mod:`auvdp_cli.cli.app`) on short smoke runs."""
 
 from __future__ import annotations
 
@@ -12,15 +12,16 @@ import pytest
 from typer.testing import CliRunner, Result
 
 from auvdp_cli import __version__
-from auvdp_cli.cli import app
-from auvdp_cli.store import read_run
+from auvdp_cli.cli.app import app
+from auvdp_cli.store.runs import read_run
+from tests.conftest import CONFIGS
 
-ROOT = Path(__file__).resolve().parents[1]
-SMOKE = ROOT / "configs" / "smoke.yaml"
+SMOKE = CONFIGS / "smoke.yaml"
 AUVDP = Path(sys.executable).parent / "auvdp"
 SHORT = ["--set", "duration=0.5"]  # 5 samples: t has 6 entries
 RUNS = {"pd.h5", "nmpc.h5", "inmpc.h5"}
 FIGURES = {"fig1_footprints.png", "fig2_states.png", "fig3_increments.png"}
+SUMMARY = {"summary.csv"}  # a run folder has no summary.h5: it could be a run file
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
@@ -84,7 +85,7 @@ def run_dir(smoke_run: tuple[Path, Result], tmp_path: Path) -> Path:
 
 def test_run_writes_runs_summary_and_figures(smoke_run: tuple[Path, Result]) -> None:
     out, result = smoke_run
-    assert names(out) == RUNS | FIGURES | {"summary.csv"}
+    assert names(out) == RUNS | FIGURES | SUMMARY
     assert_pngs(out)
     assert summary_names(out) == ["pd", "nmpc", "inmpc"]
     for name in ("pd", "nmpc", "inmpc"):
@@ -102,7 +103,7 @@ def test_run_only_some_controllers(tmp_path: Path) -> None:
     out = tmp_path / "out"
     result = invoke("run", SMOKE, "--out", out, *SHORT, "--only", "pd", "--only", "inmpc")
     assert result.exit_code == 0, result.output
-    assert names(out) == {"pd.h5", "inmpc.h5", "summary.csv"} | FIGURES
+    assert names(out) == {"pd.h5", "inmpc.h5"} | SUMMARY | FIGURES
     assert summary_names(out) == ["pd", "inmpc"]
     assert "wrote 2 run files" in flat(result)
 
@@ -122,7 +123,7 @@ def test_set_changes_the_number_of_samples(tmp_path: Path) -> None:
 def test_no_plots(tmp_path: Path) -> None:
     result = invoke("run", SMOKE, "--out", tmp_path, *SHORT, "--only", "pd", "--no-plots")
     assert result.exit_code == 0, result.output
-    assert names(tmp_path) == {"pd.h5", "summary.csv"}
+    assert names(tmp_path) == {"pd.h5"} | SUMMARY
     assert "and 3 figures" not in flat(result)
 
 
@@ -130,7 +131,7 @@ def test_default_out_is_results_name(tmp_path: Path, monkeypatch: pytest.MonkeyP
     monkeypatch.chdir(tmp_path)
     result = invoke("run", SMOKE, *SHORT, "--only", "pd", "--no-plots")
     assert result.exit_code == 0, result.output
-    assert names(tmp_path / "results" / "smoke") == {"pd.h5", "summary.csv"}
+    assert names(tmp_path / "results" / "smoke") == {"pd.h5"} | SUMMARY
 
 
 # --- bad input ---------------------------------------------------------------------------
@@ -222,7 +223,7 @@ def test_rerun_of_the_same_config_replaces_its_results(run_dir: Path) -> None:
     before = read_run(run_dir / "pd.h5")
     result = invoke("run", SMOKE, "--out", run_dir, *SHORT, "--no-plots")
     assert result.exit_code == 0, result.output
-    assert names(run_dir) == RUNS | FIGURES | {"summary.csv"}
+    assert names(run_dir) == RUNS | FIGURES | SUMMARY
     assert summary_names(run_dir) == ["pd", "nmpc", "inmpc"]
     after = read_run(run_dir / "pd.h5")
     assert after.config == before.config
@@ -282,7 +283,7 @@ def test_other_scenario_with_other_controllers_is_refused(tmp_path: Path) -> Non
 
 
 def test_plot_redraws_from_the_run_files_alone(run_dir: Path) -> None:
-    for name in [*FIGURES, "summary.csv"]:
+    for name in [*FIGURES, *SUMMARY]:
         (run_dir / name).unlink()
     result = invoke("plot", run_dir)
     assert result.exit_code == 0, result.output
@@ -302,7 +303,7 @@ def test_plot_parent_redraws_every_run_folder(run_dir: Path, tmp_path: Path) -> 
     result = invoke("plot", parent)
     assert result.exit_code == 0, result.output
     for folder in (a, b):
-        assert names(folder) == RUNS | FIGURES | {"summary.csv"}
+        assert names(folder) == RUNS | FIGURES | SUMMARY
         assert_pngs(folder)
         assert f"{folder}/:" in flat(result)
     assert names(parent / "empty") == set()
@@ -421,6 +422,6 @@ def test_sigterm_during_run_keeps_finished_files_and_no_traceback(tmp_path: Path
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err and "interrupted" in err
     assert sorted(p.name for p in out.iterdir()) == ["pd.h5"]
-    from auvdp_cli.store import read_run
+    from auvdp_cli.store.runs import read_run
 
     assert read_run(out / "pd.h5").status == "ok"

@@ -1,4 +1,4 @@
-"""Tests of :mod:`auvdp_cli.config`: the paper scenario, validation messages, overrides."""
+"""Tests of :mod:`auvdp_cli.scenario.schema`: the paper scenario, validation messages, overrides."""
 
 from __future__ import annotations
 
@@ -15,22 +15,14 @@ import yaml
 from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
-from auvdp_cli.config import (
-    INMPCSpec,
-    NMPCSpec,
-    PDSpec,
-    Scenario,
-    apply_override,
-    as_matrix,
-    load_scenario,
-    parse_yaml,
-    scenario_from_dict,
-)
 from auvdp_cli.errors import ConfigError
+from auvdp_cli.scenario.load import apply_override, load_scenario, scenario_from_dict
+from auvdp_cli.scenario.schema import INMPCSpec, NMPCSpec, PDSpec, Scenario, as_matrix
+from auvdp_cli.scenario.yamlio import parse_yaml
+from tests.conftest import CONFIGS
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = ROOT / "configs" / "paper.yaml"
-SMOKE = ROOT / "configs" / "smoke.yaml"
+PAPER = CONFIGS / "paper.yaml"
+SMOKE = CONFIGS / "smoke.yaml"
 PAPER_DATA: dict[str, Any] = parse_yaml(PAPER.read_text(encoding="utf-8"))
 
 

@@ -5,25 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvdp_cli.config import load_scenario
-from auvdp_cli.controllers import REGISTRY, make_controller
-from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
-from auvdp_cli.controllers.incremental import IncrementalNMPC, derived_limits
-from auvdp_cli.controllers.nmpc import NMPC
-from auvdp_cli.controllers.pd import PD
-from auvdp_cli.vehicle import FALCON, rotation
-
-TOL = 1e-6
-# error states: the paper's start, and moving ones where the contraction constraint binds
-STATES = [
-    np.array([-5.0, 5.0, -np.pi / 2, 0.0, 0.0, 0.0]),
-    np.array([-3.0, 2.0, -0.8, 0.4, 0.1, 0.2]),
-    np.array([0.5, -0.4, 0.3, -0.2, 0.15, -0.3]),
-]
+from auvdp_cli.control import REGISTRY, make_controller
+from auvdp_cli.control.incremental import IncrementalNMPC, derived_limits
+from auvdp_cli.control.nmpc import NMPC
+from auvdp_cli.control.pd import PD
+from auvdp_cli.model.lyapunov import AuxiliaryLaw
+from auvdp_cli.model.vehicle import FALCON
+from auvdp_cli.scenario.load import load_scenario
+from tests.conftest import CONFIGS, STATES, TOL, tau_a_hand
 
 
 def scenario(*overrides: str):
-    return load_scenario("configs/paper.yaml", list(overrides))
+    return load_scenario(str(CONFIGS / "paper.yaml"), list(overrides))
 
 
 def build(name: str, *overrides: str):
@@ -32,9 +25,21 @@ def build(name: str, *overrides: str):
     return make_controller(spec, s), s
 
 
-def tau_a_hand(e: np.ndarray, kp: float = 10.0, kd: float = 10.0) -> np.ndarray:
-    R = rotation(e[2])
-    return -R.T @ (kp * e[:3] + kd * R @ e[3:])
+@pytest.fixture(scope="module")
+def fresh():
+    """``fresh(name)``: the paper scenario's controller, built once for the module and reset
+    at each call, so that a test gets it as if just built (that a reset controller repeats a
+    new one's steps: test_nmpc_is_deterministic_after_reset)."""
+    built: dict = {}
+
+    def get(name: str):
+        if name not in built:
+            built[name] = build(name)
+        ctrl, s = built[name]
+        ctrl.reset()
+        return ctrl, s
+
+    return get
 
 
 def test_factory_builds_each_kind() -> None:
@@ -74,8 +79,8 @@ def test_derived_limits_follow_eq_11_and_21() -> None:
 
 
 @pytest.mark.parametrize("e", STATES)
-def test_nmpc_step_holds_4c_and_4d(e: np.ndarray) -> None:
-    nmpc, s = build("nmpc")
+def test_nmpc_step_holds_4c_and_4d(e: np.ndarray, fresh) -> None:
+    nmpc, s = fresh("nmpc")
     u, info = nmpc.step(e)
     assert info.success and not info.fallback and info.iterations > 0
     assert np.max(np.abs(u)) <= s.limits.u_max + TOL  # (4c)
@@ -85,8 +90,8 @@ def test_nmpc_step_holds_4c_and_4d(e: np.ndarray) -> None:
 
 
 @pytest.mark.parametrize("e", STATES)
-def test_inmpc_step_holds_19c_to_19f(e: np.ndarray) -> None:
-    inmpc, s = build("inmpc")
+def test_inmpc_step_holds_19c_to_19f(e: np.ndarray, fresh) -> None:
+    inmpc, s = fresh("inmpc")
     u, info = inmpc.step(e)
     assert info.success and not info.fallback
     tau = FALCON.B_matrix @ u  # = B B+ tau*(0) = tau*(0)
@@ -118,8 +123,9 @@ def test_failed_solve_falls_back_to_the_auxiliary_law(name: str) -> None:
     assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau_a_hand(e))
 
 
-def test_nmpc_is_deterministic_after_reset() -> None:
-    ctrl, _ = build("inmpc")
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_nmpc_is_deterministic_after_reset(name: str) -> None:
+    ctrl, _ = build(name)  # a new controller, not the fixture's
     first = [ctrl.step(e)[0] for e in STATES]
     ctrl.reset()
     again = [ctrl.step(e)[0] for e in STATES]
@@ -139,10 +145,10 @@ def test_euler_prediction_is_selectable() -> None:
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
 def test_a_step_over_its_time_budget_falls_back(name: str) -> None:
     """max_solve_time: a solve slower than the budget is not applied; the candidate is."""
-    ctrl, _ = build(name, f"controllers.{name}.max_solve_time=1e-9")
+    ctrl, _ = build(name, f"controllers.{name}.max_solve_time=1e-12")  # any solve is slower
     e = STATES[1]
     u, info = ctrl.step(e)
     assert info.fallback and "time budget" in info.status
     assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau_a_hand(e))
-    roomy, _ = build(name, f"controllers.{name}.max_solve_time=100")
+    roomy, _ = build(name, f"controllers.{name}.max_solve_time=1e9")  # no solve is slower
     assert not roomy.step(e)[1].fallback

@@ -6,13 +6,15 @@ import numpy as np
 import pytest
 
 from auvdp_cli.api import load_scenario, run_controller
-from auvdp_cli.config import ConfigError, DisturbanceEstimate
-from auvdp_cli.controllers import make_controller
-from auvdp_cli.controllers.observer import DisturbanceObserver, body_force
-from auvdp_cli.metrics import TOLERANCE
-from auvdp_cli.vehicle import FALCON, rotation
+from auvdp_cli.control import make_controller
+from auvdp_cli.control.observer import DisturbanceObserver, body_force
+from auvdp_cli.experiment.metrics import TOLERANCE
+from auvdp_cli.model.vehicle import FALCON, rotation
+from auvdp_cli.scenario.schema import ConfigError, DisturbanceEstimate
+from tests.conftest import CONFIGS
 
-CURRENT = "configs/current.yaml"
+CURRENT = str(CONFIGS / "current.yaml")
+PAPER = str(CONFIGS / "paper.yaml")
 DT = 0.1
 
 
@@ -73,8 +75,8 @@ def test_the_clamp_bounds_the_estimate() -> None:
 def test_off_by_default_and_the_nlp_is_the_papers_at_zero_estimate(name: str) -> None:
     """Without the key no observer; with it, the NLP at w_hat = 0 is the same NLP: the same
     first solve from the same start."""
-    plain = load_scenario("configs/paper.yaml").only([name])
-    est = load_scenario("configs/paper.yaml", estimating((name,))).only([name])
+    plain = load_scenario(PAPER).only([name])
+    est = load_scenario(PAPER, estimating((name,))).only([name])
     assert make_controller(plain.controllers[0], plain).observer is None  # type: ignore[attr-defined]
     a = make_controller(plain.controllers[0], plain)
     b = make_controller(est.controllers[0], est)
@@ -88,7 +90,7 @@ def test_off_by_default_and_the_nlp_is_the_papers_at_zero_estimate(name: str) ->
 def test_a_known_force_shifts_the_rest_the_nlp_predicts() -> None:
     """At the target at rest with w_hat known, the optimal force holds the vehicle there:
     tau(0) = -w_hat (the rest of the prediction model; body = target frame at e = 0)."""
-    s = load_scenario("configs/paper.yaml", estimating(("inmpc",))).only(["inmpc"])
+    s = load_scenario(PAPER, estimating(("inmpc",))).only(["inmpc"])
     ctrl = make_controller(s.controllers[0], s)
     w_hat = np.array([40.0, -20.0, 0.0])
     e = np.zeros(6)

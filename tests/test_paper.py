@@ -9,17 +9,19 @@ import numpy as np
 import pytest
 
 from auvdp_cli.api import load_scenario, run_scenario
-from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
-from auvdp_cli.metrics import TOLERANCE
-from auvdp_cli.trajectory import Trajectory
-from auvdp_cli.vehicle import FALCON
+from auvdp_cli.experiment.metrics import TOLERANCE
+from auvdp_cli.experiment.trajectory import Trajectory
+from auvdp_cli.model.lyapunov import AuxiliaryLaw
+from auvdp_cli.model.vehicle import FALCON
+from tests.conftest import CONFIGS
 
 pytestmark = pytest.mark.slow
+PAPER = str(CONFIGS / "paper.yaml")
 
 
 @pytest.fixture(scope="module")
 def runs() -> dict[str, Trajectory]:
-    scenario = load_scenario("configs/paper.yaml")
+    scenario = load_scenario(PAPER)
     return {r.name: r for r in run_scenario(scenario)}
 
 
@@ -54,7 +56,7 @@ def test_both_nmpcs_settle_at_least_25_percent_sooner_than_pd(
 
 
 def test_contraction_holds_at_every_solved_nmpc_step(runs: dict[str, Trajectory]) -> None:
-    law = AuxiliaryLaw(FALCON, load_scenario("configs/paper.yaml").auxiliary)
+    law = AuxiliaryLaw(FALCON, load_scenario(PAPER).auxiliary)
     for name in ("nmpc", "inmpc"):
         r = runs[name]
         assert r.metrics["fallbacks"] == 0 and r.metrics["contraction_violations"] == 0
@@ -70,7 +72,7 @@ def test_contraction_holds_at_every_solved_nmpc_step(runs: dict[str, Trajectory]
 def test_inmpc_stays_within_dtau_max_of_the_auxiliary_law(runs: dict[str, Trajectory]) -> None:
     """(19e) at every step: the applied force tau = B B+ tau* = tau*."""
     r = runs["inmpc"]
-    law = AuxiliaryLaw(FALCON, load_scenario("configs/paper.yaml").auxiliary)
+    law = AuxiliaryLaw(FALCON, load_scenario(PAPER).auxiliary)
     gap = [np.max(np.abs(r.tau[k] - law.tau(r.error[k]))) for k in range(len(r.u))]
     assert max(gap) <= 31.8 + 1e-6
 

@@ -5,15 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from auvdp_cli.analysis.quantities import roa_radius
 from auvdp_cli.api import load_scenario, run_controller
-from auvdp_cli.metrics import TOLERANCE
-from auvdp_cli.plant import Plant, plant_vehicle
-from auvdp_cli.sweep import build_axes
-from auvdp_cli.theory import roa_radius
-from auvdp_cli.trajectory import error_state
-from auvdp_cli.vehicle import FALCON, rotation
+from auvdp_cli.experiment.metrics import TOLERANCE
+from auvdp_cli.experiment.trajectory import error_state
+from auvdp_cli.model.plant import Plant, plant_vehicle
+from auvdp_cli.model.vehicle import FALCON, rotation
+from auvdp_cli.study.sweep import build_axes
+from tests.conftest import CONFIGS
 
-SMOKE = "configs/smoke.yaml"
+SMOKE = str(CONFIGS / "smoke.yaml")
+CURRENT = str(CONFIGS / "current.yaml")
+MISMATCH = str(CONFIGS / "mismatch.yaml")
+MONTECARLO = str(CONFIGS / "montecarlo.yaml")
 
 
 def test_same_seeds_give_the_same_run_bit_for_bit() -> None:
@@ -62,7 +66,7 @@ def test_waves_are_the_sum_of_sinusoids() -> None:
 
 @pytest.fixture(scope="module")
 def current() -> dict:
-    s = load_scenario("configs/current.yaml")
+    s = load_scenario(CURRENT)
     return {name: run_controller(s, name) for name in ("pd", "nmpc", "inmpc")}
 
 
@@ -83,12 +87,12 @@ def test_under_a_constant_current_the_nmpcs_stay_near_the_target_within_limits(
 
 def test_pd_offset_under_a_current_is_w_over_kp() -> None:
     """At rest, -R^T K_p eta balances the body-frame force R^T w: |eta| = |w| / k_p."""
-    r = run_controller(load_scenario("configs/current.yaml", ["duration=200"]), "pd")
+    r = run_controller(load_scenario(CURRENT, ["duration=200"]), "pd")
     assert r.metrics["final_position_error"] == pytest.approx(np.hypot(50, 50) / 10, rel=0.01)
 
 
 def test_with_20_percent_model_error_all_three_reach_the_target() -> None:
-    s = load_scenario("configs/mismatch.yaml")
+    s = load_scenario(MISMATCH)
     heavier = plant_vehicle(s)
     assert heavier.M_udot == pytest.approx(1.2 * FALCON.M_udot)
     assert heavier.D_v == pytest.approx(1.2 * FALCON.D_v)
@@ -130,26 +134,26 @@ def test_divergence_stops_the_run_and_says_so() -> None:
 
 
 def test_monte_carlo_samples_lie_in_the_region_of_attraction() -> None:
-    s = load_scenario("configs/montecarlo.yaml")
+    s = load_scenario(MONTECARLO)
     (axis,) = build_axes(s)
     assert axis.keys == ("x0", "disturbance.seed", "measurement.seed")
     assert len(axis.values) == 20 and len({v[1] for v in axis.values}) == 20
     radius = roa_radius(10.0, 10.0, 500.0, FALCON.b_plus)
     for x0, _, _ in axis.values:
         assert np.linalg.norm(x0) <= radius and np.all(np.asarray(x0)[3:] == 0)
-    assert build_axes(load_scenario("configs/montecarlo.yaml"))[0] == axis  # seeded
+    assert build_axes(load_scenario(MONTECARLO))[0] == axis  # seeded
 
 
 def test_the_integral_term_removes_the_offset_under_a_current() -> None:
     """PID-type auxiliary law: the 7.07 m offset of the PD law goes to (almost) zero."""
-    s = load_scenario("configs/current.yaml", ["duration=300", "auxiliary.ki=0.5"])
+    s = load_scenario(CURRENT, ["duration=300", "auxiliary.ki=0.5"])
     r = run_controller(s, "pd")
     assert r.metrics["steady_state_error"] < 0.05
     assert r.metrics["max_abs_u"] <= 500.0
 
 
 def test_anti_windup_clamps_the_integral_force() -> None:
-    from auvdp_cli.controllers.integral import IntegralTerm
+    from auvdp_cli.control.integral import IntegralTerm
 
     s = load_scenario(SMOKE, ["auxiliary.ki=[1, 2, 0]", "auxiliary.integral_limit=5"])
     term = IntegralTerm(s.auxiliary, 0.1)

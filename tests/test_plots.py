@@ -1,4 +1,4 @@
-"""Tests of :mod:`auvdp_cli.plots` on small synthetic trajectories."""
+"""Tests of :mod:`auvdp_cli.viz.figures` on small synthetic trajectories."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.quiver import Quiver
 
-from auvdp_cli import plots
-from auvdp_cli.trajectory import Trajectory
+from auvdp_cli.experiment.trajectory import Trajectory
+from auvdp_cli.viz import figures as plots
 
 K = 50
 DT = 0.1

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from auvdp_cli.api import load_scenario, run_controller
-from auvdp_cli.trajectory import error_state
-from auvdp_cli.vehicle import FALCON, rotation
-from tests.test_vehicle import rk4_hand
+from auvdp_cli.experiment.trajectory import error_state
+from auvdp_cli.model.vehicle import FALCON, rotation
+from tests.conftest import CONFIGS, rk4_hand
 
-SMOKE = "configs/smoke.yaml"
+SMOKE = str(CONFIGS / "smoke.yaml")
 
 
 def test_logged_steps_agree_with_fine_integration() -> None:

@@ -1,8 +1,7 @@
-"""Tests of :mod:`auvdp_cli.store`: the ``auvdp-run/1`` HDF5 format and the summary CSV."""
+"""Tests of :mod:`auvdp_cli.store.runs`: the ``auvdp-run/1`` HDF5 format."""
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
 from pathlib import Path
@@ -14,14 +13,16 @@ import yaml
 
 from auvdp_cli import __version__
 from auvdp_cli.api import run_controller
-from auvdp_cli.config import Scenario, load_scenario, scenario_from_dict
 from auvdp_cli.errors import StoreError
-from auvdp_cli.store import FORMAT, read_run, read_runs, run_files, write_run, write_summary
-from auvdp_cli.trajectory import Trajectory
-from auvdp_cli.vehicle import FALCON
+from auvdp_cli.experiment.trajectory import Trajectory
+from auvdp_cli.model.lyapunov import AuxiliaryLaw
+from auvdp_cli.model.vehicle import FALCON
+from auvdp_cli.scenario.load import load_scenario, scenario_from_dict
+from auvdp_cli.scenario.schema import Scenario
+from auvdp_cli.store.runs import FORMAT, read_run, read_runs, run_files, write_run
+from tests.conftest import CONFIGS
 
-ROOT = Path(__file__).resolve().parents[1]
-SMOKE = ROOT / "configs" / "smoke.yaml"
+SMOKE = CONFIGS / "smoke.yaml"
 K = 10  # duration 1.0 s at dt 0.1 s
 
 
@@ -225,50 +226,28 @@ def test_run_files_and_read_runs(traj: Trajectory, inmpc: Trajectory, tmp_path: 
     assert run_files(tmp_path / "empty-does-not-exist") == []
 
 
-def test_write_summary(traj: Trajectory, inmpc: Trajectory, tmp_path: Path) -> None:
-    runs = [traj, inmpc]
-    path = write_summary(runs, tmp_path / "summary.csv")
-    assert [p.name for p in tmp_path.iterdir()] == ["summary.csv"]
-    with path.open(newline="", encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
-    header = next(csv.reader(path.open(newline="", encoding="utf-8")))
-    assert header == ["name", "controller", "status", *traj.metrics]
-    assert [r["name"] for r in rows] == ["pd", "inmpc"]
-    assert [r["controller"] for r in rows] == ["pd", "inmpc"]
-    assert [r["status"] for r in rows] == ["ok", "ok"]
-    for run, row in zip(runs, rows, strict=True):
-        for key, value in run.metrics.items():
-            got = float(row[key])
-            if math.isnan(value):
-                assert math.isnan(got), key
-            else:
-                assert got == value, key  # written with repr precision
-            if isinstance(value, int):
-                assert row[key] == str(value), key
-
-
-def test_write_summary_of_runs_with_different_metrics(traj: Trajectory, tmp_path: Path) -> None:
-    a = dataclasses.replace(traj, name="a", metrics={"x": 1.5})
-    b = dataclasses.replace(traj, name="b", metrics={"y": 2})
-    path = write_summary([a, b], tmp_path / "summary.csv")
-    rows = list(csv.reader(path.open(newline="", encoding="utf-8")))
-    assert rows == [
-        ["name", "controller", "status", "x", "y"],
-        ["a", "pd", "ok", "1.5", ""],
-        ["b", "pd", "ok", "", "2"],
-    ]
-
-
-def test_summary_from_files_matches_summary_from_runs(
+def test_each_step_logs_its_h_backend_and_rescue(
     traj: Trajectory, inmpc: Trajectory, tmp_path: Path
 ) -> None:
-    write_run(traj, tmp_path / "pd.h5")
+    """The per-step record of what produced the command, written and read back."""
+    K = len(inmpc.u)
     write_run(inmpc, tmp_path / "inmpc.h5")
-    direct = write_summary([inmpc, traj], tmp_path / "direct.csv")
-    from_files = write_summary(read_runs(tmp_path), tmp_path / "files.csv")
-
-    def table(path: Path) -> dict[str, dict[str, str]]:
-        with path.open(newline="", encoding="utf-8") as f:
-            return {r["name"]: r for r in csv.DictReader(f)}
-
-    assert table(direct) == table(from_files)
+    with h5py.File(tmp_path / "inmpc.h5") as f:
+        assert f["h"].shape == (K, 3)
+        assert list(f["solver/backend"].asstr()[()]) == list(inmpc.backend)
+        assert f["solver/rescue"].shape == (K,)
+    back = read_run(tmp_path / "inmpc.h5")
+    np.testing.assert_array_equal(back.h, inmpc.h)
+    np.testing.assert_array_equal(back.backend, inmpc.backend)
+    np.testing.assert_array_equal(back.rescue, inmpc.rescue)
+    assert set(inmpc.backend) <= {"sqp", "ipopt", "fallback"}
+    assert np.all(inmpc.rescue == (inmpc.backend == "ipopt"))  # sqp's rescue is IPOPT
+    assert np.all((inmpc.backend == "fallback") == inmpc.fallback)
+    assert inmpc.metrics["rescues"] == int(inmpc.rescue.sum())
+    assert set(traj.backend) == {"closed-form"} and not traj.rescue.any()
+    # the contraction's right-hand side is the rate under the h(x) the step reported
+    law = AuxiliaryLaw(FALCON, load_scenario(SMOKE).auxiliary)
+    e = inmpc.error[:-1]
+    np.testing.assert_allclose(inmpc.h, [law.tau(x) for x in e], rtol=1e-12, atol=1e-9)
+    expected = [law.lyapunov_rate(x, h) for x, h in zip(e, inmpc.h, strict=True)]
+    np.testing.assert_allclose(inmpc.lyapunov_rate_aux, expected, rtol=1e-12, atol=1e-9)

@@ -15,27 +15,29 @@ import numpy as np
 import pytest
 
 from auvdp_cli.api import load_scenario, sweep_notes, sweep_scenario
-from auvdp_cli.config import scenario_from_dict
-from auvdp_cli.controllers.incremental import derived_limits
+from auvdp_cli.control.incremental import derived_limits
 from auvdp_cli.errors import ConfigError
-from auvdp_cli.executors import inline, local_pool, make_executor
-from auvdp_cli.store import read_run
-from auvdp_cli.sweep import (
+from auvdp_cli.model.vehicle import FALCON
+from auvdp_cli.scenario.load import scenario_from_dict
+from auvdp_cli.store.runs import read_run
+from auvdp_cli.store.summary import read_summary_csv
+from auvdp_cli.study.executors import inline, local_pool, make_executor
+from auvdp_cli.study.sweep import (
     Outcome,
     Point,
     build_axes,
     expand,
     load_sweep,
     parse_values,
-    read_summary_csv,
     run_point,
     run_sweep,
 )
-from auvdp_cli.vehicle import FALCON
+from tests.conftest import CONFIGS
 
-SWEEP = "configs/paper-sweep.yaml"
+SWEEP = str(CONFIGS / "paper-sweep.yaml")
+PAPER = str(CONFIGS / "paper.yaml")
 SHORT = ["duration=0.3"]  # 3 samples a run: the mechanics, not the science
-TIMING = ("solve_time_median", "solve_time_max")
+TIMING = ("solve_time_median", "solve_time_p95", "solve_time_max")
 BIN = Path(sys.executable).parent
 
 
@@ -92,7 +94,7 @@ def test_du_max_moves_the_derived_dtau_max() -> None:
             point = scenario_from_dict(p.config)
             _, dtau = derived_limits(point.controllers[0], point, FALCON)
             assert dtau == pytest.approx(p.values["limits.du_max"] / (2 * FALCON.b_plus))
-    fixed = load_scenario("configs/paper.yaml")
+    fixed = load_scenario(PAPER)
     notes = sweep_notes(fixed, grids=["limits.du_max=50,100"])
     assert any("controllers.inmpc.dtau_max is fixed at 31.8" in n for n in notes)
 
@@ -138,7 +140,7 @@ def test_sweep_writes_a_file_and_a_row_per_point_and_resumes(tmp_path: Path) -> 
     assert len(files) == 18 and len(rows) == 18 and len(first.given) == 18
     for row in rows:
         stored = read_run(tmp_path / "runs" / f"{row['run_id']}.h5")
-        assert row["status"] == "ok" and stored.name == row["controller"]
+        assert row["status"] == "ok" and stored.name == row["name"]
         for key in ("iae", "max_abs_u", "max_abs_du", "fallbacks", "solve_time_median"):
             assert row[key] == stored.metrics[key]
         assert stored.config["limits"]["du_max"] == row["limits.du_max"]

@@ -11,14 +11,16 @@ import re
 import numpy as np
 import pytest
 
-from auvdp_cli.config import load_scenario
-from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
+from auvdp_cli.analysis.check import check_runs
+from auvdp_cli.analysis.conditions import Report, check_scenario, overrides, warnings
 from auvdp_cli.errors import ConfigError
-from auvdp_cli.theory import Report, check_runs, check_scenario, overrides, warnings
-from auvdp_cli.trajectory import Trajectory
-from auvdp_cli.vehicle import FALCON
+from auvdp_cli.experiment.trajectory import Trajectory
+from auvdp_cli.model.lyapunov import AuxiliaryLaw
+from auvdp_cli.model.vehicle import FALCON
+from auvdp_cli.scenario.load import load_scenario
+from tests.conftest import CONFIGS
 
-PAPER = "configs/paper.yaml"
+PAPER = str(CONFIGS / "paper.yaml")
 S2, S3, S6 = math.sqrt(2), math.sqrt(3), math.sqrt(6)
 
 # falcon.md and Section V of the paper
@@ -274,15 +276,15 @@ def synthetic_run() -> Trajectory:
 
 def test_check_runs_measures_increments_contraction_v_and_fallbacks() -> None:
     (row,) = check_runs([synthetic_run()])
-    assert row["name"] == "synthetic" and row["controller"] == "inmpc"
-    assert row["max_abs_du"] == 120.0 and row["du_max"] == 100.0 and not row["du_holds"]
-    assert row["max_contraction_residual"] == 0.0  # the fallback step's 5 W is ignored
-    assert row["contraction_holds"]
-    assert not row["V_monotone"] and row["V_max_rise"] == pytest.approx(0.5)
-    assert row["fallback_fraction"] == pytest.approx(0.2)
+    assert row.name == "synthetic" and row.kind == "inmpc"
+    assert row.max_abs_du == 120.0 and row.du_max == 100.0 and not row.du_holds
+    assert row.max_contraction_residual == 0.0  # the fallback step's 5 W is ignored
+    assert row.contraction_holds
+    assert not row.V_monotone and row.V_max_rise == pytest.approx(0.5)
+    assert row.fallback_fraction == pytest.approx(0.2)
     # at x = 0: f = M^-1 tau, tau_a = 0
-    assert row["max_f_inf"] == pytest.approx(4.0)
-    assert row["max_tau_deviation"] == pytest.approx(4 * 283.6)
+    assert row.max_f_inf == pytest.approx(4.0)
+    assert row.max_tau_deviation == pytest.approx(4 * 283.6)
 
 
 def test_check_runs_passes_a_clean_run() -> None:
@@ -297,5 +299,5 @@ def test_check_runs_passes_a_clean_run() -> None:
         }
     )
     (row,) = check_runs([clean])
-    assert row["du_holds"] and row["contraction_holds"] and row["V_monotone"]
-    assert row["fallback_fraction"] == 0.0 and row["max_contraction_residual"] == -1.0
+    assert row.du_holds and row.contraction_holds and row.V_monotone
+    assert row.fallback_fraction == 0.0 and row.max_contraction_residual == -1.0

@@ -7,14 +7,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from auvdp_cli.config import Auxiliary, load_scenario
-from auvdp_cli.controllers.auxiliary import AuxiliaryLaw
-from auvdp_cli.vehicle import FALCON, rotation, wrap_angle
+from auvdp_cli.model.lyapunov import AuxiliaryLaw
+from auvdp_cli.model.vehicle import FALCON, rotation, wrap_angle
+from auvdp_cli.scenario.load import load_scenario
+from auvdp_cli.scenario.schema import Auxiliary
+from tests.conftest import CONFIGS, LIN, QUAD, M, f_hand, rk4_hand
 
-# falcon.md, written out again here so that the tests do not read the module under test
-M = np.diag([116 + 167.6, 116 + 477.2, 13.1 + 15.9])
-LIN = np.array([26.9, 35.8, 3.5])
-QUAD = np.array([241.3, 503.8, 76.9])
+# falcon.md, written out again here (M, LIN, QUAD and f_hand: tests/conftest.py)
 B = np.array(
     [
         [0.7974, 0.8643, 0.8127, 0.8270],
@@ -28,28 +27,7 @@ states = st.lists(finite, min_size=6, max_size=6).map(np.array)
 forces = st.lists(st.floats(-400.0, 400.0), min_size=3, max_size=3).map(np.array)
 
 
-PLANT = FALCON.discretize(0.1, load_scenario("configs/paper.yaml").plant.substeps)
-
-
-def f_hand(x: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """Eq. (3) written out element by element."""
-    psi, (u, v, r) = x[2], x[3:]
-    c, s = np.cos(psi), np.sin(psi)
-    Mu, Mv, _ = np.diag(M)
-    Cv = np.array([-Mv * v * r, Mu * u * r, Mv * v * u - Mu * u * v])
-    Dv = (LIN + QUAD * np.abs(x[3:])) * x[3:]
-    return np.concatenate([[c * u - s * v, s * u + c * v, r], (tau - Cv - Dv) / np.diag(M)])
-
-
-def rk4_hand(x: np.ndarray, tau: np.ndarray, dt: float, n: int) -> np.ndarray:
-    h = dt / n
-    for _ in range(n):
-        k1 = f_hand(x, tau)
-        k2 = f_hand(x + h / 2 * k1, tau)
-        k3 = f_hand(x + h / 2 * k2, tau)
-        k4 = f_hand(x + h * k3, tau)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
+PLANT = FALCON.discretize(0.1, load_scenario(str(CONFIGS / "paper.yaml")).plant.substeps)
 
 
 def test_parameters_match_falcon_md() -> None:

@@ -1,0 +1,116 @@
+"""The a-posteriori check of finished runs: the measured side of the paper's conditions.
+
+``auvdp check DIR`` reports, per run, the largest increment against du_max (18), the
+largest contraction residual of (4d)/(19f) over the solved steps, whether V of (6)
+decreased monotonically, the fraction of fallback steps, and the measured sides of (19d)
+and (19e).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from auvdp_cli.analysis.conditions import RELATIVE_TOLERANCE
+from auvdp_cli.experiment.metrics import TOLERANCE
+from auvdp_cli.experiment.trajectory import Trajectory
+from auvdp_cli.model.lyapunov import AuxiliaryLaw
+from auvdp_cli.model.vehicle import FALCON, Vehicle
+from auvdp_cli.scenario.schema import Auxiliary
+
+
+@dataclass(frozen=True)
+class RunCheck:
+    """What one finished run shows against the conditions.
+
+    Attributes
+    ----------
+    name, kind, status : str
+        The controller entry, its kind, and the run's status.
+    max_abs_du, du_max : float
+        Largest increment between consecutive commands and the limit, N.
+    du_holds : bool
+        (18): max |Delta u_i| <= du_max, with the metrics' relative slack.
+    max_contraction_residual : float
+        Max of rate - rate_aux over the non-fallback steps, W (NaN if none).
+    contraction_holds : bool
+        (4d)/(19f) at every solved step, with the metrics' slack.
+    V_monotone : bool
+        V of (6) never rises by more than 1e-9 relative.
+    V_max_rise : float
+        Largest rise of V between samples, J.
+    fallback_fraction : float
+        Share of the steps that applied the auxiliary law.
+    max_f_inf : float
+        Largest ||f(x_k, tau_k)||_inf: the measured side of (19d).
+    max_tau_deviation : float
+        Largest ||tau_k - h(x_k)||_inf, N: the measured side of (19e), with the h(x) each
+        step reported (tau_a(x) of (5) for files that did not log it).
+    """
+
+    name: str
+    kind: str
+    status: str
+    max_abs_du: float
+    du_max: float
+    du_holds: bool
+    max_contraction_residual: float
+    contraction_holds: bool
+    V_monotone: bool
+    V_max_rise: float
+    fallback_fraction: float
+    max_f_inf: float
+    max_tau_deviation: float
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """The fields as plain data."""
+        return asdict(self)
+
+
+def check_runs(runs: Sequence[Trajectory], vehicle: Vehicle = FALCON) -> list[RunCheck]:
+    """The a-posteriori check of each run."""
+    return [check_run(r, vehicle) for r in runs]
+
+
+def check_run(traj: Trajectory, vehicle: Vehicle = FALCON) -> RunCheck:
+    """What one run measured against the conditions (see :class:`RunCheck`)."""
+    du = float(np.abs(traj.du).max(initial=0.0))
+    solved = ~np.asarray(traj.fallback, dtype=bool)
+    residual = traj.lyapunov_rate - traj.lyapunov_rate_aux
+    slack = TOLERANCE * np.maximum(1.0, np.abs(traj.lyapunov_rate_aux))
+    rise = np.diff(traj.V)
+    allowed = RELATIVE_TOLERANCE * np.maximum(np.abs(traj.V[:-1]), np.abs(traj.V[1:]))
+    f_inf, tau_dev = _measured_19(traj, vehicle)
+    return RunCheck(
+        name=traj.name,
+        kind=traj.controller,
+        status=traj.status,
+        max_abs_du=du,
+        du_max=traj.du_max,
+        du_holds=bool(du <= traj.du_max * (1 + TOLERANCE)),
+        max_contraction_residual=float(residual[solved].max()) if solved.any() else math.nan,
+        contraction_holds=bool(np.all(residual[solved] <= slack[solved])),
+        V_monotone=bool(np.all(rise <= allowed)),
+        V_max_rise=float(rise.max(initial=0.0)),
+        fallback_fraction=float(np.mean(~solved)) if solved.size else 0.0,
+        max_f_inf=f_inf,
+        max_tau_deviation=tau_dev,
+    )
+
+
+def _measured_19(traj: Trajectory, vehicle: Vehicle) -> tuple[float, float]:
+    """max_k ||f(x_k, tau_k)||_inf and max_k ||tau_k - h(x_k)||_inf of a run."""
+    n = traj.tau.shape[0]
+    if n == 0:
+        return 0.0, 0.0
+    e = traj.error[:n]
+    f = np.asarray(vehicle.dynamics.map(n)(e.T, traj.tau.T, traj.w.T)).T
+    h = traj.h
+    if not np.all(np.isfinite(h)):  # a file from before h was logged: tau_a(x) of (5)
+        law = AuxiliaryLaw(vehicle, Auxiliary.model_validate(traj.config["auxiliary"]))
+        h = np.asarray(law.tau_a.map(n)(e.T)).T
+    return float(np.abs(f).max()), float(np.abs(traj.tau - h).max())

@@ -1,0 +1,372 @@
+"""Benchmark of the NMPC backends: per-step solve times side by side, the closed loops they
+give, and how the step time grows with the horizon.
+
+>>> from auvdp_cli.bench.solvers import run_bench, format_bench
+>>> print(format_bench(run_bench("configs/paper.yaml")))
+
+The result is a :class:`BenchResult` of typed records; ``auvdp bench --json`` prints its
+:meth:`BenchResult.to_json_dict`.
+
+Every (controller, backend) pair runs the scenario's closed loop in this one process, one
+after the other; the solvers are built (and their code compiled, or loaded from the cache)
+before the clock starts. Step times are the controllers' own ``solve_time`` (the NLP solve,
+warm start included), the first step reported apart. The closed-loop cost is (4a) over the
+run, J = delta sum_k (e_k^T Q e_k + tau_k^T R tau_k), with the controller's Q and R and
+without a terminal term (the run has no terminal state: its end is an arbitrary cut).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from auvdp_cli.control import make_controller
+from auvdp_cli.control.incremental import derived_limits
+from auvdp_cli.control.nlp.backends import BACKENDS
+from auvdp_cli.experiment.metrics import compute_metrics
+from auvdp_cli.experiment.simulate import simulate
+from auvdp_cli.experiment.trajectory import Trajectory
+from auvdp_cli.model.vehicle import vehicle_of
+from auvdp_cli.scenario.load import load_scenario
+from auvdp_cli.scenario.schema import Scenario, as_matrix
+
+CONTROLLERS = ("nmpc", "inmpc")
+REFERENCE = "ipopt"
+
+
+@dataclass(frozen=True)
+class StepTimes:
+    """Step times of a run, ms: the first step, and statistics over the others."""
+
+    first: float
+    median: float
+    p95: float
+    p99: float
+    max: float
+    mean: float
+
+
+@dataclass
+class BenchRun:
+    """One closed loop of one controller on one backend.
+
+    Attributes
+    ----------
+    solve_ms : StepTimes
+        The controller's own step times (the NLP solve, warm start included).
+    iterations_mean : float
+        Mean solver iterations per step.
+    fallbacks, rescues : int
+        Steps that applied the auxiliary law, and steps whose command a rescue solver of
+        the backend produced (as the steps reported them).
+    closed_loop_cost : float
+        (4a) over the run, without a terminal term (:func:`closed_loop_cost`).
+    settling_time_s : float or None
+        None when the run does not settle.
+    real_time_factor, controller_real_time_factor : float
+        Simulated time over the wall time of the whole loop, and of the controller calls.
+    residuals : dict
+        Largest violation of each constraint (:func:`residuals`; <= 0: held).
+    status : str
+    speedup, speedup_mean, cost_change : float or None
+        Median and mean step time of the reference over this one's, and the relative change
+        of the cost against the reference (None without a reference run).
+    """
+
+    solve_ms: StepTimes
+    iterations_mean: float
+    fallbacks: int
+    rescues: int
+    closed_loop_cost: float
+    settling_time_s: float | None
+    real_time_factor: float
+    controller_real_time_factor: float
+    residuals: dict[str, float]
+    status: str
+    speedup: float | None = None
+    speedup_mean: float | None = None
+    cost_change: float | None = None
+
+
+@dataclass(frozen=True)
+class HorizonScaling:
+    """Median step time at each horizon N, ms, and the exponent p of median ~ N^p."""
+
+    horizons: list[int]
+    median_ms: list[float]
+    fallbacks: list[int]
+    rescues: list[int]
+    exponent: float | None
+
+
+@dataclass
+class BenchResult:
+    """The whole benchmark: ``runs[kind][backend]`` and ``scaling[kind][backend]``.
+
+    ``sweep`` holds the sweep executors' timing of :mod:`auvdp_cli.bench.sweep` when it
+    was asked for. :meth:`to_json_dict` gives the JSON of ``auvdp bench --json``.
+    """
+
+    machine: dict[str, Any]
+    scenario: dict[str, Any]
+    backends: list[str]
+    runs: dict[str, dict[str, BenchRun]] = field(default_factory=dict)
+    scaling: dict[str, dict[str, HorizonScaling]] = field(default_factory=dict)
+    sweep: dict[str, Any] | None = None
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """Plain dicts and lists (``sweep`` left out when not measured)."""
+        data = asdict(self)
+        if data["sweep"] is None:
+            del data["sweep"]
+        return data
+
+
+def run_bench(
+    config_path: str = "configs/paper.yaml",
+    backends: Sequence[str] | None = None,
+    horizons: Sequence[int] = (5, 10, 20, 40),
+) -> BenchResult:
+    """Run every NMPC of the scenario with every backend.
+
+    Parameters
+    ----------
+    config_path : str
+        Scenario YAML; its ``nmpc`` and ``inmpc`` entries (by kind) are benchmarked.
+    backends : sequence of str, optional
+        Default: all, the reference ``ipopt`` included (speed-ups are against it).
+    horizons : sequence of int
+        Horizons N of the scaling table (full runs of the scenario each).
+    """
+    chosen = list(backends or BACKENDS)
+    scenario = load_scenario(config_path)
+    result = BenchResult(
+        machine=machine(),
+        scenario={"config": config_path, "duration_s": scenario.duration, "dt_s": scenario.dt},
+        backends=chosen,
+    )
+    for kind, name in _controller_names(scenario).items():
+        runs = {b: run_summary(_with(scenario, name, b), name) for b in chosen}
+        _add_speedups(runs)
+        result.runs[kind] = runs
+        result.scaling[kind] = {b: horizon_scaling(scenario, name, b, horizons) for b in chosen}
+    result.machine["load_average_end"] = _load_average()
+    return result
+
+
+def machine() -> dict[str, Any]:
+    """Platform, CPU model and count, versions, and the load average when called."""
+    return {
+        "platform": platform.platform(),
+        "cpu_model": _cpu_model(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "casadi": ca.CasadiMeta.version(),
+        "load_average_start": _load_average(),
+    }
+
+
+def run_summary(scenario: Scenario, name: str) -> BenchRun:
+    """One closed loop of the named controller: times, iterations, cost, residuals."""
+    (spec,) = scenario.only([name]).controllers
+    controller = make_controller(spec, scenario, vehicle_of(scenario))
+    start = time.perf_counter()
+    traj = simulate(scenario, controller, vehicle_of(scenario))
+    wall = time.perf_counter() - start
+    metrics = compute_metrics(traj)
+    times = 1e3 * traj.solve_time
+    rest = times[1:] if times.size > 1 else times
+    return BenchRun(
+        solve_ms=StepTimes(
+            first=float(times[0]),
+            median=float(np.median(rest)),
+            p95=float(np.percentile(rest, 95)),
+            p99=float(np.percentile(rest, 99)),
+            max=float(rest.max()),
+            mean=float(rest.mean()),
+        ),
+        iterations_mean=float(traj.iterations.mean()),
+        fallbacks=int(traj.fallback.sum()),
+        rescues=int(traj.rescue.sum()),
+        closed_loop_cost=closed_loop_cost(traj, spec),
+        settling_time_s=_number(metrics["settling_time"]),
+        real_time_factor=float(scenario.duration / wall),
+        controller_real_time_factor=float(scenario.duration / traj.solve_time.sum()),
+        residuals=residuals(traj, scenario, spec),
+        status=traj.status,
+    )
+
+
+def closed_loop_cost(traj: Trajectory, spec: Any) -> float:
+    """(4a) over the run: delta sum_k e_k^T Q e_k + tau_k^T R tau_k, no terminal term."""
+    Q, R = as_matrix(spec.Q, 6), as_matrix(spec.R, 3)
+    e, tau = traj.error[:-1], traj.tau
+    stage = np.einsum("ki,ij,kj->k", e, Q, e) + np.einsum("ki,ij,kj->k", tau, R, tau)
+    return float(traj.dt * stage.sum())
+
+
+def residuals(traj: Trajectory, scenario: Scenario, spec: Any) -> dict[str, float]:
+    """Largest violation of each constraint over the run (<= 0: held), in its units.
+
+    ``u``: max |u_i| - u_max (N); ``contraction``: max of dV/dx f(x, tau) - dV/dx f(x,
+    h(x)) over the non-fallback steps (W); for ``inmpc`` also ``du``: max |Delta u_i| -
+    du_max (N), ``dtau``: max |tau - h(x)| - Delta tau_max (19e), ``tau``: max
+    |tau_i| - tau_max (19c). h(x) is the one each step reported using.
+    """
+    solved = ~traj.fallback
+    rate_gap = traj.lyapunov_rate - traj.lyapunov_rate_aux
+    out = {
+        "u": float(np.abs(traj.u).max() - scenario.limits.u_max),
+        "contraction": float(rate_gap[solved].max(initial=-np.inf)),
+    }
+    if spec.kind == "inmpc":
+        tau_max, dtau_max = derived_limits(spec, scenario, vehicle_of(scenario))
+        out |= {
+            "du": float(np.abs(traj.du).max(initial=0.0) - scenario.limits.du_max),
+            "dtau": float(np.abs(traj.tau - traj.h)[solved].max(initial=-np.inf) - dtau_max),
+            "tau": float(np.abs(traj.tau).max() - tau_max),
+        }
+    return out
+
+
+def horizon_scaling(
+    scenario: Scenario, name: str, backend: str, horizons: Sequence[int]
+) -> HorizonScaling:
+    """Median step time at each horizon, and the exponent p of median ~ N^p (least squares
+    in log-log)."""
+    runs = [run_summary(_with(scenario, name, backend, horizon=N), name) for N in horizons]
+    medians = [r.solve_ms.median for r in runs]
+    fit = np.polyfit(np.log(horizons), np.log(medians), 1) if len(horizons) > 1 else None
+    return HorizonScaling(
+        horizons=list(horizons),
+        median_ms=medians,
+        fallbacks=[r.fallbacks for r in runs],
+        rescues=[r.rescues for r in runs],
+        exponent=None if fit is None else float(fit[0]),
+    )
+
+
+def format_bench(result: BenchResult) -> str:
+    """The report as plain-text tables."""
+    m = result.machine
+    header = [
+        f"machine: {m['cpu_model']}, {m['cpu_count']} CPUs, {m['platform']}, casadi {m['casadi']}",
+        f"load average at start/end: {_fmt_load(m['load_average_start'])} / "
+        f"{_fmt_load(m.get('load_average_end'))}",
+        f"scenario: {result.scenario['config']} ({result.scenario['duration_s']:g} s)",
+    ]
+    blocks = [_time_lines(result), _residual_lines(result), _scaling_lines(result)]
+    return "\n\n".join("\n".join(b) for b in [header, *blocks])
+
+
+def _time_lines(result: BenchResult) -> list[str]:
+    lines = [
+        "solve time per step [ms] (first step apart), closed loop",
+        f"{'ctrl':6} {'backend':7} {'median':>7} {'p95':>7} {'p99':>7} {'max':>7} {'first':>7}"
+        f" {'speedup':>8} {'iter':>5} {'fb':>3} {'resc':>4} {'cost J':>13} {'dJ/J_ref':>9}"
+        f" {'RTF':>6}",
+    ]
+    for kind, runs in result.runs.items():
+        for backend, r in runs.items():
+            t = r.solve_ms
+            lines.append(
+                f"{kind:6} {backend:7} {t.median:7.3f} {t.p95:7.3f} {t.p99:7.3f}"
+                f" {t.max:7.2f} {t.first:7.2f} {_fmt(r.speedup, '8.1f', 'x')}"
+                f" {r.iterations_mean:5.2f} {r.fallbacks:3d} {r.rescues:4d}"
+                f" {r.closed_loop_cost:13.1f} {_fmt(r.cost_change, '+9.2e')}"
+                f" {r.real_time_factor:6.0f}"
+            )
+    return lines
+
+
+def _residual_lines(result: BenchResult) -> list[str]:
+    lines = ["largest constraint residual over the run (<= 0: held)"]
+    for kind, runs in result.runs.items():
+        for backend, r in runs.items():
+            cells = "  ".join(f"{k} {v:+.3g}" for k, v in r.residuals.items())
+            lines.append(f"{kind:6} {backend:7} {cells}")
+    return lines
+
+
+def _scaling_lines(result: BenchResult) -> list[str]:
+    lines = ["median solve time [ms] against the horizon N, and the fitted exponent"]
+    for kind, table in result.scaling.items():
+        for backend, s in table.items():
+            cells = " ".join(
+                f"N={n}: {t:7.3f}" for n, t in zip(s.horizons, s.median_ms, strict=True)
+            )
+            counts = {"fallbacks": s.fallbacks, "rescues": s.rescues}
+            notes = [f"{k} {v}" for k, v in counts.items() if any(v)]
+            tail = f"  ({'; '.join(notes)})" if notes else ""
+            lines.append(f"{kind:6} {backend:7} {cells}  exponent {_fmt(s.exponent, '.2f')}{tail}")
+    return lines
+
+
+# --- helpers -------------------------------------------------------------------------
+
+
+def _controller_names(scenario: Scenario) -> dict[str, str]:
+    """The entry name of the first nmpc and inmpc entries, by kind."""
+    names: dict[str, str] = {}
+    for spec in scenario.controllers:
+        if spec.kind in CONTROLLERS and spec.kind not in names:
+            names[spec.kind] = spec.name
+    return {k: names[k] for k in CONTROLLERS if k in names}
+
+
+def _with(scenario: Scenario, name: str, backend: str, horizon: int | None = None) -> Scenario:
+    """The scenario with only the named controller, on the given backend (and horizon)."""
+    (spec,) = scenario.only([name]).controllers
+    update: dict[str, Any] = {"solver": backend}
+    if horizon is not None:
+        update["horizon"] = horizon
+    return scenario.model_copy(update={"controllers": [spec.model_copy(update=update)]})
+
+
+def _add_speedups(runs: dict[str, BenchRun]) -> None:
+    """Speed-up of the median step time and change of the cost against the reference."""
+    ref = runs.get(REFERENCE)
+    if ref is None:
+        return
+    for r in runs.values():
+        r.speedup = ref.solve_ms.median / r.solve_ms.median
+        r.speedup_mean = ref.solve_ms.mean / r.solve_ms.mean
+        r.cost_change = r.closed_loop_cost / ref.closed_loop_cost - 1
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def _load_average() -> list[float] | None:
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except OSError:
+        return None
+
+
+def _number(value: float) -> float | None:
+    return None if not np.isfinite(value) else float(value)
+
+
+def _fmt(value: float | None, spec: str, suffix: str = "") -> str:
+    width = int(spec.split(".")[0].lstrip("+") or 0)
+    return f"{value:{spec}}{suffix}" if value is not None else "-".rjust(width + len(suffix))
+
+
+def _fmt_load(load: list[float] | None) -> str:
+    return "n/a" if load is None else " ".join(f"{v:.2f}" for v in load)

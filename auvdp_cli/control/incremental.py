@@ -1,0 +1,68 @@
+"""The NMPC with incremental input constraints, problem (19).
+
+The decision variables are the generalized forces tau over the horizon; the applied
+thrusts are u = B+ tau(0), eq. (10). Constraints: ||tau||_inf <= tau_max (19c),
+||f(x, tau)||_inf <= H at every predicted step (19d), ||tau(0) - tau_a(x(0))||_inf <=
+Delta tau_max (19e) and the contraction (19f).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from auvdp_cli.control.nmpc import NMPC, Symbolic, _Constraints
+from auvdp_cli.model.allocation import allocate
+from auvdp_cli.model.vehicle import NTAU, Vehicle
+from auvdp_cli.scenario.schema import INMPCSpec, Scenario
+
+
+def derived_limits(spec: INMPCSpec, scenario: Scenario, vehicle: Vehicle) -> tuple[float, float]:
+    """(tau_max, Delta tau_max): the config's values, or the paper's derivations
+    u_max / ||B+||_inf of (11) and Delta u_max / (2 ||B+||_inf), the first term of (21)."""
+    b_plus = vehicle.b_plus
+    tau_max = spec.tau_max if spec.tau_max is not None else scenario.limits.u_max / b_plus
+    dtau_max = spec.dtau_max if spec.dtau_max is not None else scenario.limits.du_max / (2 * b_plus)
+    return float(tau_max), float(dtau_max)
+
+
+class IncrementalNMPC(NMPC):
+    """Problem (19): forces as decision variables, thrusts by pseudo-inverse allocation."""
+
+    kind = "inmpc"
+
+    def __init__(self, spec: INMPCSpec, scenario: Scenario, vehicle: Vehicle) -> None:
+        self.tau_max, self.dtau_max = derived_limits(spec, scenario, vehicle)
+        self.H = spec.H
+        super().__init__(spec, scenario, vehicle)
+
+    def _input_size(self) -> int:
+        return NTAU
+
+    def _to_tau(self, z: Any) -> Any:
+        return z
+
+    def _input_bound(self) -> float:
+        return self.tau_max  # (19c)
+
+    def _input_scale(self) -> float:
+        return self.tau_max
+
+    def _stage_constraints(
+        self, k: int, x: Symbolic, tau: Symbolic, w: Symbolic, c: _Constraints
+    ) -> None:
+        if k == 0:  # h(x) = tau_a(x) - w, the paper's tau_a for w = 0
+            c.add(tau + w - self._tau_a(x), -self.dtau_max, self.dtau_max)  # (19e)
+            self._contraction(x, tau, w, c)  # (19f)
+        c.add(self.vehicle.dynamics(x, tau, w), -self.H, self.H)  # (19d)
+
+    def _thrusts(self, z0: np.ndarray) -> np.ndarray:
+        return allocate(self.vehicle, z0)  # (10)
+
+    def _candidate_input(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """The feasible candidate (33), h(x) = tau_a(x) - w, within the box (19c)."""
+        return np.clip(self.law.tau(x) - w, -self.tau_max, self.tau_max)
+
+    def _fallback_thrusts(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        return allocate(self.vehicle, self._candidate_input(x, w))

@@ -1,0 +1,324 @@
+"""The Lyapunov-based NMPC of problem (4), and the shared machinery of problem (19).
+
+The NLP is a multiple-shooting transcription with stage-wise ordered variables
+``[z_0, x_1, z_1, x_2, ..., z_{N-1}, x_N]`` (z the decision input of a stage) and
+constraints ``[x_1 - F(x_0, z_0), path_0, x_2 - F(x_1, z_1), path_1, ...]``, built once
+with the parameters x(t) and w_hat; each step only passes the measured error state, the
+force estimate and a warm start. The cost integral (4a) is discretized with the rectangle
+rule over the piecewise-constant inputs S(delta):
+J = delta sum_k (|x_k|_Q^2 + |tau_k + w_k|_R^2) + |x_N|_P^2.
+
+w_k = R(psi_k)^T w_hat is the body-frame force of an estimate w_hat of a constant
+disturbance (:mod:`.observer`), zero unless ``disturbance_estimate`` is set, and then the
+paper's NLP exactly. With an estimate, the prediction model carries w_k, R weighs the
+force beyond the one that holds the vehicle at rest (tau = -w), and h(x) of the
+contraction (4d)/(19f) and of (19e) is shifted to tau_a(x) - w: offset-free DP.
+
+The NLP comes in two forms with the same solutions (see :mod:`.backends`):
+
+- *as written*, for the ``ipopt`` backend: z in newtons, the weights as constants.
+- *scaled*, for the structure-exploiting ``sqp`` backend: z in units of an input scale,
+  the objective scaled to order one, the contraction row divided by |dV/dtau| (the same
+  half-space, but its coefficients vanish near the target), and the weights, scales and
+  gains of h(x) as parameters, so that one compiled code serves every weighting, every
+  gain and every limit (a sweep over kp, kd, du_max or Q compiles nothing new). In this
+  form (4) is solved over the forces tau = B u: (4) fixes only B u (u and u + s n cost the
+  same for n spanning the null space of B, which leaves the NLP without isolated
+  solutions), so the decision is tau within the attainable set {B u : |u_i| <= u_max} =
+  {tau : |G tau|_inf <= u_max}, and the applied thrusts are the least-norm u with
+  B u = tau*(0) and |u_i| <= u_max.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from auvdp_cli.control.base import StepInfo
+from auvdp_cli.control.nlp.backends import Problem, Solver, Stages, make_solver
+from auvdp_cli.control.observer import DisturbanceObserver, body_force
+from auvdp_cli.model.allocation import allocate
+from auvdp_cli.model.lyapunov import AuxiliaryLaw
+from auvdp_cli.model.vehicle import NTAU, NU, NX, Vehicle
+from auvdp_cli.scenario.schema import NMPCSpec, Scenario, as_matrix
+
+Symbolic = Any  # ca.SX or ca.MX expression
+
+
+@dataclass
+class _Constraints:
+    """Rows g of the NLP with their bounds, gathered while transcribing."""
+
+    g: list[Symbolic] = field(default_factory=list)
+    lb: list[float] = field(default_factory=list)
+    ub: list[float] = field(default_factory=list)
+
+    def add(self, expr: Symbolic, lb: Any, ub: Any) -> None:
+        """Rows ``lb <= expr <= ub``; a bound is a number or one per row."""
+        n = expr.numel()
+        self.g.append(expr)
+        self.lb += list(np.broadcast_to(np.asarray(lb, dtype=float), (n,)))
+        self.ub += list(np.broadcast_to(np.asarray(ub, dtype=float), (n,)))
+
+
+def null_direction(vehicle: Vehicle) -> np.ndarray:
+    """Unit vector n spanning the null space of B (B n = 0), shape (4,)."""
+    return np.linalg.svd(vehicle.B_matrix)[2][-1]
+
+
+def attainable_rows(vehicle: Vehicle) -> np.ndarray:
+    """G, shape (6, 3), with {B u : |u_i| <= u_max} = {tau : |G tau|_inf <= u_max}.
+
+    u = B+ tau + s n spans the thrusts producing tau; each |u_i| <= u_max bounds s to an
+    interval [lo_i(tau), hi_i(tau)], and a feasible s exists iff lo_i <= hi_j for all
+    pairs (Fourier-Motzkin elimination of s): one row per pair i < j.
+    """
+    n, b_plus = null_direction(vehicle), vehicle.B_pinv
+    rows = []
+    for i in range(NU):
+        for j in range(i + 1, NU):
+            width = 1 / abs(n[i]) + 1 / abs(n[j])
+            rows.append((b_plus[j] / n[j] - b_plus[i] / n[i]) / width)
+    return np.array(rows)
+
+
+def least_norm_thrusts(vehicle: Vehicle, tau: np.ndarray, u_max: float) -> np.ndarray:
+    """argmin |u|_2 s.t. B u = tau, |u_i| <= u_max, for an attainable tau; shape (4,)."""
+    n, a = null_direction(vehicle), vehicle.B_pinv @ np.asarray(tau, dtype=float)
+    lo = np.max(-u_max / np.abs(n) - a / n)
+    hi = np.min(u_max / np.abs(n) - a / n)
+    s = float(np.clip(0.0, lo, hi)) if lo <= hi else 0.5 * (lo + hi)  # (hi < lo: rounding)
+    return np.clip(a + s * n, -u_max, u_max)
+
+
+class NMPC:
+    """Problem (4): the thrusts over the horizon decide, |u_i| <= u_max, contraction (4d).
+
+    Subclasses change what a stage's decision variable is (:meth:`_to_tau`), its bounds
+    (:meth:`_input_bound`), the stage constraints (:meth:`_stage_constraints`), how the
+    first input becomes thrusts (:meth:`_thrusts`), and the candidate solution.
+    """
+
+    kind = "nmpc"
+
+    def __init__(self, spec: NMPCSpec, scenario: Scenario, vehicle: Vehicle) -> None:
+        self.name = spec.name
+        self.spec = spec
+        self.vehicle = vehicle
+        self.dt = scenario.dt
+        self.u_max = scenario.limits.u_max
+        self.law = AuxiliaryLaw(vehicle, scenario.auxiliary)
+        self.horizon = spec.horizon
+        self.backend = spec.solver
+        self.scaled = self.backend != "ipopt"  # the scaled form, see the module docstring
+        self.nz = self._input_size()
+        self.predict = vehicle.discretize(
+            scenario.dt, spec.prediction.substeps, spec.prediction.method
+        )
+        estimate = spec.disturbance_estimate
+        self.observer = (
+            None
+            if estimate is None
+            else DisturbanceObserver(estimate, vehicle, self.predict, scenario.dt)
+        )
+        self._problem = self._transcribe()
+        self.solver: Solver = make_solver(
+            self.backend, f"{self.kind}_{self.name}", self._problem, spec.solver_options
+        )
+        self.reset()
+
+    # --- the parts (19) changes ------------------------------------------------------
+
+    def _input_size(self) -> int:
+        """Thrusts u as written, forces tau in the scaled form."""
+        return NTAU if self.scaled else NU
+
+    def _to_tau(self, z: Any) -> Any:
+        """Generalized force of a stage's decision variable (symbolic or DM)."""
+        return z if self.scaled else ca.mtimes(ca.DM(self.vehicle.B_matrix), z)
+
+    def _input_bound(self) -> float:
+        """Box of every decision input: |u_i| <= u_max (4c); none on tau (rows instead)."""
+        return np.inf if self.scaled else self.u_max
+
+    def _input_scale(self) -> float:
+        """Unit of the scaled inputs: u_max / ||B+||_inf, a force every direction attains."""
+        return self.u_max / self.vehicle.b_plus
+
+    def _stage_constraints(
+        self, k: int, x: Symbolic, tau: Symbolic, w: Symbolic, c: _Constraints
+    ) -> None:
+        """Stage k's constraints beyond the dynamics: the contraction (4d) at k = 0, and in
+        the scaled form the attainable set of the forces (4c); w is the force estimate in
+        the body frame (zero without an estimate)."""
+        if self.scaled:
+            c.add(ca.mtimes(ca.DM(attainable_rows(self.vehicle)), tau), -self.u_max, self.u_max)
+        if k == 0:
+            self._contraction(x, tau, w, c)
+
+    def _thrusts(self, z0: np.ndarray) -> np.ndarray:
+        """Thrusts to apply from the first decision input."""
+        return least_norm_thrusts(self.vehicle, z0, self.u_max) if self.scaled else z0
+
+    def _candidate_input(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """The theorem's feasible candidate at x, h(x) = B+ (tau_a(x) - w) (13), as a
+        decision (w: the body-frame force estimate, zero without one)."""
+        u = allocate(self.vehicle, self.law.tau(x) - w, self.u_max)
+        return self.vehicle.B_matrix @ u if self.scaled else u
+
+    def _fallback_thrusts(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Thrusts of the candidate, applied when the solve fails."""
+        return allocate(self.vehicle, self.law.tau(x) - w, self.u_max)
+
+    # --- transcription ---------------------------------------------------------------
+
+    def _contraction(self, x0: Symbolic, tau0: Symbolic, w0: Symbolic, c: _Constraints) -> None:
+        """(4d)/(19f): dV/dx f(x(0), tau(0), w) <= dV/dx f(x(0), h(x(0)), w) with the shifted
+        h(x) = tau_a(x) - w of an estimate w (the paper's (4d) for w = 0). The force enters f
+        as tau + w, so the right-hand side is dV/dx f(x(0), tau_a(x(0)), 0)."""
+        gap = self._rate(x0, tau0 + w0) - self._rate(x0, self._tau_a(x0))
+        if self.scaled:  # gap is affine in tau(0): divide by its gradient's norm
+            x, tau = ca.SX.sym("x", NX), ca.SX.sym("tau", NTAU)
+            slope = ca.Function("slope", [x, tau], [ca.jacobian(self.law.rate(x, tau), tau)])
+            grad = slope(x0, ca.DM.zeros(NTAU))  # v^T M M^-1 = v^T: free of the gains
+            gap = gap / ca.sqrt(ca.sumsqr(grad) + 1e-12)
+        c.add(gap, -ca.inf, 0.0)
+
+    def _weights(self) -> list[np.ndarray]:
+        """Q, R, P as matrices."""
+        return [
+            as_matrix(self.spec.Q, NX),
+            as_matrix(self.spec.R, NTAU),
+            as_matrix(self.spec.P, NX),
+        ]
+
+    def _theta(self) -> np.ndarray:
+        """Parameters of the scaled form: objective scale, input scale, Q, R, P, and the
+        gains of h(x) (diagonals of K_p and K_d)."""
+        Q, R, P = self._weights()
+        objective = 1.0 / max(1.0, self.dt * self.horizon * np.abs(Q).max() + np.abs(P).max())
+        flat = [m.ravel("F") for m in (Q, R, P)]
+        return np.concatenate([[objective, self._input_scale()], *flat, self.law.gains])
+
+    def _tau_a(self, x: Symbolic) -> Symbolic:
+        """tau_a(x) of (5) in the NLP: with the gains as parameters in the scaled form."""
+        if self._gains is None:
+            return self.law.tau_a(x)
+        return self.law.tau_a_of(x, *self._gains)
+
+    def _rate(self, x: Symbolic, tau: Symbolic) -> Symbolic:
+        """dV/dx f(x, tau) in the NLP: with K_p as a parameter in the scaled form."""
+        if self._gains is None:
+            return self.law.rate(x, tau)
+        return self.law.rate_of(x, tau, self._gains[0])
+
+    def _symbolic_weights(self, theta: Symbolic) -> list[Symbolic]:
+        """Q, R, P: constants as written, slices of the parameter theta when scaled."""
+        if not self.scaled:
+            return [ca.DM(m) for m in self._weights()]
+        out, start = [], 2
+        for n in (NX, NTAU, NX):
+            out.append(ca.reshape(theta[start : start + n * n], n, n))
+            start += n * n
+        return out
+
+    def _transcribe(self) -> Problem:
+        """The NLP in this backend's form (see the module docstring)."""
+        sym: Any = ca.SX if self.scaled else ca.MX
+        values = self._theta() if self.scaled else np.zeros(0)
+        x0, w_hat = sym.sym("x0", NX), sym.sym("w_hat", NTAU)
+        theta = sym.sym("theta", values.size)
+        Q, R, P = self._symbolic_weights(theta)
+        self._gains = (theta[-6:-3], theta[-3:]) if self.scaled else None
+        f_scale, z_scale = (theta[0], theta[1]) if self.scaled else (1.0, 1.0)
+        z_unit = float(values[1]) if self.scaled else 1.0
+        bound = self._input_bound() / z_unit
+        variables, lbx, ubx, scale, ng = [], [], [], [], []
+        c = _Constraints()
+        cost: Symbolic = 0
+        xk = x0
+        for k in range(self.horizon):
+            zk, x_next = sym.sym(f"z{k}", self.nz), sym.sym(f"x{k + 1}", NX)
+            variables += [zk, x_next]
+            lbx += [-bound] * self.nz + [-np.inf] * NX
+            ubx += [bound] * self.nz + [np.inf] * NX
+            scale += [z_unit] * self.nz + [1.0] * NX
+            tau = self._to_tau(z_scale * zk)
+            w = body_force(w_hat, xk[2])  # rest needs tau = -w: R weighs tau + w
+            cost += self.dt * (ca.bilin(Q, xk, xk) + ca.bilin(R, tau + w, tau + w))
+            c.add(x_next - self.predict(xk, tau, w), 0.0, 0.0)
+            rows = len(c.lb)
+            self._stage_constraints(k, xk, tau, w, c)
+            ng.append(len(c.lb) - rows)
+            xk = x_next
+        cost += ca.bilin(P, xk, xk)
+        nlp = {
+            "x": ca.vertcat(*variables),
+            "p": ca.vertcat(x0, w_hat, theta),
+            "f": f_scale * cost,
+            "g": ca.vertcat(*c.g),
+        }
+        N = self.horizon
+        stages = Stages(nx=(0, *[NX] * N), nu=(*[self.nz] * N, 0), ng=(*ng, 0))
+        lbx_, ubx_, lbg, ubg = (np.array(a, dtype=float) for a in (lbx, ubx, c.lb, c.ub))
+        return Problem(nlp, lbx_, ubx_, lbg, ubg, stages, values, np.array(scale))
+
+    # --- stepping --------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget the warm start and the force estimate."""
+        self.solver.reset()
+        if self.observer is not None:
+            self.observer.reset()
+
+    def _rollout(self, x: np.ndarray, w_hat: np.ndarray) -> np.ndarray:
+        """Initial guess: the candidate solution (13)/(33), the auxiliary law rolled out."""
+        guess = []
+        for _ in range(self.horizon):
+            w = body_force(w_hat, x[2])
+            z = self._candidate_input(x, w)
+            tau = self._to_tau(ca.DM(z))
+            x = np.asarray(self.predict(x, tau, w)).ravel()
+            guess += [z, x]
+        return np.concatenate(guess) / self._problem.scale
+
+    def step(self, e: np.ndarray) -> tuple[np.ndarray, StepInfo]:
+        """Solve the NLP at the error state e (6,); thrusts of the first stage.
+
+        The solver starts from its previous solution shifted by one stage, or after a
+        reset (or a failure) from the rolled-out candidate.
+        """
+        e = np.asarray(e, dtype=float)
+        w_hat = np.zeros(NTAU) if self.observer is None else self.observer.update(e)
+        guess = None if self.solver.warm else self._rollout(e, w_hat)
+        start = time.perf_counter()
+        sol = self.solver.solve(np.concatenate([e, w_hat]), guess)
+        elapsed = time.perf_counter() - start
+        status, budget = sol.status, self.spec.max_solve_time
+        late = budget is not None and elapsed > budget  # too late to apply: the candidate
+        if late:
+            status = f"over the time budget ({elapsed:.3g} s > {budget:g} s)"
+        fallback = late or not sol.success
+        w = body_force(w_hat, e[2])
+        if fallback:
+            u = self._fallback_thrusts(e, w)
+        else:
+            u = self._thrusts(sol.x[: self.nz] * self._problem.scale[: self.nz])
+        if self.observer is not None:
+            self.observer.applied(e, self.vehicle.B_matrix @ u)
+        info = StepInfo(
+            solve_time=elapsed,
+            h=self.law.tau(e) - w,
+            iterations=sol.iterations,
+            success=sol.success,
+            fallback=fallback,
+            status=status,
+            backend="fallback" if fallback else sol.solver,
+            rescue=sol.rescue and not fallback,
+            w_hat=None if self.observer is None else w_hat,
+        )
+        return u, info

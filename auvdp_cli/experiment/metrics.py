@@ -1,0 +1,70 @@
+"""Scalar metrics of a closed-loop run, computed from its Trajectory alone."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from auvdp_cli.experiment.trajectory import Trajectory
+
+#: Relative and absolute slack of the constraint checks (solver tolerance, float noise).
+TOLERANCE = 1e-6
+
+
+def settling_time(t: np.ndarray, e: np.ndarray, pos_tol: float, head_tol: float) -> float:
+    """First time after which |position error| <= pos_tol and |heading error| <= head_tol
+    at every later sample; NaN if the last sample is not within both.
+
+    Parameters
+    ----------
+    t : ndarray, shape (K+1,)
+    e : ndarray, shape (K+1, 6)
+        Error state (target frame, heading wrapped).
+    """
+    inside = (np.hypot(e[:, 0], e[:, 1]) <= pos_tol) & (np.abs(e[:, 2]) <= head_tol)
+    if not inside[-1]:
+        return float("nan")
+    outside = np.flatnonzero(~inside)
+    return float(t[outside[-1] + 1]) if outside.size else float(t[0])
+
+
+def compute_metrics(traj: Trajectory) -> dict[str, float]:
+    """The run's metrics.
+
+    Returns
+    -------
+    dict
+        ``settling_time`` (s), ``iae`` (integral of the position error norm, m s),
+        ``final_position_error`` (m), ``steady_state_error`` (mean position error over the
+        last ``metrics.steady_window`` seconds, m), ``max_abs_u`` (N), ``max_abs_du`` (N, between
+        consecutive samples), ``control_energy`` (dt sum_k |u_k|^2, N^2 s), ``fallbacks``,
+        ``rescues`` (steps whose command a rescue solver produced),
+        ``u_violations`` (samples with some |u_i| > u_max), ``du_violations`` (increments
+        with some |Delta u_i| > du_max), ``contraction_violations`` (non-fallback steps where
+        dV/dx f(x, tau) exceeds dV/dx f(x, tau_a(x))), ``max_contraction_residual`` (W),
+        ``solve_time_median``, ``solve_time_p95``, ``solve_time_max`` (s).
+    """
+    cfg = traj.config["metrics"]
+    e = traj.error
+    pos = np.hypot(e[:, 0], e[:, 1])
+    du = np.abs(traj.du)
+    residual = traj.lyapunov_rate - traj.lyapunov_rate_aux
+    slack = TOLERANCE * np.maximum(1.0, np.abs(traj.lyapunov_rate_aux))
+    solved = ~traj.fallback
+    return {
+        "settling_time": settling_time(traj.t, e, cfg["settle_position"], cfg["settle_heading"]),
+        "iae": float(np.trapezoid(pos, traj.t)),
+        "final_position_error": float(pos[-1]),
+        "steady_state_error": float(np.mean(pos[traj.t >= traj.t[-1] - cfg["steady_window"]])),
+        "max_abs_u": float(np.abs(traj.u).max(initial=0.0)),
+        "max_abs_du": float(du.max(initial=0.0)),
+        "control_energy": float(traj.dt * np.sum(traj.u**2)),
+        "fallbacks": int(traj.fallback.sum()),
+        "rescues": int(traj.rescue.sum()),
+        "u_violations": int(np.any(np.abs(traj.u) > traj.u_max * (1 + TOLERANCE), axis=1).sum()),
+        "du_violations": int(np.any(du > traj.du_max * (1 + TOLERANCE), axis=1).sum()),
+        "contraction_violations": int(np.sum(solved & (residual > slack))),
+        "max_contraction_residual": float(residual[solved].max(initial=-np.inf)),
+        "solve_time_median": float(np.median(traj.solve_time)),
+        "solve_time_p95": float(np.percentile(traj.solve_time, 95)),
+        "solve_time_max": float(traj.solve_time.max()),
+    }

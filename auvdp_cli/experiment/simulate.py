@@ -1,0 +1,149 @@
+"""The closed loop: the plant integrates (3) accurately, the controller acts on the error.
+
+Each sampling period holds the command constant (zero-order hold) while the plant's RK4
+integrator takes ``plant.substeps`` steps of the same CasADi model the NMPCs predict with
+(scaled by ``plant.mismatch`` when the scenario asks for a model error).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from auvdp_cli.control.base import Controller
+from auvdp_cli.experiment import interrupt
+from auvdp_cli.experiment.trajectory import Trajectory, error_state
+from auvdp_cli.model.allocation import generalized_force
+from auvdp_cli.model.lyapunov import AuxiliaryLaw
+from auvdp_cli.model.plant import Plant
+from auvdp_cli.model.vehicle import FALCON, NTAU, NU, Vehicle
+from auvdp_cli.scenario.schema import Scenario
+
+Progress = Callable[[int, int], None]
+
+
+def simulate(
+    scenario: Scenario,
+    controller: Controller,
+    vehicle: Vehicle = FALCON,
+    progress: Progress | None = None,
+) -> Trajectory:
+    """Run one closed loop of ``scenario.duration`` seconds.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Start, target, sampling period, plant, disturbance, noise and faults; its resolved
+        form is logged.
+    controller : Controller
+        Built once by :func:`auvdp_cli.control.make_controller`; reset here.
+    vehicle : Vehicle
+        The controllers' (nominal) model; the plant is this with ``plant.mismatch``.
+    progress : callable, optional
+        Called as ``progress(k, K)`` after each step.
+
+    Returns
+    -------
+    Trajectory
+        With status ``"ok"``, or ``"diverged: ..."`` and the samples up to that point.
+    """
+    K = scenario.steps
+    plant = Plant(scenario, vehicle)
+    law = AuxiliaryLaw(vehicle, scenario.auxiliary)
+    target = np.asarray(scenario.target, dtype=float)
+    bound = scenario.metrics.divergence_bound
+    log = _Log(K)
+    log.x[0] = scenario.x0
+    status = "ok"
+    controller.reset()
+    plant.reset()
+    k = 0
+    with interrupt.closed_loop():
+        for k in range(K):
+            t = k * scenario.dt
+            log.x_meas[k] = plant.measure(log.x[k])
+            e = error_state(log.x_meas[k], target)
+            log.u[k], info = controller.step(e)
+            tau = generalized_force(vehicle, log.u[k])
+            log.V[k] = law.lyapunov(e)
+            log.rate[k] = law.lyapunov_rate(e, tau)
+            if info.w_hat is not None:
+                log.w_hat[k] = info.w_hat
+            log.h[k] = info.h  # the controller's own h(x)
+            log.rate_aux[k] = law.lyapunov_rate(e, info.h)
+            log.fallback[k], log.success[k] = info.fallback, info.success
+            log.backend[k], log.rescue[k] = info.backend, info.rescue
+            log.solve_time[k], log.iterations[k] = info.solve_time, info.iterations
+            log.u_delivered[k] = plant.delivered(t, log.u[k])
+            log.w[k] = plant.external_force(t, log.x[k])
+            log.x[k + 1] = plant.step(log.x[k], log.u_delivered[k], log.w[k])
+            interrupt.check()
+            if progress is not None:
+                progress(k + 1, K)
+            status = _diverged(log.x[k + 1], target, bound, t + scenario.dt)
+            if status != "ok":
+                break
+    n = k + 1  # steps taken
+    if status == "ok":
+        log.V[n] = law.lyapunov(error_state(log.x[n], target))
+    return log.trajectory(n, scenario, controller, vehicle, status)
+
+
+def _diverged(x: np.ndarray, target: np.ndarray, bound: float, t: float) -> str:
+    if not np.all(np.isfinite(x)):
+        return f"diverged: non-finite state at t={t:g} s"
+    size = float(np.linalg.norm(error_state(x, target)))
+    return f"diverged: |error| = {size:.3g} > {bound:g} at t={t:g} s" if size > bound else "ok"
+
+
+class _Log:
+    """The arrays a run fills in, sample by sample."""
+
+    def __init__(self, K: int) -> None:
+        self.x = np.zeros((K + 1, 6))
+        self.x_meas = np.zeros((K, 6))
+        self.u = np.zeros((K, NU))
+        self.u_delivered = np.zeros((K, NU))
+        self.w = np.zeros((K, NTAU))
+        self.w_hat = np.zeros((K, NTAU))
+        self.h = np.zeros((K, NTAU))
+        self.backend = np.full(K, "", dtype=object)
+        self.rescue = np.zeros(K, dtype=bool)
+        self.fallback = np.zeros(K, dtype=bool)
+        self.success = np.ones(K, dtype=bool)
+        self.solve_time = np.zeros(K)
+        self.iterations = np.zeros(K, dtype=np.int64)
+        self.V = np.full(K + 1, np.nan)
+        self.rate = np.zeros(K)
+        self.rate_aux = np.zeros(K)
+
+    def trajectory(
+        self, n: int, scenario: Scenario, controller: Controller, vehicle: Vehicle, status: str
+    ) -> Trajectory:
+        """The first n steps as a Trajectory."""
+        return Trajectory(
+            name=controller.name,
+            controller=controller.kind,
+            t=scenario.dt * np.arange(n + 1),
+            x=self.x[: n + 1],
+            u=self.u[:n],
+            tau=generalized_force(vehicle, self.u[:n]),
+            w=self.w[:n],
+            fallback=self.fallback[:n],
+            solve_time=self.solve_time[:n],
+            iterations=self.iterations[:n],
+            success=self.success[:n],
+            V=self.V[: n + 1],
+            lyapunov_rate=self.rate[:n],
+            lyapunov_rate_aux=self.rate_aux[:n],
+            target=np.asarray(scenario.target, dtype=float),
+            config=scenario.only([controller.name]).to_dict(),
+            status=status,
+            x_meas=self.x_meas[:n],
+            u_delivered=self.u_delivered[:n],
+            w_hat=self.w_hat[:n],
+            h=self.h[:n],
+            backend=self.backend[:n].astype(str),
+            rescue=self.rescue[:n],
+        )

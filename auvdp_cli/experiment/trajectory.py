@@ -1,0 +1,164 @@
+"""The result record of one closed-loop run: what the simulator returns, the store writes
+and reads, and the plots and metrics read. Nothing here reaches into a controller."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from auvdp_cli.model.vehicle import rotation, wrap_angle
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One closed-loop run, sampled at t_k = k dt, k = 0..K.
+
+    Attributes
+    ----------
+    name : str
+        Controller entry name (the file stem of its run file).
+    controller : str
+        Controller kind: ``pd``, ``nmpc`` or ``inmpc``.
+    t : ndarray, shape (K+1,)
+        Sample times, s.
+    x : ndarray, shape (K+1, 6)
+        Plant state [x, y, psi, u, v, r] in the inertial frame (not wrapped).
+    u : ndarray, shape (K, 4)
+        Thrusts applied over [t_k, t_k+1), N.
+    tau : ndarray, shape (K, 3)
+        Generalized force B u, N and N m.
+    w : ndarray, shape (K, 3)
+        External force, zeros when none.
+    fallback : ndarray of bool, shape (K,)
+        True where the step applied the auxiliary law instead of a solver result.
+    solve_time : ndarray, shape (K,)
+        Wall-clock seconds of each step's controller call.
+    iterations : ndarray of int, shape (K,)
+        Solver iterations of each step (0 for the PD law).
+    success : ndarray of bool, shape (K,)
+        Solver success of each step (True for the PD law).
+    V : ndarray, shape (K+1,)
+        Lyapunov function (6) of the error state.
+    lyapunov_rate : ndarray, shape (K,)
+        dV/dx f(x_k, tau_k): the rate under the applied force, W.
+    lyapunov_rate_aux : ndarray, shape (K,)
+        dV/dx f(x_k, h(x_k)): the rate under the candidate h(x) = tau_a(x) - R^T w_hat, the
+        right-hand side of (4d)/(19f) as the controller enforced it (w_hat = 0: the
+        auxiliary law), W.
+    target : ndarray, shape (3,)
+        DP target pose [x, y, psi].
+    config : dict
+        The fully resolved scenario (a plain mapping, as in the YAML).
+    status : str
+        ``"ok"`` or why not.
+    metrics : dict
+        Scalar metrics of the run (see :mod:`auvdp_cli.experiment.metrics`).
+    x_meas : ndarray, shape (K, 6)
+        The state the controller was given at t_k (x plus measurement noise); x[:-1] when
+        not given.
+    u_delivered : ndarray, shape (K, 4)
+        The thrusts the thrusters produced (u, less any thruster fault); u when not given.
+    w_hat : ndarray, shape (K, 3)
+        The controller's estimate of a constant external force, target frame (zeros when
+        it has none, and when not given).
+    h : ndarray, shape (K, 3)
+        The candidate h(x_k) = tau_a(x_k) - R(psi_k)^T w_hat the controller used at each
+        step, body frame, N and N m (NaN when not given: a file written before it was
+        logged).
+    backend : ndarray of str, shape (K,)
+        What produced each command: ``sqp``, ``ipopt``, ``fallback`` or ``closed-form``
+        (``""`` when not given).
+    rescue : ndarray of bool, shape (K,)
+        Where a rescue solver produced the command (False when not given).
+    """
+
+    name: str
+    controller: str
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    tau: np.ndarray
+    w: np.ndarray
+    fallback: np.ndarray
+    solve_time: np.ndarray
+    iterations: np.ndarray
+    success: np.ndarray
+    V: np.ndarray
+    lyapunov_rate: np.ndarray
+    lyapunov_rate_aux: np.ndarray
+    target: np.ndarray
+    config: dict[str, Any]
+    status: str = "ok"
+    metrics: dict[str, float] = field(default_factory=dict)
+    x_meas: np.ndarray = None  # type: ignore[assignment]  # filled in by __post_init__
+    u_delivered: np.ndarray = None  # type: ignore[assignment]
+    w_hat: np.ndarray = None  # type: ignore[assignment]
+    h: np.ndarray = None  # type: ignore[assignment]
+    backend: np.ndarray = None  # type: ignore[assignment]
+    rescue: np.ndarray = None  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if self.x_meas is None:
+            object.__setattr__(self, "x_meas", np.array(self.x[:-1]))
+        if self.u_delivered is None:
+            object.__setattr__(self, "u_delivered", np.array(self.u))
+        K = len(self.u)
+        defaults = {
+            "w_hat": lambda: np.zeros((K, 3)),
+            "h": lambda: np.full((K, 3), np.nan),
+            "backend": lambda: np.full(K, "", dtype=str),
+            "rescue": lambda: np.zeros(K, dtype=bool),
+        }
+        for name, default in defaults.items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, default())
+
+    @property
+    def dt(self) -> float:
+        """Sampling period delta, s."""
+        return float(self.config["dt"])
+
+    @property
+    def u_max(self) -> float:
+        """Thrust limit u_max, N."""
+        return float(self.config["limits"]["u_max"])
+
+    @property
+    def du_max(self) -> float:
+        """Thrust increment limit Delta u_max, N per sample."""
+        return float(self.config["limits"]["du_max"])
+
+    @property
+    def error(self) -> np.ndarray:
+        """Error state in the target frame, shape (K+1, 6); see :func:`error_state`."""
+        return error_state(self.x, self.target)
+
+    @property
+    def du(self) -> np.ndarray:
+        """Thrust increments u_k - u_{k-1}, k = 1..K-1, shape (K-1, 4)."""
+        return np.diff(self.u, axis=0)
+
+
+def error_state(x: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Error from the DP target, expressed in the target frame.
+
+    Position error R(psi_t)^T (p - p_t), heading error wrapped to (-pi, pi], body
+    velocities unchanged. Since R(psi_t)^T R(psi) = R(psi - psi_t), the error obeys the
+    same model (3) as the vehicle, with the target at the origin as in the paper.
+
+    Parameters
+    ----------
+    x : ndarray, shape (6,) or (K, 6)
+        States in the inertial frame.
+    target : ndarray, shape (3,)
+        Target pose [x, y, psi].
+    """
+    x = np.asarray(x, dtype=float)
+    target = np.asarray(target, dtype=float)
+    e = np.array(x, copy=True)
+    rot_t = np.asarray(rotation(float(target[2])))[:2, :2]
+    e[..., 0:2] = (x[..., 0:2] - target[0:2]) @ rot_t  # row vectors: (R^T d)^T = d^T R
+    e[..., 2] = wrap_angle(x[..., 2] - target[2])
+    return e

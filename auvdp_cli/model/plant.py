@@ -1,0 +1,92 @@
+"""The simulated vehicle as the controllers meet it at sea: the plant's own model
+(possibly not the controllers'), the external force w of (1), measurement noise and
+thruster faults. Everything is seeded: the same scenario gives the same run, bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from auvdp_cli.model.vehicle import FALCON, NTAU, NU, Vehicle, rotation
+from auvdp_cli.scenario.schema import Scenario
+
+
+def plant_vehicle(scenario: Scenario, nominal: Vehicle = FALCON) -> Vehicle:
+    """The nominal vehicle with the scenario's ``plant.mismatch`` factors applied."""
+    m = scenario.plant.mismatch
+    M, lin, quad = (
+        np.broadcast_to(np.asarray(f, float), (3,))
+        for f in (m.M, m.linear_damping, m.quadratic_damping)
+    )
+    B = nominal.B_matrix * np.broadcast_to(np.asarray(m.B, float), (NU,))
+    return dataclasses.replace(
+        nominal,
+        M_udot=nominal.M_udot * M[0],
+        M_vdot=nominal.M_vdot * M[1],
+        M_rdot=nominal.M_rdot * M[2],
+        X_u=nominal.X_u * lin[0],
+        Y_v=nominal.Y_v * lin[1],
+        N_r=nominal.N_r * lin[2],
+        D_u=nominal.D_u * quad[0],
+        D_v=nominal.D_v * quad[1],
+        D_r=nominal.D_r * quad[2],
+        B=tuple(tuple(float(b) for b in row) for row in B),
+    )
+
+
+class Plant:
+    """One sampling period of the true vehicle: ``x_next = step(x, u, w)``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Supplies dt, ``plant``, ``disturbance``, ``measurement`` and ``faults``.
+    nominal : Vehicle
+        The controllers' model; the plant applies ``plant.mismatch`` to it.
+    """
+
+    def __init__(self, scenario: Scenario, nominal: Vehicle = FALCON) -> None:
+        self.vehicle = plant_vehicle(scenario, nominal)
+        self.dt = scenario.dt
+        self._F = self.vehicle.discretize(scenario.dt, scenario.plant.substeps, "rk4")
+        self._dist = scenario.disturbance
+        self._meas = scenario.measurement
+        self._faults = scenario.faults
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the random streams (disturbance and measurement noise) from their seeds."""
+        self._dist_rng = np.random.default_rng(self._dist.seed)
+        self._meas_rng = np.random.default_rng(self._meas.seed)
+
+    def measure(self, x: np.ndarray) -> np.ndarray:
+        """The state the controller sees: x plus Gaussian noise, shape (6,)."""
+        std = np.asarray(self._meas.noise_std)
+        return x + std * self._meas_rng.standard_normal(6) if std.any() else x.copy()
+
+    def external_force(self, t: float, x: np.ndarray) -> np.ndarray:
+        """w over [t, t + dt) in the body frame, shape (3,), N and N m."""
+        d = self._dist
+        w = np.asarray(d.constant, dtype=float).copy()
+        for wave in d.waves:
+            w += np.asarray(wave.amplitude) * np.sin(2 * np.pi * t / wave.period + wave.phase)
+        std = np.asarray(d.noise_std)
+        if std.any():
+            w += std * self._dist_rng.standard_normal(NTAU)
+        if d.frame == "inertial":  # the force is fixed in the earth frame: rotate into the body
+            w = rotation(float(x[2])).T @ w
+        return w
+
+    def delivered(self, t: float, u: np.ndarray) -> np.ndarray:
+        """The thrusts the thrusters produce for the command u at time t, shape (4,)."""
+        capacity = np.ones(NU)
+        for fault in self._faults:
+            if t >= fault.start:
+                capacity[fault.thruster - 1] = min(capacity[fault.thruster - 1], fault.capacity)
+        return capacity * u
+
+    def step(self, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """The state one sampling period later under the delivered thrusts u and force w."""
+        return np.asarray(self._F(x, self.vehicle.B_matrix @ u, w), dtype=float).ravel()

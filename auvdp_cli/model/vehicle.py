@@ -1,0 +1,200 @@
+"""The Saab SeaEye Falcon in the horizontal plane: eqs. (1)-(3) of the paper.
+
+This module is the single source of truth for the vehicle model. One symbolic CasADi
+function of the dynamics, :func:`dynamics`, drives the plant integrator, the NMPC
+predictions and the theory checks. ``docs/vehicles/falcon.md`` gives each parameter's
+value and source.
+
+The state is ``x = [x, y, psi, u, v, r]`` (m, m, rad, m/s, m/s, rad/s), the generalized
+force ``tau = [F_u, F_v, F_r]`` (N, N, N m), the thrusts ``u`` (4 horizontal thrusters, N).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+if TYPE_CHECKING:
+    from auvdp_cli.scenario.schema import Scenario
+
+NX = 6  # state size
+NTAU = 3  # generalized force size
+NU = 4  # thrusters
+
+_B_FALCON = (
+    (0.7974, 0.8643, 0.8127, 0.8270),
+    (0.6032, 0.5029, -0.5824, -0.5610),
+    (0.2945, -0.3302, -0.2847, 0.3505),
+)
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """Parameters of the 3-DOF model (1)-(3); defaults are the Falcon's.
+
+    Attributes
+    ----------
+    M_udot, M_vdot, M_rdot : float
+        Inertia including added mass, kg and kg m^2 (M = diag of these, P-1).
+    X_u, Y_v, N_r : float
+        Linear damping, positive numbers.
+    D_u, D_v, D_r : float
+        Quadratic damping, positive numbers.
+    B : tuple of tuples, shape (3, 4)
+        Thrust configuration matrix, tau = B u.
+    """
+
+    M_udot: float = 283.6
+    M_vdot: float = 593.2
+    M_rdot: float = 29.0
+    X_u: float = 26.9
+    Y_v: float = 35.8
+    N_r: float = 3.5
+    D_u: float = 241.3
+    D_v: float = 503.8
+    D_r: float = 76.9
+    B: tuple[tuple[float, ...], ...] = field(default=_B_FALCON)
+
+    @property
+    def M(self) -> np.ndarray:
+        """Inertia matrix M, shape (3, 3)."""
+        return np.diag([self.M_udot, self.M_vdot, self.M_rdot])
+
+    @property
+    def B_matrix(self) -> np.ndarray:
+        """Thrust configuration matrix B, shape (3, 4)."""
+        return np.array(self.B, dtype=float)
+
+    @cached_property
+    def B_pinv(self) -> np.ndarray:
+        """Moore-Penrose pseudo-inverse B+ = B^T (B B^T)^-1, shape (4, 3), eq. (10)."""
+        B = self.B_matrix
+        return B.T @ np.linalg.inv(B @ B.T)
+
+    @property
+    def b_plus(self) -> float:
+        """||B+||_inf, the maximum absolute row sum of B+ (the paper's b-bar-plus)."""
+        return float(np.abs(self.B_pinv).sum(axis=1).max())
+
+    @property
+    def m_underbar(self) -> float:
+        """Smallest eigenvalue of M (property P-1)."""
+        return float(min(self.M_udot, self.M_vdot, self.M_rdot))
+
+    def C(self, nu):
+        """Coriolis and centripetal matrix C(v), skew-symmetric (P-2)."""
+        u, v = nu[0], nu[1]
+        z = 0 * u
+        rows = [
+            [z, z, -self.M_vdot * v],
+            [z, z, self.M_udot * u],
+            [self.M_vdot * v, -self.M_udot * u, z],
+        ]
+        return _matrix(rows, nu)
+
+    def D(self, nu):
+        """Damping matrix D(v) = diag(X_u, Y_v, N_r) + diag(D_u|u|, D_v|v|, D_r|r|) (P-4)."""
+        u, v, r = nu[0], nu[1], nu[2]
+        z = 0 * u
+        rows = [
+            [self.X_u + self.D_u * _abs(u), z, z],
+            [z, self.Y_v + self.D_v * _abs(v), z],
+            [z, z, self.N_r + self.D_r * _abs(r)],
+        ]
+        return _matrix(rows, nu)
+
+    @cached_property
+    def dynamics(self) -> ca.Function:
+        """f(x, tau, w) -> xdot, eq. (3) with the external force w of eq. (1).
+
+        Inputs x (6), tau (3) in N and N m, w (3) in the body frame; output xdot (6).
+        """
+        x = ca.SX.sym("x", NX)
+        tau = ca.SX.sym("tau", NTAU)
+        w = ca.SX.sym("w", NTAU)
+        psi, nu = x[2], x[3:6]
+        nu_dot = ca.solve(
+            ca.DM(self.M), tau + w - ca.mtimes(self.C(nu), nu) - ca.mtimes(self.D(nu), nu)
+        )
+        xdot = ca.vertcat(ca.mtimes(rotation(psi), nu), nu_dot)
+        return ca.Function("f", [x, tau, w], [xdot], ["x", "tau", "w"], ["xdot"])
+
+    def discretize(self, dt: float, substeps: int = 1, method: str = "rk4") -> ca.Function:
+        """One sampling period of (3) under a zero-order hold: F(x, tau, w) -> x_next.
+
+        Parameters
+        ----------
+        dt : float
+            Sampling period delta, s.
+        substeps : int
+            Integration steps inside one period.
+        method : {"rk4", "euler"}
+            Explicit Runge-Kutta of order 4, or explicit Euler.
+        """
+        f = self.dynamics
+        x = ca.MX.sym("x", NX)
+        tau = ca.MX.sym("tau", NTAU)
+        w = ca.MX.sym("w", NTAU)
+        h = dt / substeps
+        xk = x
+        for _ in range(substeps):
+            if method == "rk4":
+                k1 = f(xk, tau, w)
+                k2 = f(xk + h / 2 * k1, tau, w)
+                k3 = f(xk + h / 2 * k2, tau, w)
+                k4 = f(xk + h * k3, tau, w)
+                xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            elif method == "euler":
+                xk = xk + h * f(xk, tau, w)
+            else:
+                raise ValueError(f"unknown integration method {method!r}")
+        return ca.Function("F", [x, tau, w], [xk], ["x", "tau", "w"], ["x_next"]).expand()
+
+
+def rotation(psi):
+    """R(psi) of eq. (2), numpy or CasADi."""
+    c, s = _cos(psi), _sin(psi)
+    z = 0 * psi
+    return _matrix([[c, -s, z], [s, c, z], [z, z, 1 + z]], psi)
+
+
+def wrap_angle(a):
+    """Wrap an angle (or array of angles) to (-pi, pi]."""
+    a = np.asarray(a, dtype=float)
+    w = np.mod(a + np.pi, 2 * np.pi) - np.pi
+    return np.where(w == -np.pi, np.pi, w)
+
+
+def _is_casadi(x) -> bool:
+    return isinstance(x, (ca.SX, ca.MX, ca.DM))
+
+
+def _matrix(rows, like):
+    if _is_casadi(like):
+        return ca.vertcat(*[ca.horzcat(*row) for row in rows])
+    return np.array(rows, dtype=float)
+
+
+def _abs(a):
+    return ca.fabs(a) if _is_casadi(a) else np.abs(a)
+
+
+def _cos(a):
+    return ca.cos(a) if _is_casadi(a) else np.cos(a)
+
+
+def _sin(a):
+    return ca.sin(a) if _is_casadi(a) else np.sin(a)
+
+
+FALCON = Vehicle()
+
+
+def vehicle_of(scenario: Scenario) -> Vehicle:
+    """The vehicle a scenario describes: the one place that chooses it (scenarios have no
+    vehicle section yet, so it is always the Falcon)."""
+    return FALCON

@@ -1,0 +1,105 @@
+"""The value types of the scenario keys, with their validators: finite and positive numbers,
+gains, 3- and 6-vectors, weight matrices (checked for shape, symmetry and definiteness) and
+names that become file names. The records of :mod:`auvdp_cli.scenario.schema` use them.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from typing import Annotated, Any, Union
+
+import numpy as np
+from pydantic import AfterValidator, Field
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Matrix = list[Any]
+
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
+
+
+def _safe_name(name: str) -> str:
+    """A name that becomes a file or folder name: no separators, no '..', not hidden."""
+    if not _SAFE_NAME.fullmatch(name) or ".." in name:
+        raise ValueError(
+            f"{name!r} cannot be used as a file name: use letters, digits, '_', '-', '.'"
+        )
+    return name
+
+
+SafeName = Annotated[str, AfterValidator(_safe_name)]
+
+
+def as_matrix(value: Matrix | float, n: int) -> np.ndarray:
+    """A config matrix as an (n, n) array: a list of n numbers is a diagonal, a scalar is
+    a multiple of the identity."""
+    if isinstance(value, (int, float)):
+        return float(value) * np.eye(n)
+    arr = np.asarray(value, dtype=float)
+    return np.diag(arr) if arr.ndim == 1 else arr
+
+
+def _finite(number: float) -> bool:
+    try:
+        return math.isfinite(number)
+    except OverflowError:  # an int beyond the float range
+        return False
+
+
+def _show(value: Any) -> str:
+    """A value as an error message quotes it (also used by :mod:`auvdp_cli.scenario.load`)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _matrix_check(n: int, definite: bool) -> AfterValidator:
+    kind = "positive definite" if definite else "positive semi-definite"
+
+    def check(value: Matrix) -> Matrix:
+        rows = [r if isinstance(r, list) else [r] for r in value]
+        flat = [e for r in rows for e in r]
+        if not all(isinstance(e, (int, float)) and not isinstance(e, bool) for e in flat):
+            raise ValueError(f"expected numbers, got {_show(value)}")
+        if not all(_finite(e) for e in flat):
+            raise ValueError(f"expected finite numbers, got {_show(value)}")
+        try:
+            arr = np.asarray(value, dtype=float)
+        except ValueError:
+            raise ValueError("expected rows of equal length") from None
+        if arr.shape not in ((n,), (n, n)):
+            raise ValueError(
+                f"expected {n} diagonal entries or a {n}x{n} matrix, got shape "
+                f"{'x'.join(map(str, arr.shape))}"
+            )
+        mat = as_matrix(value, n)
+        if not np.allclose(mat, mat.T):
+            raise ValueError("expected a symmetric matrix")
+        low = float(np.linalg.eigvalsh(mat).min())
+        if low < 0 or (definite and low <= 0):
+            raise ValueError(f"expected a {kind} matrix, smallest eigenvalue is {low:g}")
+        return value
+
+    return AfterValidator(check)
+
+
+def _gain_check(value: float | list[Finite]) -> float | list[Finite]:
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if arr.shape not in ((1,), (3,)) or not np.all(arr > 0):
+        raise ValueError("expected a positive number or 3 positive diagonal entries")
+    return value
+
+
+Gain = Annotated[Union[Positive, list[Finite]], AfterValidator(_gain_check)]
+Q6 = Annotated[Matrix, _matrix_check(6, definite=False)]
+P6 = Annotated[Matrix, _matrix_check(6, definite=False)]
+R3 = Annotated[Matrix, _matrix_check(3, definite=True)]
+
+
+Ki = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Scale3 = Union[Positive, Annotated[list[Positive], Field(min_length=3, max_length=3)]]
+Scale4 = Union[Positive, Annotated[list[Positive], Field(min_length=4, max_length=4)]]

@@ -8,9 +8,17 @@ and laws below are shared by several test modules (no test module imports anothe
 
 from __future__ import annotations
 
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import settings
 
 from auvdp_cli.model.vehicle import rotation
@@ -42,28 +50,153 @@ def tau_a_hand(e: np.ndarray, kp: float = 10.0, kd: float = 10.0) -> np.ndarray:
 # --- the Falcon's model (3), by hand ---------------------------------------------------
 
 # falcon.md, written out again here so that the tests do not read the module under test
-M = np.diag([116 + 167.6, 116 + 477.2, 13.1 + 15.9])
-LIN = np.array([26.9, 35.8, 3.5])
-QUAD = np.array([241.3, 503.8, 76.9])
+M_U, M_V, M_R = 116 + 167.6, 116 + 477.2, 13.1 + 15.9  # m - X_udot, m - Y_vdot, I_z - N_rdot
+M = np.diag([M_U, M_V, M_R])
+LIN = np.array([26.9, 35.8, 3.5])  # X_u, Y_v, N_r
+QUAD = np.array([241.3, 503.8, 76.9])  # D_u, D_v, D_r
+
+
+def _f(s: Sequence[float], tau: Sequence[float]) -> tuple[float, ...]:
+    """Eq. (3) written out element by element, on plain floats (a fine integration calls
+    it some 10^4 times: numpy's per-call overhead would dominate)."""
+    _, _, psi, u, v, r = s
+    c, sn = math.cos(psi), math.sin(psi)
+    (X_u, Y_v, N_r), (D_u, D_v, D_r) = LIN.tolist(), QUAD.tolist()
+    # C(v) v = [-M_V v r, M_U u r, M_V v u - M_U u v]; D(v) v = (lin + quad |v|) v
+    return (
+        c * u - sn * v,
+        sn * u + c * v,
+        r,
+        (tau[0] + M_V * v * r - (X_u + D_u * abs(u)) * u) / M_U,
+        (tau[1] - M_U * u * r - (Y_v + D_v * abs(v)) * v) / M_V,
+        (tau[2] - (M_V * v * u - M_U * u * v) - (N_r + D_r * abs(r)) * r) / M_R,
+    )
+
+
+def _floats(a: np.ndarray) -> tuple[float, ...]:
+    return tuple(float(v) for v in np.asarray(a).ravel())
+
+
+def _plus(s: Sequence[float], h: float, k: Sequence[float]) -> tuple[float, ...]:
+    """s + h k, element by element."""
+    return tuple(a + h * b for a, b in zip(s, k, strict=True))
 
 
 def f_hand(x: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """Eq. (3) written out element by element."""
-    psi, (u, v, r) = x[2], x[3:]
-    c, s = np.cos(psi), np.sin(psi)
-    Mu, Mv, _ = np.diag(M)
-    Cv = np.array([-Mv * v * r, Mu * u * r, Mv * v * u - Mu * u * v])
-    Dv = (LIN + QUAD * np.abs(x[3:])) * x[3:]
-    return np.concatenate([[c * u - s * v, s * u + c * v, r], (tau - Cv - Dv) / np.diag(M)])
+    """Eq. (3) written out element by element: xdot = f(x, tau), shape (6,)."""
+    return np.array(_f(_floats(x), _floats(tau)))
 
 
 def rk4_hand(x: np.ndarray, tau: np.ndarray, dt: float, n: int) -> np.ndarray:
     """n classical RK4 steps of f_hand over dt (a fine integration when n is large)."""
     h = dt / n
+    s, t = _floats(x), _floats(tau)
     for _ in range(n):
-        k1 = f_hand(x, tau)
-        k2 = f_hand(x + h / 2 * k1, tau)
-        k3 = f_hand(x + h / 2 * k2, tau)
-        k4 = f_hand(x + h * k3, tau)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
+        k1 = _f(s, t)
+        k2 = _f(_plus(s, h / 2, k1), t)
+        k3 = _f(_plus(s, h / 2, k2), t)
+        k4 = _f(_plus(s, h, k3), t)
+        slope = tuple(
+            b1 + 2 * b2 + 2 * b3 + b4 for b1, b2, b3, b4 in zip(k1, k2, k3, k4, strict=True)
+        )
+        s = _plus(s, h / 6, slope)
+    return np.array(s)
+
+
+# --- child processes -----------------------------------------------------------------
+
+#: Seconds after which a child process that has not done what a test waits for is taken
+#: for hung. Only a guard against a test hanging for ever: far beyond any wait of the
+#: suite even on a loaded machine, it decides no outcome.
+HANG = 600.0
+
+
+def wait_for(condition: Callable[[], bool], *procs: subprocess.Popen, what: str) -> None:
+    """Poll (every 10 ms) until ``condition()`` holds: what a test waits for, instead of
+    sleeping a fixed time. Fails at once if one of ``procs`` exits before (the condition
+    cannot come any more; its log says why), and after :data:`HANG` seconds."""
+    end = time.monotonic() + HANG
+    while not condition():
+        exited = [p for p in procs if p.poll() is not None]
+        if exited and not condition():
+            codes = ", ".join(f"{p.args!r} exited with {p.returncode}" for p in exited)
+            pytest.fail(f"waiting for {what}: {codes}")
+        if time.monotonic() > end:
+            pytest.fail(f"waiting for {what}: not after {HANG:g} s, a hung process?")
+        time.sleep(0.01)
+
+
+def stop(proc: subprocess.Popen, grace: float = 60.0) -> None:
+    """Terminate a child process started with ``start_new_session=True`` and wait for it;
+    if it is still there after ``grace`` s, kill its process group (its own children too).
+    Clean-up only: decides no outcome."""
+    if proc.poll() is None:
+        proc.terminate()
+    try:
+        proc.wait(timeout=grace)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+
+
+#: ``python -c`` code: the auvdp command line, as the installed script runs it, made to stop
+#: at a known point. The first closed loop that starts once a file matches the glob ARMED
+#: writes the file MARKER at its first step and waits there until signal SIGNUM has reached
+#: the process (the tool's own handler runs: in a loop it only notes the signal), then goes
+#: on; the loop's next check raises. A test waits for MARKER and then sends the signal, so
+#: the signal always arrives inside that closed loop, however loaded the machine is.
+#: Arguments: ARMED MARKER SIGNUM and then the auvdp arguments.
+SIGNAL_IN_LOOP = r"""
+import glob, signal, sys, time
+from contextlib import contextmanager
+from pathlib import Path
+
+from auvdp_cli.experiment import interrupt
+
+armed, marker, signum = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3])
+sys.argv = ["auvdp", *sys.argv[4:]]
+state = {"armed": False, "done": False}
+closed_loop, check = interrupt.closed_loop, interrupt.check
+
+
+@contextmanager
+def watched_loop():
+    state["armed"] = not state["done"] and bool(glob.glob(armed))
+    with closed_loop():
+        yield
+
+
+def watched_check():
+    if state["armed"] and not state["done"]:
+        state["done"] = True
+        got = []
+        handler = signal.getsignal(signum)
+
+        def note(n, frame):
+            got.append(n)
+            handler(n, frame)
+
+        signal.signal(signum, note)
+        marker.write_text("inside a closed loop\n")
+        try:
+            while not got:
+                time.sleep(0.01)
+        finally:
+            signal.signal(signum, handler)
+    check()
+
+
+interrupt.closed_loop, interrupt.check = watched_loop, watched_check
+from auvdp_cli.cli.app import app
+
+sys.exit(app())
+"""
+
+
+def auvdp_signalled_in_loop(
+    armed: Path | str, marker: Path, signum: int, *args: Path | str
+) -> list[str]:
+    """The command of :data:`SIGNAL_IN_LOOP`: ``auvdp ARGS`` that waits for ``signum`` in
+    the first closed loop started once a file matches ``armed``, after writing ``marker``."""
+    return [sys.executable, "-c", SIGNAL_IN_LOOP, str(armed), str(marker), str(int(signum)),
+            *map(str, args)]  # fmt: skip

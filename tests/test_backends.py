@@ -105,6 +105,7 @@ def test_inmpc_step_holds_19c_to_19f_and_agrees_with_ipopt(
     assert np.allclose(tau, ipopt_steps["inmpc"][k], atol=0.1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gains", [[], ["auxiliary.kp=[5, 6, 7]", "auxiliary.kd=4"]])
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
 def test_default_backend_closed_loop_follows_ipopt(name: str, gains: list[str]) -> None:
@@ -150,7 +151,7 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
         pytest.skip("no C compiler")
     monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
     before = len(backends.compiled_libraries())
-    build("inmpc", "sqp", "controllers.inmpc.horizon=2")
+    build("inmpc", "sqp", "controllers.inmpc.horizon=1")
     built = backends.compiled_libraries()[before:]
     assert len(built) == 2  # the SQP's functions and its IPOPT rescue's
     assert sorted(tmp_path.glob("*.so")) == sorted(built)
@@ -158,7 +159,7 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
     ctrl, _ = build(
         "inmpc",
         "sqp",
-        "controllers.inmpc.horizon=2",
+        "controllers.inmpc.horizon=1",
         "limits.u_max=400",
         "limits.du_max=50",
         "controllers.inmpc.Q=[1, 1, 1, 1, 1, 1]",

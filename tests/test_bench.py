@@ -17,8 +17,9 @@ from tests.conftest import CONFIGS
 SMOKE = str(CONFIGS / "smoke.yaml")
 
 
+@pytest.mark.slow
 def test_report_of_every_backend_and_horizon() -> None:
-    result = run_bench(SMOKE, None, (2, 3))
+    result = run_bench(SMOKE, None, (2, 5))  # NLPs the other tests compile too
     assert set(result.runs) == {"nmpc", "inmpc"}
     for kind, runs in result.runs.items():
         assert set(runs) == {"sqp", "ipopt"}
@@ -28,7 +29,7 @@ def test_report_of_every_backend_and_horizon() -> None:
         assert runs["ipopt"].speedup == pytest.approx(1.0)
         assert runs["ipopt"].rescues == 0  # a chain of one solver has nothing to rescue with
         scaling = result.scaling[kind]["sqp"]
-        assert scaling.horizons == [2, 3] and len(scaling.median_ms) == 2
+        assert scaling.horizons == [2, 5] and len(scaling.median_ms) == 2
         assert np.isfinite(scaling.exponent)
     text = format_bench(result)
     assert "solve time per step" in text and "exponent" in text
@@ -51,6 +52,7 @@ def test_closed_loop_cost_by_hand() -> None:
     assert residuals(traj, s, spec)["dtau"] <= 1e-9
 
 
+@pytest.mark.slow
 def test_bench_cli_json_and_bad_input() -> None:
     runner = CliRunner()
     done = runner.invoke(app, ["bench", SMOKE, "--backend", "sqp", "--horizons", "2", "--json"])
@@ -62,6 +64,7 @@ def test_bench_cli_json_and_bad_input() -> None:
     assert bad.exit_code == 2 and "unknown fatrop" in bad.output
 
 
+@pytest.mark.slow
 def test_sweep_benchmark_runs_its_eight_points() -> None:
     seconds = bench_sweep.time_runs(str(CONFIGS / "paper-sweep.yaml"), 0.3, 1)
     assert seconds > 0

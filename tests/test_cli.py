@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -14,7 +15,7 @@ from typer.testing import CliRunner, Result
 from auvdp_cli import __version__
 from auvdp_cli.cli.app import app
 from auvdp_cli.store.runs import read_run
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, HANG, auvdp_signalled_in_loop, stop, wait_for
 
 SMOKE = CONFIGS / "smoke.yaml"
 AUVDP = Path(sys.executable).parent / "auvdp"
@@ -366,14 +367,14 @@ def test_installed_script_exit_codes(tmp_path: Path) -> None:
     cwd.mkdir()
     env = {"PATH": "/usr/bin:/bin", "MPLBACKEND": "Agg", "HOME": str(home)}
     version = subprocess.run(
-        [AUVDP, "--version"], capture_output=True, text=True, env=env, timeout=60
+        [AUVDP, "--version"], capture_output=True, text=True, env=env, timeout=HANG
     )
     assert version.returncode == 0, version.stderr
     assert version.stdout.strip() == f"auvdp {__version__}"
 
     bad = subprocess.run(
         [AUVDP, "run", "nope.yaml"], capture_output=True, text=True, cwd=cwd, env=env,
-        timeout=60,
+        timeout=HANG,
     )  # fmt: skip
     assert bad.returncode == 2
     assert "Traceback" not in bad.stderr + bad.stdout
@@ -381,47 +382,38 @@ def test_installed_script_exit_codes(tmp_path: Path) -> None:
     assert list(cwd.iterdir()) == []  # no results/ folder
 
     usage = subprocess.run(
-        [AUVDP, "run"], capture_output=True, text=True, cwd=cwd, env=env, timeout=60
+        [AUVDP, "run"], capture_output=True, text=True, cwd=cwd, env=env, timeout=HANG
     )
     assert usage.returncode == 2  # click's usage error: missing CONFIG
     assert "Traceback" not in usage.stderr
 
 
+@pytest.mark.slow
 def test_sigterm_during_run_keeps_finished_files_and_no_traceback(tmp_path: Path) -> None:
-    """The first controller's file is complete; the interrupted one leaves no file."""
-    import signal
-    import subprocess
-    import sys
-    import time
+    """The first controller's file is complete; the interrupted one leaves no file.
 
-    auvdp = Path(sys.executable).parent / "auvdp"
-    out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [
-            auvdp,
-            "run",
-            "configs/paper.yaml",
-            "--out",
-            out,
-            "--no-plots",
-            "--only",
-            "pd",
-            "--only",
-            "inmpc",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.monotonic() + 120
-    while not (out / "pd.h5").exists():
-        assert proc.poll() is None and time.monotonic() < deadline
-        time.sleep(0.02)
-    time.sleep(0.5)  # inside the inmpc run now
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in err and "interrupted" in err
+    The signal is sent inside the inmpc run's closed loop, for sure: the command waits at
+    the loop's first step (tests/conftest.py, SIGNAL_IN_LOOP) until it has arrived. A fixed
+    sleep after pd.h5 appeared could outlast the run on a fast machine or, on a loaded one,
+    end while the inmpc controller was still being built, where the signal can be lost."""
+    out, marker, log = tmp_path / "out", tmp_path / "in-loop", tmp_path / "stderr.txt"
+    command = auvdp_signalled_in_loop(
+        out / "pd.h5", marker, signal.SIGTERM,
+        "run", CONFIGS / "paper.yaml", "--out", out, "--no-plots",
+        "--only", "pd", "--only", "inmpc",
+    )  # fmt: skip
+    with log.open("w") as stderr:
+        proc = subprocess.Popen(
+            command, stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True
+        )
+        try:
+            wait_for(marker.exists, proc, what="the inmpc closed loop")
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(timeout=HANG)
+        finally:
+            stop(proc)
+    err = log.read_text(encoding="utf-8")
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
     assert sorted(p.name for p in out.iterdir()) == ["pd.h5"]
-    from auvdp_cli.store.runs import read_run
-
     assert read_run(out / "pd.h5").status == "ok"

@@ -833,7 +833,7 @@ def test_any_input_gives_a_scenario_or_a_config_error(data: Any, items: list[str
         assert result.steps >= 1
 
 
-@pytest.mark.parametrize("path", sorted(Path("configs").glob("*.yaml")), ids=lambda p: p.name)
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.name)
 def test_every_shipped_config_is_valid(path: Path) -> None:
     scenario = load_scenario(str(path))
     assert scenario.controllers and scenario.steps >= 1

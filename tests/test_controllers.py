@@ -132,13 +132,13 @@ def test_nmpc_is_deterministic_after_reset(name: str) -> None:
     assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
 
 
-def test_euler_prediction_is_selectable() -> None:
-    ctrl, _ = build(
-        "nmpc", "controllers.nmpc.prediction.method=euler", "controllers.nmpc.horizon=3"
-    )
-    rk4, _ = build("nmpc", "controllers.nmpc.horizon=3")
+def test_euler_prediction_is_selectable(fresh) -> None:
+    """At the paper's horizon: the RK4 reference is then the NLP the other tests compile
+    too (on a cold cache of compiled code, one NLP fewer to compile)."""
+    ctrl, _ = build("nmpc", "controllers.nmpc.prediction.method=euler")
+    rk4, _ = fresh("nmpc")
     u, info = ctrl.step(STATES[1])
-    assert info.success and ctrl.horizon == 3
+    assert info.success and ctrl.horizon == rk4.horizon == 5
     assert not np.allclose(u, rk4.step(STATES[1])[0], atol=1e-3)
 
 

@@ -77,8 +77,8 @@ def test_off_by_default_and_the_nlp_is_the_papers_at_zero_estimate(name: str) ->
     first solve from the same start."""
     plain = load_scenario(PAPER).only([name])
     est = load_scenario(PAPER, estimating((name,))).only([name])
-    assert make_controller(plain.controllers[0], plain).observer is None  # type: ignore[attr-defined]
     a = make_controller(plain.controllers[0], plain)
+    assert a.observer is None  # type: ignore[attr-defined]
     b = make_controller(est.controllers[0], est)
     e0 = np.asarray(plain.x0)
     ua, _ = a.step(e0)
@@ -112,6 +112,7 @@ def offset_free() -> dict:
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
 def test_under_a_current_the_estimate_removes_the_offset_within_the_limits(
     offset_free: dict, name: str
@@ -134,6 +135,7 @@ def test_the_gain_must_be_in_0_1() -> None:
             load_scenario(CURRENT, estimating(("nmpc",), gain))
 
 
+@pytest.mark.slow
 def test_the_ipopt_backend_takes_the_estimate_too() -> None:
     """The NLP as written (MX, unscaled) carries w_hat as the scaled one does."""
     sets = [*estimating(("inmpc",)), "controllers.inmpc.solver=ipopt", "duration=50"]

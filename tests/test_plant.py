@@ -70,6 +70,7 @@ def current() -> dict:
     return {name: run_controller(s, name) for name in ("pd", "nmpc", "inmpc")}
 
 
+@pytest.mark.slow
 def test_under_a_constant_current_the_nmpcs_stay_near_the_target_within_limits(
     current: dict,
 ) -> None:
@@ -85,12 +86,14 @@ def test_under_a_constant_current_the_nmpcs_stay_near_the_target_within_limits(
     assert current["inmpc"].metrics["du_violations"] == 0
 
 
+@pytest.mark.slow
 def test_pd_offset_under_a_current_is_w_over_kp() -> None:
     """At rest, -R^T K_p eta balances the body-frame force R^T w: |eta| = |w| / k_p."""
     r = run_controller(load_scenario(CURRENT, ["duration=200"]), "pd")
     assert r.metrics["final_position_error"] == pytest.approx(np.hypot(50, 50) / 10, rel=0.01)
 
 
+@pytest.mark.slow
 def test_with_20_percent_model_error_all_three_reach_the_target() -> None:
     s = load_scenario(MISMATCH)
     heavier = plant_vehicle(s)
@@ -144,6 +147,7 @@ def test_monte_carlo_samples_lie_in_the_region_of_attraction() -> None:
     assert build_axes(load_scenario(MONTECARLO))[0] == axis  # seeded
 
 
+@pytest.mark.slow
 def test_the_integral_term_removes_the_offset_under_a_current() -> None:
     """PID-type auxiliary law: the 7.07 m offset of the PD law goes to (almost) zero."""
     s = load_scenario(CURRENT, ["duration=300", "auxiliary.ki=0.5"])

@@ -25,8 +25,9 @@ from auvdp_cli.store.summary import (
     summary_row,
     write_summary,
 )
+from tests.conftest import CONFIGS
 
-SMOKE = Path(__file__).resolve().parents[1] / "configs" / "smoke.yaml"
+SMOKE = CONFIGS / "smoke.yaml"
 
 
 @pytest.fixture(scope="module")

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
-import socket
 import subprocess
 import sys
-import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -32,7 +31,7 @@ from auvdp_cli.study.sweep import (
     run_point,
     run_sweep,
 )
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, HANG, auvdp_signalled_in_loop, stop, wait_for
 
 SWEEP = str(CONFIGS / "paper-sweep.yaml")
 PAPER = str(CONFIGS / "paper.yaml")
@@ -170,6 +169,7 @@ def test_a_failing_point_gets_a_row_that_says_why(tmp_path: Path) -> None:
     assert outcome.trajectory is None and "ConfigError" in outcome.error
 
 
+@pytest.mark.slow
 def test_process_pool_gives_the_inline_summary(tmp_path: Path) -> None:
     scenario = load_scenario(SWEEP, SHORT)
     axes = build_axes(scenario, grids=["limits.du_max=50,100"], zips=["auxiliary.kp=5,10"])
@@ -180,52 +180,62 @@ def test_process_pool_gives_the_inline_summary(tmp_path: Path) -> None:
     assert make_executor("local", 1, None) is inline
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+def scheduler_address(path: Path) -> str | None:
+    """The address a Dask scheduler wrote to its ``--scheduler-file``, once it is complete."""
+    try:
+        return str(json.loads(path.read_text(encoding="utf-8"))["address"])
+    except (OSError, ValueError, KeyError):  # not there yet, or not all written
+        return None
 
 
 @pytest.fixture
 def dask_cluster(tmp_path: Path) -> Iterator[str]:
-    """A real Dask scheduler and one single-threaded worker on 127.0.0.1."""
+    """A real Dask scheduler and one single-threaded worker on 127.0.0.1.
+
+    Nothing here depends on how fast they start: the scheduler picks a free port itself
+    (``--port 0``: no port chosen here that another process could take first) and writes
+    its address to a file once it listens; the worker starts then; the fixture waits until
+    the scheduler knows the worker. Each wait fails at once if the process exits."""
     pytest.importorskip("distributed")
-    port = free_port()
-    address = f"tcp://127.0.0.1:{port}"
+    from dask.distributed import Client
+
+    info = tmp_path / "scheduler.json"
     log = (tmp_path / "dask.log").open("w")
     common = {"stdout": log, "stderr": subprocess.STDOUT, "cwd": tmp_path}
-    scheduler = subprocess.Popen(
-        [BIN / "dask", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-        **common,  # type: ignore[arg-type]
-    )
-    worker = subprocess.Popen(
-        [
-            BIN / "dask",
-            "worker",
-            address,
-            "--nthreads",
-            "1",
-            "--nworkers",
-            "1",
-            "--no-dashboard",
-            "--host",
-            "127.0.0.1",
-        ],
-        **common,  # type: ignore[arg-type]
-    )
+    procs: list[subprocess.Popen] = []
     try:
-        from dask.distributed import Client
-
-        with Client(address, timeout="30s") as client:
-            client.wait_for_workers(1, timeout=60)
+        scheduler = subprocess.Popen(
+            [BIN / "dask", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+             "--scheduler-file", info],
+            start_new_session=True,
+            **common,  # type: ignore[arg-type]
+        )  # fmt: skip
+        procs.append(scheduler)
+        wait_for(lambda: scheduler_address(info) is not None, scheduler, what="the scheduler")
+        address = scheduler_address(info)
+        assert address is not None
+        worker = subprocess.Popen(
+            [BIN / "dask", "worker", address, "--nthreads", "1", "--nworkers", "1",
+             "--no-dashboard", "--host", "127.0.0.1"],
+            start_new_session=True,
+            **common,  # type: ignore[arg-type]
+        )  # fmt: skip
+        procs.append(worker)
+        with Client(address, timeout=f"{HANG}s") as client:
+            wait_for(
+                lambda: len(client.scheduler_info()["workers"]) >= 1,
+                scheduler,
+                worker,
+                what="the Dask worker",
+            )
         yield address
     finally:
-        for proc in (worker, scheduler):
-            proc.terminate()
-            proc.wait(timeout=30)
+        for proc in reversed(procs):  # the worker, then the scheduler
+            stop(proc)
         log.close()
 
 
+@pytest.mark.slow
 def test_dask_executor_gives_the_local_summary(tmp_path: Path, dask_cluster: str) -> None:
     scenario = load_scenario(SWEEP, SHORT)
     grids, zips = ["limits.du_max=50,100"], ["auxiliary.kp=5,10", "auxiliary.kd=5,10"]
@@ -245,6 +255,7 @@ def test_dask_executor_gives_the_local_summary(tmp_path: Path, dask_cluster: str
     assert len(list((tmp_path / "dask" / "runs").glob("*.h5"))) == 8
 
 
+@pytest.mark.slow
 def test_sweep_figures_are_drawn_and_redrawn_from_the_files(tmp_path: Path) -> None:
     scenario = load_scenario(SWEEP, SHORT)
     sweep_scenario(scenario, tmp_path, grids=["limits.du_max=50,100"], workers=1)
@@ -260,13 +271,14 @@ def test_sweep_figures_are_drawn_and_redrawn_from_the_files(tmp_path: Path) -> N
     assert not list((tmp_path / "runs").glob("*.png"))  # runs/ is not drawn as a run folder
 
 
+@pytest.mark.slow
 def test_ctrl_c_keeps_finished_runs_and_a_rerun_completes_them(tmp_path: Path) -> None:
     args = [
         BIN / "auvdp",
         "sweep",
         SWEEP,
         "--set",
-        "duration=8",
+        "duration=2",  # the interruption does not need a long run to fall into (see below)
         "--workers",
         "1",
         "--no-plots",
@@ -277,19 +289,27 @@ def test_ctrl_c_keeps_finished_runs_and_a_rerun_completes_them(tmp_path: Path) -
         "--zip",
         "auxiliary.kd=5,10",
     ]
+    # Ctrl-C inside the closed loop of the run after the first finished one, for sure: the
+    # command waits at that loop's first step until the signal is there (SIGNAL_IN_LOOP in
+    # tests/conftest.py). Sent as soon as a file appeared, it fell between two runs, into
+    # the building of the next controller, where it can be lost (the sweep then finished).
+    runs, marker = tmp_path / "cut" / "runs", tmp_path / "in-loop"
+    command = auvdp_signalled_in_loop(
+        runs / "*.h5", marker, signal.SIGINT, *args[1:], "--out", tmp_path / "cut"
+    )
     proc = subprocess.Popen(
-        [*args, "--out", tmp_path / "cut"],
+        command,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        start_new_session=True,
     )
-    runs = tmp_path / "cut" / "runs"
-    deadline = time.monotonic() + 120
-    while not (runs.exists() and len(list(runs.glob("*.h5"))) >= 1):
-        assert proc.poll() is None and time.monotonic() < deadline
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
+    try:
+        wait_for(marker.exists, proc, what="the second run's closed loop")
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=HANG)
+    finally:
+        stop(proc)
     assert proc.returncode == 130, err
     assert "Traceback" not in err + out and "interrupted" in err
     kept = list(runs.glob("*.h5"))

@@ -65,15 +65,20 @@ def _scenario(config: Path, overrides: list[str] | None, only: list[str] | None)
 
 @contextmanager
 def _reported() -> Iterator[None]:
-    """Turn the tool's own errors into one line per problem and exit code 2."""
+    """Turn the tool's own errors into one line per problem and exit code 2, and Ctrl-C or
+    SIGTERM into exit code 130 (also one that arrived where it could not be raised)."""
+    interrupt.clear()
     try:
         with interrupt.on_sigterm():
             yield
+            if interrupt.pending():
+                raise KeyboardInterrupt
     except AuvdpError as exc:
         for line in str(exc).splitlines():
             errors.print(Text.assemble(("error: ", "bold red"), line))
         raise typer.Exit(exc.exit_code) from None
     except KeyboardInterrupt:
+        interrupt.clear()
         errors.print("interrupted: finished run files are kept")
         raise typer.Exit(130) from None
 

@@ -3,7 +3,10 @@
 CasADi catches a SIGINT that arrives inside a solver and reports a failed solve, which the
 run would take for a fallback and go on. While a closed loop runs, the handler here only
 notes the signal; :func:`check` raises KeyboardInterrupt between two steps. Outside a loop
-it raises at once.
+it raises at once, and notes the signal too: a KeyboardInterrupt raised inside CasADi's
+Python wrappers (while a controller is being built, say) can be swallowed there, so the
+next closed loop raises it again before its first step, and :func:`pending` tells the
+command, once its work is done, that it was interrupted.
 """
 
 from __future__ import annotations
@@ -18,9 +21,8 @@ _state = {"loops": 0, "pending": 0}
 
 
 def _handler(signum: int, frame: FrameType | None) -> None:
-    if _state["loops"]:
-        _state["pending"] = signum
-    else:
+    _state["pending"] = signum
+    if not _state["loops"]:
         raise KeyboardInterrupt
 
 
@@ -44,6 +46,7 @@ def on_sigterm() -> Iterator[None]:
 @contextmanager
 def closed_loop() -> Iterator[None]:
     """Defer SIGINT (unless ignored, as in pool workers) to the next :func:`check`."""
+    check()  # a signal noted before the loop (and swallowed where it was raised)
     install = _main_thread() and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN
     previous = signal.signal(signal.SIGINT, _handler) if install else None
     _state["loops"] += 1
@@ -60,3 +63,13 @@ def check() -> None:
     if _state["pending"]:
         _state["pending"] = 0
         raise KeyboardInterrupt
+
+
+def pending() -> bool:
+    """Whether a signal arrived that no :func:`check` has raised yet."""
+    return bool(_state["pending"])
+
+
+def clear() -> None:
+    """Forget a noted signal (the command has handled the interrupt)."""
+    _state["pending"] = 0

@@ -46,12 +46,14 @@ plot: $(STAMP)      ## redraw every figure under results/
 figures: run       ## refresh the README's figures from fresh runs
 	$(BIN)/auvdp run configs/current.yaml --force
 	$(BIN)/auvdp run configs/offset-free.yaml --force
+	$(BIN)/auvdp run configs/bluerov2.yaml --force
 	$(BIN)/auvdp sweep configs/paper-sweep.yaml
 	mkdir -p docs/figures
 	cp results/paper/fig*.png docs/figures/
 	for f in results/current/fig*.png; do cp $$f docs/figures/current_$$(basename $$f); done
 	cp results/offset-free/fig4_disturbance.png docs/figures/offset-free_fig4_disturbance.png
 	cp results/paper-sweep/sweep_*.png docs/figures/
+	for f in results/bluerov2/fig*.png; do cp $$f docs/figures/bluerov2_$$(basename $$f); done
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -20,8 +20,8 @@ from auvdp_cli.errors import AuvdpError
 from auvdp_cli.experiment.run import RunProgress
 from auvdp_cli.experiment.run import run_controller as experiment_run
 from auvdp_cli.experiment.trajectory import Trajectory
-from auvdp_cli.model.vehicle import FALCON, Vehicle
-from auvdp_cli.scenario.load import load_scenario
+from auvdp_cli.model.vehicle import Vehicle
+from auvdp_cli.scenario.load import load_scenario, scenario_from_dict
 from auvdp_cli.scenario.schema import Scenario
 from auvdp_cli.store.runs import read_run, read_runs, run_files, write_run
 from auvdp_cli.store.summary import run_rows, write_summary
@@ -41,7 +41,7 @@ __all__ = [
 def run_controller(
     scenario: Scenario,
     name: str,
-    vehicle: Vehicle = FALCON,
+    vehicle: Vehicle | None = None,
     progress: RunProgress | None = None,
     bound: bool = True,
 ) -> Trajectory:
@@ -93,8 +93,8 @@ def refuse_foreign_results(scenario: Scenario, out_dir: Path) -> None:
     mine = scenario.to_dict()
     entries = {c["name"]: c for c in mine.pop("controllers")}
     for path in run_files(out_dir):
-        try:
-            theirs = read_run(path).config
+        try:  # resolved again: files from before a key existed read with its default
+            theirs = scenario_from_dict(read_run(path).config).to_dict()
         except AuvdpError:
             theirs = {}
         entry = (theirs.pop("controllers", None) or [{}])[0]

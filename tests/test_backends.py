@@ -13,7 +13,13 @@ from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.control import make_controller
 from auvdp_cli.control.nlp import backends
 from auvdp_cli.control.nlp.backends import BACKENDS, DEFAULT_BACKEND, Problem, Solver, Stages
-from auvdp_cli.control.nmpc import attainable_rows, least_norm_thrusts, null_direction
+from auvdp_cli.model.allocation import (
+    ThrustBox,
+    attainable_set,
+    least_norm_thrusts,
+    null_basis,
+    scenario_box,
+)
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import FALCON
 from tests.conftest import CONFIGS, STATES, TOL, tau_a_hand
@@ -82,7 +88,7 @@ def test_nmpc_step_holds_4c_4d_and_agrees_with_ipopt(
     assert law.lyapunov_rate(e, tau) <= law.lyapunov_rate(e, law.tau(e)) + TOL  # (4d)
     # (4) fixes tau = B u only; the thrusts are the least-norm ones producing it
     assert np.allclose(tau, ipopt_steps["nmpc"][k], atol=0.1)
-    assert np.allclose(u, least_norm_thrusts(FALCON, tau, s.limits.u_max), atol=1e-9)
+    assert np.allclose(u, least_norm_thrusts(FALCON, tau, scenario_box(s)), atol=1e-9)
 
 
 @pytest.mark.parametrize("backend", FAST)
@@ -175,21 +181,24 @@ def test_attainable_rows_describe_the_thrust_box() -> None:
     """|G B u|_inf <= u_max for thrusts in the box, and a force with |G tau| <= u_max has
     least-norm thrusts in the box producing it."""
     rng = np.random.default_rng(0)
-    G, u_max = attainable_rows(FALCON), 500.0
-    assert np.allclose(B @ null_direction(FALCON), 0.0)
+    u_max = 500.0
+    box = ThrustBox(np.full(4, -u_max), np.full(4, u_max))
+    G, lo, hi = attainable_set(FALCON, box)
+    assert np.allclose(lo, -u_max) and np.allclose(hi, u_max)
+    assert np.allclose(B @ null_basis(FALCON), 0.0)
     for _ in range(200):
         u = rng.uniform(-u_max, u_max, 4)
         assert np.max(np.abs(G @ B @ u)) <= u_max * (1 + 1e-12)
-        u_min = least_norm_thrusts(FALCON, B @ u, u_max)
+        u_min = least_norm_thrusts(FALCON, B @ u, box)
         assert np.allclose(B @ u_min, B @ u) and np.max(np.abs(u_min)) <= u_max
         assert np.linalg.norm(u_min) <= np.linalg.norm(u) + 1e-9
     tau = rng.normal(size=(200, 3)) * 800.0
     inside = np.max(np.abs(tau @ G.T), axis=1) <= u_max
     assert 0 < inside.sum() < len(tau)
     for t in tau[inside]:
-        assert np.allclose(B @ least_norm_thrusts(FALCON, t, u_max), t)
+        assert np.allclose(B @ least_norm_thrusts(FALCON, t, box), t)
     for t in tau[~inside]:  # outside: no thrusts in the box produce it
-        assert not np.allclose(B @ least_norm_thrusts(FALCON, t, u_max), t, atol=1e-6)
+        assert not np.allclose(B @ least_norm_thrusts(FALCON, t, box), t, atol=1e-6)
 
 
 class _FakeSolver:

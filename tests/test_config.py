@@ -226,7 +226,7 @@ def test_non_positive_horizon_and_u_max() -> None:
     )
     data = paper()
     data["limits"]["u_max"] = -500.0
-    assert only_problem(data) == ("limits.u_max", "Input should be greater than 0 (got -500.0)")
+    assert only_problem(data) == ("limits.u_max", "expected positive finite numbers, got -500.0")
 
 
 def test_duration_shorter_than_dt() -> None:

@@ -19,7 +19,7 @@ from auvdp_cli.analysis.conditions import RELATIVE_TOLERANCE
 from auvdp_cli.experiment.metrics import TOLERANCE
 from auvdp_cli.experiment.trajectory import Trajectory
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
-from auvdp_cli.model.vehicle import FALCON, Vehicle
+from auvdp_cli.model.vehicle import Vehicle, vehicle_of_config
 from auvdp_cli.scenario.schema import Auxiliary
 
 
@@ -71,13 +71,15 @@ class RunCheck:
         return asdict(self)
 
 
-def check_runs(runs: Sequence[Trajectory], vehicle: Vehicle = FALCON) -> list[RunCheck]:
-    """The a-posteriori check of each run."""
-    return [check_run(r, vehicle) for r in runs]
+def check_runs(runs: Sequence[Trajectory]) -> list[RunCheck]:
+    """The a-posteriori check of each run, with the vehicle of its own config."""
+    return [check_run(r) for r in runs]
 
 
-def check_run(traj: Trajectory, vehicle: Vehicle = FALCON) -> RunCheck:
-    """What one run measured against the conditions (see :class:`RunCheck`)."""
+def check_run(traj: Trajectory, vehicle: Vehicle | None = None) -> RunCheck:
+    """What one run measured against the conditions (see :class:`RunCheck`); the vehicle
+    is the run's own unless another is given."""
+    vehicle = vehicle or vehicle_of_config(traj.config)
     du = float(np.abs(traj.du).max(initial=0.0))
     solved = ~np.asarray(traj.fallback, dtype=bool)
     residual = traj.lyapunov_rate - traj.lyapunov_rate_aux

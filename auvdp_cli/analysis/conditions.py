@@ -58,8 +58,9 @@ from auvdp_cli.analysis.quantities import (
 from auvdp_cli.control.incremental import derived_limits
 from auvdp_cli.errors import ConfigError, did_you_mean
 from auvdp_cli.experiment.trajectory import error_state
+from auvdp_cli.model.allocation import scenario_box
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
-from auvdp_cli.model.vehicle import FALCON, Vehicle
+from auvdp_cli.model.vehicle import Vehicle, vehicle_of
 from auvdp_cli.scenario.schema import INMPCSpec, Scenario
 
 #: Relative tolerance of ``lhs <= rhs``.
@@ -155,7 +156,7 @@ class _Setting:
 
 def check_scenario(
     scenario: Scenario,
-    vehicle: Vehicle = FALCON,
+    vehicle: Vehicle | None = None,
     controller: str | None = None,
     *,
     samples: int = 20000,
@@ -167,9 +168,11 @@ def check_scenario(
     ----------
     scenario : Scenario
         Gains from ``auxiliary``, u_max and du_max from ``limits``, x(0) = the error of
-        ``x0`` from ``target``, delta = ``dt``.
-    vehicle : Vehicle
-        The model (||B+||_inf, m_underbar, damping).
+        ``x0`` from ``target``, delta = ``dt``. With asymmetric or per-thruster limits,
+        u_max is the inner symmetric bound min_i min(u_max_i, -u_min_i) (the paper's
+        conditions assume |u_i| <= u_max); a note in the meanings says so.
+    vehicle : Vehicle, optional
+        The model (||B+||_inf, m_underbar, damping); default: the scenario's vehicle.
     controller : str, optional
         The inmpc entry whose tau_max, dtau_max and H are checked; default the first inmpc
         entry, or, without one, tau_max = u_max / ||B+||, dtau_max = du_max / (2 ||B+||),
@@ -182,6 +185,7 @@ def check_scenario(
     ConfigError
         If ``controller`` names no inmpc entry.
     """
+    vehicle = vehicle or vehicle_of(scenario)
     s = _setting(scenario, vehicle, controller)
     b = vehicle.b_plus
     x0_norm = float(np.linalg.norm(s.x0))
@@ -226,20 +230,25 @@ def _setting(scenario: Scenario, vehicle: Vehicle, controller: str | None) -> _S
     notes = []
     if np.ndim(scenario.auxiliary.kp) or np.ndim(scenario.auxiliary.kd):
         notes.append(f"diagonal gains: their largest entries kp = {kp:g}, kd = {kd:g} are used")
-    limits = scenario.limits
+    limits, box = scenario.limits, scenario_box(scenario)
+    if not box.symmetric:
+        notes.append(
+            f"the thrust limits are not one symmetric box: the conditions use the inner "
+            f"symmetric box |u_i| <= {box.inner:g} N"
+        )
     if entries:
         spec = entries[0]
         tau_max, dtau_max = derived_limits(spec, scenario, vehicle)
         H, entry, follows = spec.H, spec.name, spec.dtau_max is None
     else:
-        tau_max = limits.u_max / vehicle.b_plus
+        tau_max = box.inner / vehicle.b_plus
         dtau_max = limits.du_max / (2 * vehicle.b_plus)
         H, entry, follows = DEFAULT_H, None, True
         notes.append("no inmpc entry: tau_max = u_max/||B+||, dtau_max = du_max/(2||B+||), H = 200")
     return _Setting(
         kp=kp,
         kd=kd,
-        u_max=limits.u_max,
+        u_max=box.inner,
         du_max=limits.du_max,
         tau_max=tau_max,
         dtau_max=dtau_max,

@@ -49,10 +49,10 @@ import numpy as np
 
 from auvdp_cli.errors import SolverError
 from auvdp_cli.experiment.trajectory import Trajectory, error_state
-from auvdp_cli.model.allocation import allocate
+from auvdp_cli.model.allocation import ThrustBox, allocate, scenario_box
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.plant import plant_vehicle
-from auvdp_cli.model.vehicle import FALCON, NTAU, NU, NX, Vehicle
+from auvdp_cli.model.vehicle import NTAU, NX, Vehicle, vehicle_of
 from auvdp_cli.scenario.schema import Scenario
 
 _IPOPT: dict[str, Any] = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}
@@ -71,7 +71,7 @@ class MinimumTime:
         Interval boundaries, s.
     x : ndarray, shape (n+1, 6)
         Error state at those times (target frame), ``x[-1]`` = 0.
-    u : ndarray, shape (n, 4)
+    u : ndarray, shape (n, m)
         Thrust held over each interval, N.
     with_increments : bool
         Whether |u_k - u_k-1| <= du_max per sample was imposed.
@@ -86,7 +86,7 @@ class MinimumTime:
 
 def minimum_time(
     scenario: Scenario,
-    vehicle: Vehicle = FALCON,
+    vehicle: Vehicle | None = None,
     with_increments: bool = False,
     *,
     intervals: int = 60,
@@ -104,7 +104,7 @@ def minimum_time(
 
 def solve_minimum_time(
     scenario: Scenario,
-    vehicle: Vehicle = FALCON,
+    vehicle: Vehicle | None = None,
     with_increments: bool = False,
     *,
     intervals: int = 60,
@@ -117,15 +117,15 @@ def solve_minimum_time(
     ----------
     scenario : Scenario
         x0, target, ``limits.u_max`` (N), ``limits.du_max`` (N per sample) and ``dt`` (s).
-    vehicle : Vehicle
-        The model (3) and B.
+    vehicle : Vehicle, optional
+        The model (3) and B; default: the scenario's vehicle.
     with_increments : bool
         Also impose |u_i(t_k) - u_i(t_k-1)| <= du_max on samples of length dt.
     intervals : int
         N, the shooting intervals of the free-final-time problem.
     substeps : int
         RK4 steps per interval (per sample with increments).
-    u_prev : ndarray, shape (4,), optional
+    u_prev : ndarray, shape (m,), optional
         The command before the first one, N; None leaves the first command free.
 
     Raises
@@ -137,14 +137,16 @@ def solve_minimum_time(
     """
     if intervals < 1 or substeps < 1:
         raise ValueError(f"intervals and substeps must be >= 1, got {intervals}, {substeps}")
+    vehicle = vehicle or vehicle_of(scenario)
     x0 = error_state(np.array(scenario.x0), np.array(scenario.target))
-    u_max = scenario.limits.u_max
+    box = scenario_box(scenario)
     if not np.any(x0):
-        return MinimumTime(0.0, np.zeros(1), x0[None, :], np.zeros((0, NU)), with_increments)
+        empty = np.zeros((0, vehicle.n_thrusters))
+        return MinimumTime(0.0, np.zeros(1), x0[None, :], empty, with_increments)
     free = _free_time(scenario, vehicle, x0, intervals, substeps)
     if not with_increments:
         return free
-    problem = _Samples(vehicle, x0, u_max, scenario.limits.du_max, scenario.dt, substeps, u_prev)
+    problem = _Samples(vehicle, x0, box, scenario.limits.du_max, scenario.dt, substeps, u_prev)
     return _fewest_samples(problem, free)
 
 
@@ -166,34 +168,37 @@ def _rk4(vehicle: Vehicle, x: Any, tau: Any, h: Any, substeps: int) -> Any:
 def _free_time(
     scenario: Scenario, vehicle: Vehicle, x0: np.ndarray, n: int, substeps: int
 ) -> MinimumTime:
-    """min T s.t. x_{k+1} = F(x_k, B u_k, T/n), |u_k| <= u_max, x_0 = x(0), x_n = 0.
+    """min T s.t. x_{k+1} = F(x_k, B u_k, T/n), u_k in the box, x_0 = x(0), x_n = 0.
 
-    Variables T, x_1..x_n-1 and w_k = u_k / u_max; RK4 of :attr:`Vehicle.dynamics`.
+    Variables T, x_1..x_n-1 and w_k = u_k / u_scale (u_scale the largest u_max_i); RK4 of
+    :attr:`Vehicle.dynamics`.
     """
-    u_max = scenario.limits.u_max
-    xs, ws, hs = ca.SX.sym("x", NX), ca.SX.sym("w", NU), ca.SX.sym("h")
-    tau = ca.mtimes(ca.DM(vehicle.B_matrix), u_max * ws)
+    box = scenario_box(scenario)
+    u_scale, m = float(box.hi.max()), vehicle.n_thrusters
+    xs, ws, hs = ca.SX.sym("x", NX), ca.SX.sym("w", m), ca.SX.sym("h")
+    tau = ca.mtimes(ca.DM(vehicle.B_matrix), u_scale * ws)
     step = ca.Function("step", [xs, ws, hs], [_rk4(vehicle, xs, tau, hs, substeps)])
-    T, X, W = ca.MX.sym("T"), ca.MX.sym("X", NX, n - 1), ca.MX.sym("W", NU, n)
+    T, X, W = ca.MX.sym("T"), ca.MX.sym("X", NX, n - 1), ca.MX.sym("W", m, n)
     states = ca.horzcat(ca.DM(x0), X, ca.DM.zeros(NX))
     gaps = step.map(n)(states[:, :-1], W, T / n) - states[:, 1:]
     nlp: dict[str, Any] = {"x": ca.vertcat(T, ca.vec(X), ca.vec(W)), "f": T, "g": ca.vec(gaps)}
     solver = ca.nlpsol("minimum_time", "ipopt", nlp, {**_IPOPT, "ipopt.max_iter": 500})
-    box = np.concatenate([np.full(NX * (n - 1), np.inf), np.ones(NU * n)])
-    lbx, ubx = np.concatenate([[1e-3], -box]), np.concatenate([[1e5], box])
+    free = np.full(NX * (n - 1), np.inf)
+    lbx = np.concatenate([[1e-3], -free, np.tile(box.lo / u_scale, n)])
+    ubx = np.concatenate([[1e5], free, np.tile(box.hi / u_scale, n)])
     path, t_path = _pd_rollout(scenario, vehicle, x0)
     status = ""
     for factor in (1.0, 3.0):  # a second, slower first guess if the first fails
-        T0 = factor * _time_guess(vehicle, x0, u_max)
+        T0 = factor * _time_guess(vehicle, x0, box.inner)
         guess = _retimed(path, t_path, n, T0)[1:-1]
-        z0 = np.concatenate([[T0], guess.ravel(), np.zeros(NU * n)])
+        z0 = np.concatenate([[T0], guess.ravel(), np.zeros(m * n)])
         sol = solver(x0=z0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
         status = solver.stats()["return_status"]
         if status in _OK:
             z = np.asarray(sol["x"]).ravel()
             T_opt = float(z[0])
             x = np.vstack([x0, z[1 : 1 + NX * (n - 1)].reshape(n - 1, NX), np.zeros(NX)])
-            u = u_max * z[1 + NX * (n - 1) :].reshape(n, NU)
+            u = u_scale * z[1 + NX * (n - 1) :].reshape(n, m)
             return MinimumTime(T_opt, np.linspace(0, T_opt, n + 1), x, u, False)
     raise SolverError(
         f"minimum time from x(0) = {np.round(x0, 4).tolist()} with {n} intervals: IPOPT: {status}"
@@ -209,7 +214,7 @@ def _pd_rollout(
     states, limit = [x0], 1e-3 * np.linalg.norm(x0)
     while np.linalg.norm(states[-1]) > limit and len(states) * scenario.dt < max_time:
         e = states[-1]
-        tau = vehicle.B_matrix @ allocate(vehicle, law.tau(e), scenario.limits.u_max)
+        tau = vehicle.B_matrix @ allocate(vehicle, law.tau(e), scenario_box(scenario))
         states.append(np.asarray(plant(e, tau, np.zeros(NTAU))).ravel())
     return np.array(states), scenario.dt * np.arange(len(states))
 
@@ -224,7 +229,8 @@ def _retimed(path: np.ndarray, t_path: np.ndarray, n: int, T: float) -> np.ndarr
 
 def _time_guess(vehicle: Vehicle, x0: np.ndarray, u_max: float) -> float:
     """A first guess of T, s: rest-to-rest bang-bang without drag at the weakest
-    acceleration, plus the time to stop the initial velocities."""
+    acceleration, plus the time to stop the initial velocities (u_max: the inner symmetric
+    bound of the thrust box)."""
     force = u_max * np.abs(vehicle.B_matrix).sum(axis=1)  # largest F_u, F_v, F_r
     accel = force / np.diag(vehicle.M)
     travel = max(np.hypot(x0[0], x0[1]) / min(accel[0], accel[1]), abs(x0[2]) / accel[2])
@@ -235,34 +241,37 @@ def _time_guess(vehicle: Vehicle, x0: np.ndarray, u_max: float) -> float:
 
 
 class _Samples:
-    """Feasibility of reaching rest in K samples of dt with |u| <= u_max and |Delta u| <=
-    du_max, then holding it with a command in the null space of B."""
+    """Feasibility of reaching rest in K samples of dt with u in the box and |Delta u| <=
+    du_max, then holding it with a command in the null space of B. Thrusts are scaled by
+    the largest u_max_i."""
 
     def __init__(
         self,
         vehicle: Vehicle,
         x0: np.ndarray,
-        u_max: float,
+        box: ThrustBox,
         du_max: float,
         dt: float,
         substeps: int,
         u_prev: np.ndarray | None,
     ) -> None:
-        self.vehicle, self.x0, self.u_max, self.dt = vehicle, x0, u_max, dt
-        self.ratio = du_max / u_max  # increment bound in units of u_max
-        self.w_prev = None if u_prev is None else np.asarray(u_prev, dtype=float) / u_max
+        self.vehicle, self.x0, self.box, self.dt = vehicle, x0, box, dt
+        self.u_scale, self.m = float(box.hi.max()), vehicle.n_thrusters
+        self.ratio = du_max / self.u_scale  # increment bound in units of u_scale
+        self.w_prev = None if u_prev is None else np.asarray(u_prev, dtype=float) / self.u_scale
         F = vehicle.discretize(dt, substeps)
-        xs, ws = ca.SX.sym("x", NX), ca.SX.sym("w", NU)
-        tau = ca.mtimes(ca.DM(vehicle.B_matrix), u_max * ws)
+        xs, ws = ca.SX.sym("x", NX), ca.SX.sym("w", self.m)
+        tau = ca.mtimes(ca.DM(vehicle.B_matrix), self.u_scale * ws)
         self.step = ca.Function("sample", [xs, ws], [F(xs, tau, ca.DM.zeros(NTAU))]).expand()
 
     def solve(self, K: int, guess: MinimumTime) -> MinimumTime | None:
         """The solution reaching rest at sample K, or None if IPOPT finds none.
 
-        Variables x_1..x_K-1 (x_0 = x(0), x_K = 0), w_0..w_K-1 = u / u_max and the holding
+        Variables x_1..x_K-1 (x_0 = x(0), x_K = 0), w_0..w_K-1 = u / u_scale and the holding
         command w_K; constraints: the samples of (3), B w_K = 0 and every increment.
         """
-        X, W = ca.MX.sym("X", NX, K - 1), ca.MX.sym("W", NU, K + 1)
+        m = self.m
+        X, W = ca.MX.sym("X", NX, K - 1), ca.MX.sym("W", m, K + 1)
         states = ca.horzcat(ca.DM(self.x0), X, ca.DM.zeros(NX))
         gaps = self.step.map(K)(states[:, :-1], W[:, :-1]) - states[:, 1:]
         hold = ca.mtimes(ca.DM(self.vehicle.B_matrix), W[:, K])
@@ -278,20 +287,22 @@ class _Samples:
             "g": g,
         }
         solver = ca.nlpsol("fewest_samples", "ipopt", nlp, {**_IPOPT, "ipopt.max_iter": 150})
-        box = np.concatenate([np.full(NX * (K - 1), np.inf), np.ones(NU * (K + 1))])
+        free = np.full(NX * (K - 1), np.inf)
+        lbx = np.concatenate([-free, np.tile(self.box.lo / self.u_scale, K + 1)])
+        ubx = np.concatenate([free, np.tile(self.box.hi / self.u_scale, K + 1)])
         x_guess, w_guess = _on_samples(guess, K, self.dt)
-        z0 = np.concatenate([x_guess[1:-1].ravel(), w_guess.ravel() / self.u_max, np.zeros(NU)])
-        sol = solver(x0=z0, lbx=-box, ubx=box, lbg=-bound, ubg=bound)
+        z0 = np.concatenate([x_guess[1:-1].ravel(), w_guess.ravel() / self.u_scale, np.zeros(m)])
+        sol = solver(x0=z0, lbx=lbx, ubx=ubx, lbg=-bound, ubg=bound)
         if solver.stats()["return_status"] not in _OK:
             return None
         z = np.asarray(sol["x"]).ravel()
         x = np.vstack([self.x0, z[: NX * (K - 1)].reshape(K - 1, NX), np.zeros(NX)])
-        u = self.u_max * z[NX * (K - 1) :].reshape(K + 1, NU)[:K]
+        u = self.u_scale * z[NX * (K - 1) :].reshape(K + 1, m)[:K]
         return MinimumTime(round(K * self.dt, 12), self.dt * np.arange(K + 1), x, u, True)
 
 
 def _on_samples(guess: MinimumTime, K: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """A manoeuvre retimed to K samples of dt: states (K+1, 6) and thrusts (K, 4), N."""
+    """A manoeuvre retimed to K samples of dt: states (K+1, 6) and thrusts (K, m), N."""
     x = _retimed(guess.x, guess.t, K, K * dt)
     mid = (np.arange(K) + 0.5) * guess.time / K
     index = np.clip(np.searchsorted(guess.t, mid) - 1, 0, len(guess.u) - 1)
@@ -338,10 +349,12 @@ _BOUNDS: dict[str, float] = {}
 
 def time_bound(scenario: Scenario) -> float:
     """The minimum time (s) in which the plant's thrusters can bring the vehicle from x0 to
-    rest at the target (:func:`minimum_time`, |u_i| <= u_max, no
-    disturbance); NaN if that problem fails. Cached per start, target, limit and plant."""
+    rest at the target (:func:`minimum_time`, u within the thrust box, no disturbance); NaN
+    if that problem fails. Cached per start, target, limits, vehicle and plant."""
     mismatch = scenario.plant.mismatch.model_dump()
-    key = json.dumps([scenario.x0, scenario.target, scenario.limits.u_max, mismatch])
+    limits = [scenario.limits.u_max, scenario.limits.u_min]
+    vehicle = scenario.vehicle.model_dump(mode="json")
+    key = json.dumps([scenario.x0, scenario.target, limits, vehicle, mismatch])
     if key not in _BOUNDS:
         try:
             _BOUNDS[key] = minimum_time(scenario, plant_vehicle(scenario))

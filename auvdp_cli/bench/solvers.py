@@ -33,6 +33,7 @@ from auvdp_cli.control.nlp.backends import BACKENDS
 from auvdp_cli.experiment.metrics import compute_metrics
 from auvdp_cli.experiment.simulate import simulate
 from auvdp_cli.experiment.trajectory import Trajectory
+from auvdp_cli.model.allocation import scenario_box
 from auvdp_cli.model.vehicle import vehicle_of
 from auvdp_cli.scenario.load import load_scenario
 from auvdp_cli.scenario.schema import Scenario, as_matrix
@@ -215,15 +216,17 @@ def closed_loop_cost(traj: Trajectory, spec: Any) -> float:
 def residuals(traj: Trajectory, scenario: Scenario, spec: Any) -> dict[str, float]:
     """Largest violation of each constraint over the run (<= 0: held), in its units.
 
-    ``u``: max |u_i| - u_max (N); ``contraction``: max of dV/dx f(x, tau) - dV/dx f(x,
-    h(x)) over the non-fallback steps (W); for ``inmpc`` also ``du``: max |Delta u_i| -
+    ``u``: the largest excess of a thrust over its limit, u_i - u_max_i or u_min_i - u_i
+    (N); ``contraction``: max of dV/dx f(x, tau) - dV/dx f(x, h(x)) over the non-fallback
+    steps (W); for ``inmpc`` also ``du``: max |Delta u_i| -
     du_max (N), ``dtau``: max |tau - h(x)| - Delta tau_max (19e), ``tau``: max
     |tau_i| - tau_max (19c). h(x) is the one each step reported using.
     """
     solved = ~traj.fallback
+    box = scenario_box(scenario)
     rate_gap = traj.lyapunov_rate - traj.lyapunov_rate_aux
     out = {
-        "u": float(np.abs(traj.u).max() - scenario.limits.u_max),
+        "u": float(np.max(np.maximum(traj.u - box.hi, box.lo - traj.u))),
         "contraction": float(rate_gap[solved].max(initial=-np.inf)),
     }
     if spec.kind == "inmpc":

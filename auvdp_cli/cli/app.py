@@ -29,7 +29,7 @@ from auvdp_cli.scenario.schema import Scenario
 
 app = typer.Typer(
     name="auvdp",
-    help="Dynamic positioning of the Falcon AUV with Lyapunov-based NMPC (Shen and Shi).",
+    help="Dynamic positioning of AUVs with Lyapunov-based NMPC (Shen and Shi).",
     context_settings={"help_option_names": ["-h", "--help"]},
     no_args_is_help=True,
     add_completion=False,
@@ -95,7 +95,7 @@ def main(
         bool, typer.Option("--version", callback=_version, is_eager=True, help="Show version.")
     ] = False,
 ) -> None:
-    """Dynamic positioning of the Falcon AUV with Lyapunov-based NMPC."""
+    """Dynamic positioning of AUVs with Lyapunov-based NMPC."""
 
 
 @app.command()

@@ -10,7 +10,7 @@ from auvdp_cli.control.incremental import IncrementalNMPC
 from auvdp_cli.control.nmpc import NMPC
 from auvdp_cli.control.pd import PD
 from auvdp_cli.errors import ConfigError, did_you_mean
-from auvdp_cli.model.vehicle import FALCON, Vehicle
+from auvdp_cli.model.vehicle import Vehicle, vehicle_of
 from auvdp_cli.scenario.schema import ControllerSpec, Scenario
 
 REGISTRY: dict[str, Callable[[Any, Scenario, Vehicle], Controller]] = {
@@ -21,15 +21,16 @@ REGISTRY: dict[str, Callable[[Any, Scenario, Vehicle], Controller]] = {
 
 
 def make_controller(
-    spec: ControllerSpec, scenario: Scenario, vehicle: Vehicle = FALCON
+    spec: ControllerSpec, scenario: Scenario, vehicle: Vehicle | None = None
 ) -> Controller:
-    """Build the controller a scenario entry describes (its solver is built here, once)."""
+    """Build the controller a scenario entry describes (its solver is built here, once),
+    for the scenario's vehicle unless another nominal model is given."""
     try:
         factory = REGISTRY[spec.kind]
     except KeyError:
         hint = did_you_mean(spec.kind, list(REGISTRY))
         raise ConfigError([("kind", f"unknown controller kind {spec.kind!r}{hint}")]) from None
-    return factory(spec, scenario, vehicle)
+    return factory(spec, scenario, vehicle or vehicle_of(scenario))
 
 
 __all__ = ["REGISTRY", "Controller", "StepInfo", "make_controller"]

@@ -55,7 +55,7 @@ class Controller(Protocol):
     """A DP controller acting on the error state (the target at the origin).
 
     ``step(e)`` takes the error state e = [x, y, psi, u, v, r] in the target frame, shape
-    (6,), and returns the four thrusts to apply over the next sampling period, shape (4,),
+    (6,), and returns the m thrusts to apply over the next sampling period, shape (m,),
     with a :class:`StepInfo`.
     """
 
@@ -66,5 +66,5 @@ class Controller(Protocol):
         """Forget warm starts and previous commands before a new run."""
 
     def step(self, e: np.ndarray) -> tuple[np.ndarray, StepInfo]:
-        """Thrusts u (4,) in N for the error state e (6,)."""
+        """Thrusts u (m,) in N for the error state e (6,)."""
         ...

@@ -13,16 +13,18 @@ from typing import Any
 import numpy as np
 
 from auvdp_cli.control.nmpc import NMPC, Symbolic, _Constraints
-from auvdp_cli.model.allocation import allocate
+from auvdp_cli.model.allocation import allocate, scenario_box
 from auvdp_cli.model.vehicle import NTAU, Vehicle
 from auvdp_cli.scenario.schema import INMPCSpec, Scenario
 
 
 def derived_limits(spec: INMPCSpec, scenario: Scenario, vehicle: Vehicle) -> tuple[float, float]:
     """(tau_max, Delta tau_max): the config's values, or the paper's derivations
-    u_max / ||B+||_inf of (11) and Delta u_max / (2 ||B+||_inf), the first term of (21)."""
+    u_max / ||B+||_inf of (11) and Delta u_max / (2 ||B+||_inf), the first term of (21),
+    with u_max the inner symmetric bound of the thrust box."""
     b_plus = vehicle.b_plus
-    tau_max = spec.tau_max if spec.tau_max is not None else scenario.limits.u_max / b_plus
+    u_max = scenario_box(scenario).inner
+    tau_max = spec.tau_max if spec.tau_max is not None else u_max / b_plus
     dtau_max = spec.dtau_max if spec.dtau_max is not None else scenario.limits.du_max / (2 * b_plus)
     return float(tau_max), float(dtau_max)
 
@@ -43,8 +45,8 @@ class IncrementalNMPC(NMPC):
     def _to_tau(self, z: Any) -> Any:
         return z
 
-    def _input_bound(self) -> float:
-        return self.tau_max  # (19c)
+    def _input_bound(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.full(NTAU, -self.tau_max), np.full(NTAU, self.tau_max)  # (19c)
 
     def _input_scale(self) -> float:
         return self.tau_max

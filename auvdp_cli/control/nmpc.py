@@ -24,9 +24,9 @@ The NLP comes in two forms with the same solutions (see :mod:`.backends`):
   gain and every limit (a sweep over kp, kd, du_max or Q compiles nothing new). In this
   form (4) is solved over the forces tau = B u: (4) fixes only B u (u and u + s n cost the
   same for n spanning the null space of B, which leaves the NLP without isolated
-  solutions), so the decision is tau within the attainable set {B u : |u_i| <= u_max} =
-  {tau : |G tau|_inf <= u_max}, and the applied thrusts are the least-norm u with
-  B u = tau*(0) and |u_i| <= u_max.
+  solutions), so the decision is tau within the attainable set {B u : u_min <= u <= u_max}
+  = {tau : g_lo <= G tau <= g_hi} (its facets, :func:`attainable_set`), and the applied
+  thrusts are the least-norm u with B u = tau*(0) within the box.
 """
 
 from __future__ import annotations
@@ -41,9 +41,14 @@ import numpy as np
 from auvdp_cli.control.base import StepInfo
 from auvdp_cli.control.nlp.backends import Problem, Solver, Stages, make_solver
 from auvdp_cli.control.observer import DisturbanceObserver, body_force
-from auvdp_cli.model.allocation import allocate
+from auvdp_cli.model.allocation import (
+    allocate,
+    attainable_set,
+    least_norm_thrusts,
+    scenario_box,
+)
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
-from auvdp_cli.model.vehicle import NTAU, NU, NX, Vehicle
+from auvdp_cli.model.vehicle import NTAU, NX, Vehicle
 from auvdp_cli.scenario.schema import NMPCSpec, Scenario, as_matrix
 
 Symbolic = Any  # ca.SX or ca.MX expression
@@ -65,38 +70,9 @@ class _Constraints:
         self.ub += list(np.broadcast_to(np.asarray(ub, dtype=float), (n,)))
 
 
-def null_direction(vehicle: Vehicle) -> np.ndarray:
-    """Unit vector n spanning the null space of B (B n = 0), shape (4,)."""
-    return np.linalg.svd(vehicle.B_matrix)[2][-1]
-
-
-def attainable_rows(vehicle: Vehicle) -> np.ndarray:
-    """G, shape (6, 3), with {B u : |u_i| <= u_max} = {tau : |G tau|_inf <= u_max}.
-
-    u = B+ tau + s n spans the thrusts producing tau; each |u_i| <= u_max bounds s to an
-    interval [lo_i(tau), hi_i(tau)], and a feasible s exists iff lo_i <= hi_j for all
-    pairs (Fourier-Motzkin elimination of s): one row per pair i < j.
-    """
-    n, b_plus = null_direction(vehicle), vehicle.B_pinv
-    rows = []
-    for i in range(NU):
-        for j in range(i + 1, NU):
-            width = 1 / abs(n[i]) + 1 / abs(n[j])
-            rows.append((b_plus[j] / n[j] - b_plus[i] / n[i]) / width)
-    return np.array(rows)
-
-
-def least_norm_thrusts(vehicle: Vehicle, tau: np.ndarray, u_max: float) -> np.ndarray:
-    """argmin |u|_2 s.t. B u = tau, |u_i| <= u_max, for an attainable tau; shape (4,)."""
-    n, a = null_direction(vehicle), vehicle.B_pinv @ np.asarray(tau, dtype=float)
-    lo = np.max(-u_max / np.abs(n) - a / n)
-    hi = np.min(u_max / np.abs(n) - a / n)
-    s = float(np.clip(0.0, lo, hi)) if lo <= hi else 0.5 * (lo + hi)  # (hi < lo: rounding)
-    return np.clip(a + s * n, -u_max, u_max)
-
-
 class NMPC:
-    """Problem (4): the thrusts over the horizon decide, |u_i| <= u_max, contraction (4d).
+    """Problem (4): the thrusts over the horizon decide, u_min <= u <= u_max (4c), the
+    contraction (4d).
 
     Subclasses change what a stage's decision variable is (:meth:`_to_tau`), its bounds
     (:meth:`_input_bound`), the stage constraints (:meth:`_stage_constraints`), how the
@@ -110,7 +86,7 @@ class NMPC:
         self.spec = spec
         self.vehicle = vehicle
         self.dt = scenario.dt
-        self.u_max = scenario.limits.u_max
+        self.box = scenario_box(scenario)
         self.law = AuxiliaryLaw(vehicle, scenario.auxiliary)
         self.horizon = spec.horizon
         self.backend = spec.solver
@@ -135,19 +111,23 @@ class NMPC:
 
     def _input_size(self) -> int:
         """Thrusts u as written, forces tau in the scaled form."""
-        return NTAU if self.scaled else NU
+        return NTAU if self.scaled else self.vehicle.n_thrusters
 
     def _to_tau(self, z: Any) -> Any:
         """Generalized force of a stage's decision variable (symbolic or DM)."""
         return z if self.scaled else ca.mtimes(ca.DM(self.vehicle.B_matrix), z)
 
-    def _input_bound(self) -> float:
-        """Box of every decision input: |u_i| <= u_max (4c); none on tau (rows instead)."""
-        return np.inf if self.scaled else self.u_max
+    def _input_bound(self) -> tuple[np.ndarray, np.ndarray]:
+        """Box of every decision input: u_min <= u <= u_max (4c); none on tau (rows
+        instead)."""
+        if self.scaled:
+            return np.full(NTAU, -np.inf), np.full(NTAU, np.inf)
+        return self.box.lo, self.box.hi
 
     def _input_scale(self) -> float:
-        """Unit of the scaled inputs: u_max / ||B+||_inf, a force every direction attains."""
-        return self.u_max / self.vehicle.b_plus
+        """Unit of the scaled inputs: u_bar / ||B+||_inf (u_bar the inner symmetric bound of
+        the box), a force every direction attains."""
+        return self.box.inner / self.vehicle.b_plus
 
     def _stage_constraints(
         self, k: int, x: Symbolic, tau: Symbolic, w: Symbolic, c: _Constraints
@@ -156,23 +136,24 @@ class NMPC:
         the scaled form the attainable set of the forces (4c); w is the force estimate in
         the body frame (zero without an estimate)."""
         if self.scaled:
-            c.add(ca.mtimes(ca.DM(attainable_rows(self.vehicle)), tau), -self.u_max, self.u_max)
+            G, g_lo, g_hi = attainable_set(self.vehicle, self.box)
+            c.add(ca.mtimes(ca.DM(G), tau), g_lo, g_hi)
         if k == 0:
             self._contraction(x, tau, w, c)
 
     def _thrusts(self, z0: np.ndarray) -> np.ndarray:
         """Thrusts to apply from the first decision input."""
-        return least_norm_thrusts(self.vehicle, z0, self.u_max) if self.scaled else z0
+        return least_norm_thrusts(self.vehicle, z0, self.box) if self.scaled else z0
 
     def _candidate_input(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         """The theorem's feasible candidate at x, h(x) = B+ (tau_a(x) - w) (13), as a
         decision (w: the body-frame force estimate, zero without one)."""
-        u = allocate(self.vehicle, self.law.tau(x) - w, self.u_max)
+        u = allocate(self.vehicle, self.law.tau(x) - w, self.box)
         return self.vehicle.B_matrix @ u if self.scaled else u
 
     def _fallback_thrusts(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Thrusts of the candidate, applied when the solve fails."""
-        return allocate(self.vehicle, self.law.tau(x) - w, self.u_max)
+        return allocate(self.vehicle, self.law.tau(x) - w, self.box)
 
     # --- transcription ---------------------------------------------------------------
 
@@ -236,7 +217,7 @@ class NMPC:
         self._gains = (theta[-6:-3], theta[-3:]) if self.scaled else None
         f_scale, z_scale = (theta[0], theta[1]) if self.scaled else (1.0, 1.0)
         z_unit = float(values[1]) if self.scaled else 1.0
-        bound = self._input_bound() / z_unit
+        lo, hi = (b / z_unit for b in self._input_bound())
         variables, lbx, ubx, scale, ng = [], [], [], [], []
         c = _Constraints()
         cost: Symbolic = 0
@@ -244,8 +225,8 @@ class NMPC:
         for k in range(self.horizon):
             zk, x_next = sym.sym(f"z{k}", self.nz), sym.sym(f"x{k + 1}", NX)
             variables += [zk, x_next]
-            lbx += [-bound] * self.nz + [-np.inf] * NX
-            ubx += [bound] * self.nz + [np.inf] * NX
+            lbx += [*lo, *[-np.inf] * NX]
+            ubx += [*hi, *[np.inf] * NX]
             scale += [z_unit] * self.nz + [1.0] * NX
             tau = self._to_tau(z_scale * zk)
             w = body_force(w_hat, xk[2])  # rest needs tau = -w: R weighs tau + w

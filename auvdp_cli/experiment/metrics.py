@@ -38,9 +38,10 @@ def compute_metrics(traj: Trajectory) -> dict[str, float]:
         last ``metrics.steady_window`` seconds, m), ``max_abs_u`` (N), ``max_abs_du`` (N, between
         consecutive samples), ``control_energy`` (dt sum_k |u_k|^2, N^2 s), ``fallbacks``,
         ``rescues`` (steps whose command a rescue solver produced),
-        ``u_violations`` (samples with some |u_i| > u_max), ``du_violations`` (increments
-        with some |Delta u_i| > du_max), ``contraction_violations`` (non-fallback steps where
-        dV/dx f(x, tau) exceeds dV/dx f(x, tau_a(x))), ``max_contraction_residual`` (W),
+        ``u_violations`` (samples with some u_i outside [u_min_i, u_max_i]),
+        ``du_violations`` (increments with some |Delta u_i| > du_max),
+        ``contraction_violations`` (non-fallback steps where dV/dx f(x, tau) exceeds
+        dV/dx f(x, h(x))), ``max_contraction_residual`` (W),
         ``solve_time_median``, ``solve_time_p95``, ``solve_time_max`` (s).
     """
     cfg = traj.config["metrics"]
@@ -50,6 +51,8 @@ def compute_metrics(traj: Trajectory) -> dict[str, float]:
     residual = traj.lyapunov_rate - traj.lyapunov_rate_aux
     slack = TOLERANCE * np.maximum(1.0, np.abs(traj.lyapunov_rate_aux))
     solved = ~traj.fallback
+    u_min, u_max = traj.u_bounds
+    outside = (traj.u > u_max * (1 + TOLERANCE)) | (traj.u < u_min * (1 + TOLERANCE))
     return {
         "settling_time": settling_time(traj.t, e, cfg["settle_position"], cfg["settle_heading"]),
         "iae": float(np.trapezoid(pos, traj.t)),
@@ -60,7 +63,7 @@ def compute_metrics(traj: Trajectory) -> dict[str, float]:
         "control_energy": float(traj.dt * np.sum(traj.u**2)),
         "fallbacks": int(traj.fallback.sum()),
         "rescues": int(traj.rescue.sum()),
-        "u_violations": int(np.any(np.abs(traj.u) > traj.u_max * (1 + TOLERANCE), axis=1).sum()),
+        "u_violations": int(np.any(outside, axis=1).sum()),
         "du_violations": int(np.any(du > traj.du_max * (1 + TOLERANCE), axis=1).sum()),
         "contraction_violations": int(np.sum(solved & (residual > slack))),
         "max_contraction_residual": float(residual[solved].max(initial=-np.inf)),

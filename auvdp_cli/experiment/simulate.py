@@ -17,7 +17,7 @@ from auvdp_cli.experiment.trajectory import Trajectory, error_state
 from auvdp_cli.model.allocation import generalized_force
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.plant import Plant
-from auvdp_cli.model.vehicle import FALCON, NTAU, NU, Vehicle
+from auvdp_cli.model.vehicle import NTAU, Vehicle, vehicle_of
 from auvdp_cli.scenario.schema import Scenario
 
 Progress = Callable[[int, int], None]
@@ -26,7 +26,7 @@ Progress = Callable[[int, int], None]
 def simulate(
     scenario: Scenario,
     controller: Controller,
-    vehicle: Vehicle = FALCON,
+    vehicle: Vehicle | None = None,
     progress: Progress | None = None,
 ) -> Trajectory:
     """Run one closed loop of ``scenario.duration`` seconds.
@@ -38,8 +38,9 @@ def simulate(
         form is logged.
     controller : Controller
         Built once by :func:`auvdp_cli.control.make_controller`; reset here.
-    vehicle : Vehicle
-        The controllers' (nominal) model; the plant is this with ``plant.mismatch``.
+    vehicle : Vehicle, optional
+        The controllers' (nominal) model, default the scenario's vehicle; the plant is this
+        with ``plant.mismatch``.
     progress : callable, optional
         Called as ``progress(k, K)`` after each step.
 
@@ -49,11 +50,12 @@ def simulate(
         With status ``"ok"``, or ``"diverged: ..."`` and the samples up to that point.
     """
     K = scenario.steps
+    vehicle = vehicle or vehicle_of(scenario)
     plant = Plant(scenario, vehicle)
     law = AuxiliaryLaw(vehicle, scenario.auxiliary)
     target = np.asarray(scenario.target, dtype=float)
     bound = scenario.metrics.divergence_bound
-    log = _Log(K)
+    log = _Log(K, vehicle.n_thrusters)
     log.x[0] = scenario.x0
     status = "ok"
     controller.reset()
@@ -100,11 +102,11 @@ def _diverged(x: np.ndarray, target: np.ndarray, bound: float, t: float) -> str:
 class _Log:
     """The arrays a run fills in, sample by sample."""
 
-    def __init__(self, K: int) -> None:
+    def __init__(self, K: int, m: int) -> None:
         self.x = np.zeros((K + 1, 6))
         self.x_meas = np.zeros((K, 6))
-        self.u = np.zeros((K, NU))
-        self.u_delivered = np.zeros((K, NU))
+        self.u = np.zeros((K, m))
+        self.u_delivered = np.zeros((K, m))
         self.w = np.zeros((K, NTAU))
         self.w_hat = np.zeros((K, NTAU))
         self.h = np.zeros((K, NTAU))

@@ -25,7 +25,7 @@ class Trajectory:
         Sample times, s.
     x : ndarray, shape (K+1, 6)
         Plant state [x, y, psi, u, v, r] in the inertial frame (not wrapped).
-    u : ndarray, shape (K, 4)
+    u : ndarray, shape (K, m)
         Thrusts applied over [t_k, t_k+1), N.
     tau : ndarray, shape (K, 3)
         Generalized force B u, N and N m.
@@ -58,7 +58,7 @@ class Trajectory:
     x_meas : ndarray, shape (K, 6)
         The state the controller was given at t_k (x plus measurement noise); x[:-1] when
         not given.
-    u_delivered : ndarray, shape (K, 4)
+    u_delivered : ndarray, shape (K, m)
         The thrusts the thrusters produced (u, less any thruster fault); u when not given.
     w_hat : ndarray, shape (K, 3)
         The controller's estimate of a constant external force, target frame (zeros when
@@ -121,9 +121,12 @@ class Trajectory:
         return float(self.config["dt"])
 
     @property
-    def u_max(self) -> float:
-        """Thrust limit u_max, N."""
-        return float(self.config["limits"]["u_max"])
+    def u_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Thrust limits (u_min, u_max) per thruster, N, shape (m,) each."""
+        limits, m = self.config["limits"], self.u.shape[1]
+        hi = np.broadcast_to(np.asarray(limits["u_max"], dtype=float), (m,))
+        u_min = limits.get("u_min")
+        return (-hi if u_min is None else np.asarray(u_min, dtype=float)), hi
 
     @property
     def du_max(self) -> float:
@@ -137,7 +140,7 @@ class Trajectory:
 
     @property
     def du(self) -> np.ndarray:
-        """Thrust increments u_k - u_{k-1}, k = 1..K-1, shape (K-1, 4)."""
+        """Thrust increments u_k - u_{k-1}, k = 1..K-1, shape (K-1, m)."""
         return np.diff(self.u, axis=0)
 
 

@@ -9,18 +9,20 @@ import dataclasses
 
 import numpy as np
 
-from auvdp_cli.model.vehicle import FALCON, NTAU, NU, Vehicle, rotation
+from auvdp_cli.model.vehicle import NTAU, Vehicle, rotation, vehicle_of
 from auvdp_cli.scenario.schema import Scenario
 
 
-def plant_vehicle(scenario: Scenario, nominal: Vehicle = FALCON) -> Vehicle:
-    """The nominal vehicle with the scenario's ``plant.mismatch`` factors applied."""
+def plant_vehicle(scenario: Scenario, nominal: Vehicle | None = None) -> Vehicle:
+    """The nominal vehicle (default: the scenario's) with the scenario's ``plant.mismatch``
+    factors applied."""
+    nominal = nominal or vehicle_of(scenario)
     m = scenario.plant.mismatch
     M, lin, quad = (
         np.broadcast_to(np.asarray(f, float), (3,))
         for f in (m.M, m.linear_damping, m.quadratic_damping)
     )
-    B = nominal.B_matrix * np.broadcast_to(np.asarray(m.B, float), (NU,))
+    B = nominal.B_matrix * np.broadcast_to(np.asarray(m.B, float), (nominal.n_thrusters,))
     return dataclasses.replace(
         nominal,
         M_udot=nominal.M_udot * M[0],
@@ -43,11 +45,12 @@ class Plant:
     ----------
     scenario : Scenario
         Supplies dt, ``plant``, ``disturbance``, ``measurement`` and ``faults``.
-    nominal : Vehicle
-        The controllers' model; the plant applies ``plant.mismatch`` to it.
+    nominal : Vehicle, optional
+        The controllers' model (default: the scenario's vehicle); the plant applies
+        ``plant.mismatch`` to it.
     """
 
-    def __init__(self, scenario: Scenario, nominal: Vehicle = FALCON) -> None:
+    def __init__(self, scenario: Scenario, nominal: Vehicle | None = None) -> None:
         self.vehicle = plant_vehicle(scenario, nominal)
         self.dt = scenario.dt
         self._F = self.vehicle.discretize(scenario.dt, scenario.plant.substeps, "rk4")
@@ -80,8 +83,8 @@ class Plant:
         return w
 
     def delivered(self, t: float, u: np.ndarray) -> np.ndarray:
-        """The thrusts the thrusters produce for the command u at time t, shape (4,)."""
-        capacity = np.ones(NU)
+        """The thrusts the thrusters produce for the command u at time t, shape (m,)."""
+        capacity = np.ones(self.vehicle.n_thrusters)
         for fault in self._faults:
             if t >= fault.start:
                 capacity[fault.thruster - 1] = min(capacity[fault.thruster - 1], fault.capacity)

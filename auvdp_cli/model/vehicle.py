@@ -1,40 +1,38 @@
-"""The Saab SeaEye Falcon in the horizontal plane: eqs. (1)-(3) of the paper.
+"""A vehicle in the horizontal plane: eqs. (1)-(3) of the paper.
 
 This module is the single source of truth for the vehicle model. One symbolic CasADi
 function of the dynamics, :func:`dynamics`, drives the plant integrator, the NMPC
-predictions and the theory checks. ``docs/vehicles/falcon.md`` gives each parameter's
-value and source.
+predictions and the theory checks. A :class:`Vehicle` is built from a scenario's
+``vehicle`` section (:func:`vehicle_of`); the presets' numbers are in
+:mod:`auvdp_cli.scenario.vehicle`, their sources in ``docs/vehicles/``.
 
 The state is ``x = [x, y, psi, u, v, r]`` (m, m, rad, m/s, m/s, rad/s), the generalized
-force ``tau = [F_u, F_v, F_r]`` (N, N, N m), the thrusts ``u`` (4 horizontal thrusters, N).
+force ``tau = [F_u, F_v, F_r]`` (N, N, N m), the thrusts ``u`` (m horizontal thrusters, N).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from functools import cached_property
-from typing import TYPE_CHECKING
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
+
+from auvdp_cli.scenario.vehicle import VehicleSpec
 
 if TYPE_CHECKING:
     from auvdp_cli.scenario.schema import Scenario
 
 NX = 6  # state size
 NTAU = 3  # generalized force size
-NU = 4  # thrusters
-
-_B_FALCON = (
-    (0.7974, 0.8643, 0.8127, 0.8270),
-    (0.6032, 0.5029, -0.5824, -0.5610),
-    (0.2945, -0.3302, -0.2847, 0.3505),
-)
 
 
 @dataclass(frozen=True)
 class Vehicle:
-    """Parameters of the 3-DOF model (1)-(3); defaults are the Falcon's.
+    """Parameters of the 3-DOF model (1)-(3).
 
     Attributes
     ----------
@@ -44,20 +42,43 @@ class Vehicle:
         Linear damping, positive numbers.
     D_u, D_v, D_r : float
         Quadratic damping, positive numbers.
-    B : tuple of tuples, shape (3, 4)
-        Thrust configuration matrix, tau = B u.
+    B : tuple of tuples, shape (3, m)
+        Thrust configuration matrix, tau = B u, for m >= 3 thrusters.
     """
 
-    M_udot: float = 283.6
-    M_vdot: float = 593.2
-    M_rdot: float = 29.0
-    X_u: float = 26.9
-    Y_v: float = 35.8
-    N_r: float = 3.5
-    D_u: float = 241.3
-    D_v: float = 503.8
-    D_r: float = 76.9
-    B: tuple[tuple[float, ...], ...] = field(default=_B_FALCON)
+    M_udot: float
+    M_vdot: float
+    M_rdot: float
+    X_u: float
+    Y_v: float
+    N_r: float
+    D_u: float
+    D_v: float
+    D_r: float
+    B: tuple[tuple[float, ...], ...]
+
+    @classmethod
+    def from_spec(cls, spec: VehicleSpec) -> Vehicle:
+        """The vehicle a scenario's (resolved) ``vehicle`` section describes."""
+        (M_u, M_v, M_r), (X_u, Y_v, N_r) = spec.mass, spec.linear_damping
+        D_u, D_v, D_r = spec.quadratic_damping
+        return cls(
+            M_udot=float(M_u),
+            M_vdot=float(M_v),
+            M_rdot=float(M_r),
+            X_u=float(X_u),
+            Y_v=float(Y_v),
+            N_r=float(N_r),
+            D_u=float(D_u),
+            D_v=float(D_v),
+            D_r=float(D_r),
+            B=tuple(tuple(float(b) for b in row) for row in spec.B_matrix),
+        )
+
+    @property
+    def n_thrusters(self) -> int:
+        """m, the number of thrusters (columns of B)."""
+        return len(self.B[0])
 
     @property
     def M(self) -> np.ndarray:
@@ -66,12 +87,12 @@ class Vehicle:
 
     @property
     def B_matrix(self) -> np.ndarray:
-        """Thrust configuration matrix B, shape (3, 4)."""
+        """Thrust configuration matrix B, shape (3, m)."""
         return np.array(self.B, dtype=float)
 
     @cached_property
     def B_pinv(self) -> np.ndarray:
-        """Moore-Penrose pseudo-inverse B+ = B^T (B B^T)^-1, shape (4, 3), eq. (10)."""
+        """Moore-Penrose pseudo-inverse B+ = B^T (B B^T)^-1, shape (m, 3), eq. (10)."""
         B = self.B_matrix
         return B.T @ np.linalg.inv(B @ B.T)
 
@@ -191,10 +212,23 @@ def _sin(a):
     return ca.sin(a) if _is_casadi(a) else np.sin(a)
 
 
-FALCON = Vehicle()
+#: The paper's vehicle, the default preset (for tests and examples; the code takes the
+#: vehicle from the scenario).
+FALCON = Vehicle.from_spec(VehicleSpec())
 
 
 def vehicle_of(scenario: Scenario) -> Vehicle:
-    """The vehicle a scenario describes: the one place that chooses it (scenarios have no
-    vehicle section yet, so it is always the Falcon)."""
-    return FALCON
+    """The nominal vehicle of a scenario (the controllers' model), built once per distinct
+    ``vehicle`` section."""
+    return _vehicle(json.dumps(scenario.vehicle.model_dump(mode="json"), sort_keys=True))
+
+
+def vehicle_of_config(config: Mapping[str, Any]) -> Vehicle:
+    """The vehicle of a resolved scenario given as plain data (a run file's config); a
+    config from before scenarios had a ``vehicle`` section is the Falcon's."""
+    return _vehicle(json.dumps(config.get("vehicle") or {}, sort_keys=True))
+
+
+@lru_cache(maxsize=64)
+def _vehicle(spec: str) -> Vehicle:
+    return Vehicle.from_spec(VehicleSpec.model_validate(json.loads(spec)))

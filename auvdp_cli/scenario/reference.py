@@ -20,7 +20,7 @@ from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
 from auvdp_cli.scenario.schema import KINDS, ControllerSpec, Scenario
-from auvdp_cli.scenario.values import P6, Q6, R3, Gain, SafeName
+from auvdp_cli.scenario.values import P6, Q6, R3, Gain, PerThruster, SafeName
 
 #: The file this module writes, from the repository root.
 DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "configuration.md"
@@ -32,6 +32,7 @@ ENTRY = "controllers.<name>"
 # Types whose validator says more than their annotation: named by that validator.
 _LABELS: list[tuple[Any, str]] = [
     (Gain, "number > 0 or list of 3 numbers > 0"),
+    (PerThruster, "number > 0 or list of numbers > 0, one per thruster"),
     (Q6, "6x6 matrix, positive semi-definite"),
     (P6, "6x6 matrix, positive semi-definite"),
     (R3, "3x3 matrix, positive definite"),
@@ -162,9 +163,12 @@ def _flow(value: Any) -> str:
         return _number(value)
     if isinstance(value, str):
         return value if value else '""'
-    if isinstance(value, BaseModel):
-        changed = value.model_dump(exclude_defaults=True)
-        return _flow(changed)
+    if isinstance(value, BaseModel):  # the keys that differ from the record's defaults
+        try:
+            blank = type(value)().model_dump()
+        except ValueError:  # a record with required keys
+            return _flow(value.model_dump(exclude_defaults=True))
+        return _flow({k: v for k, v in value.model_dump().items() if blank.get(k) != v})
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_flow(v) for v in value) + "]"
     if isinstance(value, dict):

@@ -26,13 +26,15 @@ from auvdp_cli.scenario.values import (
     Gain,
     Ki,
     NonNegative,
+    PerThruster,
     Positive,
     SafeName,
     Scale3,
-    Scale4,
+    ScaleM,
     Vec3,
 )
 from auvdp_cli.scenario.values import as_matrix as as_matrix  # re-exported: the public helper
+from auvdp_cli.scenario.vehicle import VehicleSpec
 from auvdp_cli.scenario.yamlio import dump_yaml
 
 
@@ -63,7 +65,16 @@ class Auxiliary(Record):
 class Limits(Record):
     """Actuator limits of the thrusters."""
 
-    u_max: Positive = Field(500.0, description="|u_i| <= u_max, N (4c)")
+    u_max: PerThruster = Field(
+        500.0,
+        description="u_i <= u_max, N (4c): a number for every thruster or one per thruster",
+    )
+    u_min: list[Finite] | None = Field(
+        None,
+        description="u_min_i <= u_i, N, one negative number per thruster (asymmetric "
+        "thrusters such as the T200); none: -u_max. The paper's symmetric theory uses the "
+        "inner box |u_i| <= min(u_max, -u_min)",
+    )
     du_max: Positive = Field(
         100.0,
         description="|u_i(t_k) - u_i(t_k-1)| <= du_max, N (18); imposed by `inmpc` only, "
@@ -72,7 +83,7 @@ class Limits(Record):
 
 
 class Mismatch(Record):
-    """The plant's model against the controllers' (the Falcon's): factors on M (inertia
+    """The plant's model against the controllers' (the vehicle's): factors on M (inertia
     with added mass), the linear and the quadratic damping (surge, sway, yaw) and the
     columns of B (per thruster). All 1: no mismatch."""
 
@@ -89,8 +100,8 @@ class Mismatch(Record):
         1.0,
         description="factor on the plant's quadratic damping: a number or 3 (surge, sway, yaw)",
     )
-    B: Scale4 = Field(
-        1.0, description="factors on the plant's thrust columns: a number or 4 (per thruster)"
+    B: ScaleM = Field(
+        1.0, description="factors on the plant's thrust columns: a number or one per thruster"
     )
 
 
@@ -100,7 +111,8 @@ class Plant(Record):
     substeps: int = Field(20, ge=1, description="RK4 steps of the plant per sampling period")
     mismatch: Mismatch = Field(
         Mismatch(),
-        description="the plant's model against the controllers' (the Falcon's); all 1: no mismatch",
+        description="the plant's model against the controllers' (the scenario's vehicle); all "
+        "1: no mismatch",
     )
 
 
@@ -148,9 +160,9 @@ class Measurement(Record):
 
 
 class Fault(Record):
-    """Thruster ``thruster`` (1..4) delivers ``capacity`` times its command from ``start``."""
+    """Thruster ``thruster`` (1..m) delivers ``capacity`` times its command from ``start``."""
 
-    thruster: int = Field(ge=1, le=4, description="the faulty thruster, 1..4")
+    thruster: int = Field(ge=1, description="the faulty thruster, 1..m (the vehicle's B column)")
     start: NonNegative = Field(0.0, description="time from which the fault acts, s")
     capacity: Annotated[float, Field(ge=0, le=1)] = Field(
         0.0,
@@ -351,6 +363,11 @@ class Scenario(Record):
         description="the auxiliary PD law (5), shared by the PD baseline and the NMPCs' h(x); "
         "with `ki` > 0 the PID-type law",
     )
+    vehicle: VehicleSpec = Field(
+        VehicleSpec(),
+        description="the vehicle: a preset (`falcon`, `bluerov2-heavy`) and keys that override "
+        "its numbers (docs/vehicles/)",
+    )
     limits: Limits = Field(Limits(), description="actuator limits of the thrusters")
     plant: Plant = Field(
         Plant(),
@@ -368,7 +385,7 @@ class Scenario(Record):
     )
     faults: list[Fault] = Field(
         default_factory=list,
-        description="list of `{thruster: 1..4, start: s, capacity: 0..1}`: the thruster "
+        description="list of `{thruster: 1..m, start: s, capacity: 0..1}`: the thruster "
         "delivers capacity x its command from `start`",
     )
     metrics: Metrics = Field(
@@ -388,11 +405,34 @@ class Scenario(Record):
     def _check(self) -> Scenario:
         if self.duration < self.dt:
             raise ValueError(f"duration {self.duration} is shorter than one sample dt={self.dt}")
+        self._check_thrusters()
         names = [c.name for c in self.controllers]
         dupes = sorted({n for n in names if names.count(n) > 1})
         if dupes:
             raise ValueError(f"controller names must be unique, repeated: {', '.join(dupes)}")
         return self
+
+    def _check_thrusters(self) -> None:
+        """Keys sized by the number of thrusters m agree with the vehicle's B."""
+        m = self.vehicle.n_thrusters
+        sized = {
+            "limits.u_max": self.limits.u_max,
+            "limits.u_min": self.limits.u_min,
+            "plant.mismatch.B": self.plant.mismatch.B,
+        }
+        for key, value in sized.items():
+            if isinstance(value, list) and len(value) != m:
+                raise ValueError(
+                    f"{key}: expected one value per thruster ({m}, the columns of vehicle B), "
+                    f"got {len(value)}"
+                )
+        if self.limits.u_min is not None and any(u >= 0 for u in self.limits.u_min):
+            raise ValueError("limits.u_min: expected negative numbers (reverse thrust), N")
+        for fault in self.faults:
+            if fault.thruster > m:
+                raise ValueError(
+                    f"faults: thruster {fault.thruster}: the vehicle has {m} thrusters (1..{m})"
+                )
 
     @property
     def steps(self) -> int:

@@ -93,6 +93,24 @@ def _gain_check(value: float | list[Finite]) -> float | list[Finite]:
 
 
 Gain = Annotated[Union[Positive, list[Finite]], AfterValidator(_gain_check)]
+
+
+def _per_thruster_check(value: Any) -> float | list[float]:
+    numbers = value if isinstance(value, list) else [value]
+    if not numbers or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in numbers
+    ):
+        raise ValueError(
+            f"expected a positive number, or a list of one per thruster, got {_show(value)}"
+        )
+    if not all(_finite(v) and v > 0 for v in numbers):
+        raise ValueError(f"expected positive finite numbers, got {_show(value)}")
+    return [float(v) for v in value] if isinstance(value, list) else float(value)
+
+
+#: a number for every thruster, or a list of one per thruster (the length is checked
+#: against the vehicle by the scenario)
+PerThruster = Annotated[Any, AfterValidator(_per_thruster_check)]
 Q6 = Annotated[Matrix, _matrix_check(6, definite=False)]
 P6 = Annotated[Matrix, _matrix_check(6, definite=False)]
 R3 = Annotated[Matrix, _matrix_check(3, definite=True)]
@@ -102,4 +120,4 @@ Ki = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 Scale3 = Union[Positive, Annotated[list[Positive], Field(min_length=3, max_length=3)]]
-Scale4 = Union[Positive, Annotated[list[Positive], Field(min_length=4, max_length=4)]]
+ScaleM = Union[Positive, Annotated[list[Positive], Field(min_length=1)]]  # one per thruster

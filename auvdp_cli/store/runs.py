@@ -2,8 +2,8 @@
 
 One file per closed-loop run. Root attributes: ``format``, ``controller`` (the kind),
 ``name``, ``config`` (the resolved scenario with this controller only, YAML text),
-``status``, ``auvdp_version``. Datasets: ``t`` (K+1), ``x`` (K+1, 6), ``u`` (K, 4),
-``tau`` (K, 3), ``w`` (K, 3), ``x_meas`` (K, 6), ``u_delivered`` (K, 4), ``w_hat`` (K, 3),
+``status``, ``auvdp_version``. Datasets: ``t`` (K+1), ``x`` (K+1, 6), ``u`` (K, m),
+``tau`` (K, 3), ``w`` (K, 3), ``x_meas`` (K, 6), ``u_delivered`` (K, m), ``w_hat`` (K, 3),
 ``fallback`` (K), ``solver/time``, ``solver/iterations``,
 ``solver/success`` (K), ``lyapunov/V`` (K+1), ``lyapunov/rate``, ``lyapunov/rate_aux`` (K),
 ``target`` (3), and per step ``h`` (K, 3), ``solver/backend`` (K, strings) and

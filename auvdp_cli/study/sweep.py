@@ -28,6 +28,7 @@ from auvdp_cli.atomic import write_text
 from auvdp_cli.errors import AuvdpError, ConfigError
 from auvdp_cli.experiment.run import run_controller
 from auvdp_cli.experiment.trajectory import Trajectory
+from auvdp_cli.model.allocation import scenario_box
 from auvdp_cli.model.vehicle import rotation, vehicle_of
 from auvdp_cli.scenario.load import scenario_from_dict, set_path
 from auvdp_cli.scenario.schema import Scenario
@@ -161,7 +162,7 @@ def monte_carlo_axis(scenario: Scenario) -> Axis:
         raise ConfigError([("sweep.montecarlo", "not set")])
     kp, kd = (float(np.max(g)) for g in (scenario.auxiliary.kp, scenario.auxiliary.kd))
     b_plus = vehicle_of(scenario).b_plus
-    radius = mc.radius or roa_radius(kp, kd, scenario.limits.u_max, b_plus)
+    radius = mc.radius or roa_radius(kp, kd, scenario_box(scenario).inner, b_plus)
     rng = np.random.default_rng(mc.seed)
     dims = 3 if mc.state == "pose" else 6
     values = []

@@ -1,0 +1,161 @@
+"""The ``vehicle`` section of a scenario: a preset, and keys that override its numbers.
+
+The model class is the paper's (eqs. (1)-(3)): a diagonal inertia M (rigid body plus added
+mass), diagonal linear and quadratic damping, C(v) built from M, and tau = B u for any
+number m >= 3 of thrusters with rank B = 3. ``B`` is given as a 3 x m matrix, or computed
+from ``thrusters`` geometry: column i is [cos a_i, sin a_i, x_i sin a_i - y_i cos a_i].
+
+The presets' numbers live here and nowhere else (``docs/vehicles/`` gives their sources).
+A loaded scenario carries the resolved vehicle: a run file reruns from its own config.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from auvdp_cli.scenario.values import Finite, NonNegative, Positive
+
+#: The presets, by name: mass (diag of M), linear and quadratic damping (surge, sway, yaw,
+#: as positive numbers) and the thrust configuration matrix B (3 x m).
+PRESETS: dict[str, dict[str, Any]] = {
+    "falcon": {  # Saab SeaEye Falcon: docs/vehicles/falcon.md
+        "mass": [283.6, 593.2, 29.0],
+        "linear_damping": [26.9, 35.8, 3.5],
+        "quadratic_damping": [241.3, 503.8, 76.9],
+        "B": [
+            [0.7974, 0.8643, 0.8127, 0.8270],
+            [0.6032, 0.5029, -0.5824, -0.5610],
+            [0.2945, -0.3302, -0.2847, 0.3505],
+        ],
+    },
+    "bluerov2-heavy": {  # von Benzon et al. 2022, Table A1: docs/vehicles/bluerov2-heavy.md
+        "mass": [19.86, 20.62, 0.592],
+        "linear_damping": [13.7, 0.0, 0.0],
+        "quadratic_damping": [141.0, 217.0, 1.5],
+        "B": [
+            [-0.7071, -0.7071, 0.7071, 0.7071],
+            [0.7071, -0.7071, 0.7071, -0.7071],
+            [0.1888, -0.1888, -0.1888, 0.1888],
+        ],
+    },
+}
+Preset = Literal["falcon", "bluerov2-heavy"]
+Diag3 = Annotated[list[Positive], Field(min_length=3, max_length=3)]
+Damping3 = Annotated[list[NonNegative], Field(min_length=3, max_length=3)]
+
+
+class Thruster(BaseModel):
+    """One horizontal thruster: its position in the body frame and its direction."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
+
+    x: Finite = Field(description="position forward of the origin, m (body frame)")
+    y: Finite = Field(description="position to starboard of the origin, m (body frame)")
+    angle: Finite = Field(
+        description="direction of positive thrust, degrees from the surge axis towards starboard"
+    )
+
+
+def thruster_matrix(thrusters: list[Thruster]) -> np.ndarray:
+    """B, shape (3, m): column i is [cos a_i, sin a_i, x_i sin a_i - y_i cos a_i]."""
+    a = np.radians([t.angle for t in thrusters])
+    x, y = np.array([t.x for t in thrusters]), np.array([t.y for t in thrusters])
+    return np.vstack([np.cos(a), np.sin(a), x * np.sin(a) - y * np.cos(a)])
+
+
+class VehicleSpec(BaseModel):
+    """The vehicle: a preset (default the paper's Falcon) whose numbers any key below
+    replaces. ``B`` and ``thrusters`` are mutually exclusive."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
+
+    preset: Preset = Field(
+        "falcon",
+        description="`falcon` (the paper's Saab SeaEye Falcon) or `bluerov2-heavy`; the keys "
+        "below override the preset's numbers",
+    )
+    mass: Diag3 = Field(
+        PRESETS["falcon"]["mass"],
+        description="diagonal of M, rigid body plus added mass: m - X_udot, m - Y_vdot, "
+        "I_z - N_rdot (kg, kg, kg m^2); default: the preset's",
+    )
+    linear_damping: Damping3 = Field(
+        PRESETS["falcon"]["linear_damping"],
+        description="X_u, Y_v, N_r as positive numbers (N s/m, N s/m, N m s); default: the "
+        "preset's",
+    )
+    quadratic_damping: Damping3 = Field(
+        PRESETS["falcon"]["quadratic_damping"],
+        description="X_u|u|, Y_v|v|, N_r|r| as positive numbers (N s^2/m^2, N s^2/m^2, "
+        "N m s^2); default: the preset's",
+    )
+    B: list[list[Finite]] | None = Field(
+        None,
+        description="3 x m thrust configuration matrix, tau = B u (rows surge, sway, yaw); "
+        "default: the preset's, unless `thrusters` is given",
+    )
+    thrusters: Annotated[list[Thruster], Field(min_length=3)] | None = Field(
+        None,
+        description="one `{x, y, angle}` per thruster (m, m, degrees), B computed from the "
+        "geometry; instead of `B`",
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_preset(cls, data: Any) -> Any:
+        """Fill the keys the scenario leaves out (or sets to null) from the preset."""
+        if not isinstance(data, dict):
+            return data
+        preset = PRESETS.get(data.get("preset", "falcon"))
+        if preset is None:
+            return data  # the Literal names the presets
+        out = dict(data)
+        for key in ("mass", "linear_damping", "quadratic_damping"):
+            if out.get(key) is None:
+                out[key] = list(preset[key])
+        if out.get("B") is None and out.get("thrusters") is None:
+            out["B"] = [list(row) for row in preset["B"]]
+        return out
+
+    @model_validator(mode="after")
+    def _check(self) -> VehicleSpec:
+        if self.B is not None and self.thrusters is not None:
+            raise ValueError(
+                "give either B or thrusters, not both (set the other to null, e.g. "
+                "--set vehicle.B=null)"
+            )
+        if self.B is not None:
+            lengths = {len(row) for row in self.B}
+            if len(self.B) != 3 or len(lengths) != 1:
+                raise ValueError(
+                    "B: expected 3 rows (surge, sway, yaw) of one length m, the number of "
+                    f"thrusters; got {len(self.B)} rows of lengths {sorted(lengths)}"
+                )
+            if lengths.pop() < 3:
+                raise ValueError("B: expected at least 3 thrusters (columns)")
+        B = self.B_matrix
+        rank = int(np.linalg.matrix_rank(B))
+        if rank < 3:
+            given = "the thrusters' geometry gives" if self.thrusters is not None else "B has"
+            raise ValueError(
+                f"{given} rank {rank} < 3: the thrusters cannot produce every direction of "
+                "(surge, sway, yaw) force"
+            )
+        return self
+
+    @property
+    def B_matrix(self) -> np.ndarray:
+        """B, shape (3, m), from ``B`` or from the ``thrusters`` geometry."""
+        if self.thrusters is not None:
+            return thruster_matrix(self.thrusters)
+        return np.array(self.B, dtype=float)
+
+    @property
+    def n_thrusters(self) -> int:
+        """m, the number of thrusters."""
+        if self.thrusters is not None:
+            return len(self.thrusters)
+        return len(self.B[0]) if self.B else 0

@@ -8,12 +8,17 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from auvdp_cli.analysis.check import RunCheck, check_runs
-from auvdp_cli.analysis.conditions import check_scenario
+from auvdp_cli.analysis.conditions import (
+    CONSEQUENCE,
+    FLAG_COLUMNS,
+    check_scenario,
+    condition_flags,
+)
 from auvdp_cli.analysis.conditions import warnings as theory_warnings
 from auvdp_cli.analysis.minimum_time import minimum_time, with_time_bound
 from auvdp_cli.errors import AuvdpError
@@ -25,8 +30,19 @@ from auvdp_cli.scenario.load import load_scenario, scenario_from_dict
 from auvdp_cli.scenario.schema import Scenario
 from auvdp_cli.store.runs import read_run, read_runs, run_files, write_run
 from auvdp_cli.store.summary import run_rows, write_summary
+from auvdp_cli.study import effects
 from auvdp_cli.study.executors import make_executor
-from auvdp_cli.study.sweep import SweepProgress, build_axes, expand, load_sweep, run_sweep
+from auvdp_cli.study.folder import study_id
+from auvdp_cli.study.sweep import (
+    Axis,
+    Point,
+    SweepProgress,
+    build_axes,
+    expand,
+    load_sweep,
+    point_conditions,
+    run_sweep,
+)
 
 __all__ = [
     "load_scenario",
@@ -81,10 +97,16 @@ def run_scenario(
 
         order = {c.name: i for i, c in enumerate(scenario.controllers)}
         stored = sorted(read_runs(out_dir), key=lambda r: (order.get(r.name, len(order)), r.name))
-        write_summary(run_rows(stored), out_dir)
+        write_summary(run_rows(stored, [run_conditions(r) for r in stored]), out_dir)
         if plots:
             plot_runs(stored, Path(out_dir))
     return runs
+
+
+def run_conditions(run: Trajectory) -> dict[str, int]:
+    """Which of the paper's conditions hold for a stored run's own scenario."""
+    scenario = scenario_from_dict(run.config, source=f"run {run.name}")
+    return condition_flags(scenario, run.name if run.controller == "inmpc" else None)
 
 
 def refuse_foreign_results(scenario: Scenario, out_dir: Path) -> None:
@@ -106,6 +128,23 @@ def refuse_foreign_results(scenario: Scenario, out_dir: Path) -> None:
             )
 
 
+def plan_sweep(
+    scenario: Scenario, grids: Sequence[str] = (), zips: Sequence[str] = ()
+) -> tuple[list[Axis], list[Point]]:
+    """The axes and the validated points of a study; an axis that changes no selected
+    controller's closed loop is refused (:func:`auvdp_cli.study.effects.refuse_idle_axes`).
+
+    Raises
+    ------
+    ConfigError
+        For a point that is not a valid scenario, or an axis that changes nothing.
+    """
+    axes = build_axes(scenario, grids, zips)
+    points = expand(scenario, axes)
+    effects.refuse_idle_axes(points, axes)
+    return axes, points
+
+
 def sweep_scenario(
     scenario: Scenario,
     out_dir: str | Path,
@@ -117,17 +156,28 @@ def sweep_scenario(
     scheduler: str | None = None,
     plots: bool = True,
     progress: SweepProgress | None = None,
+    force: bool = False,
+    notify: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Run a parameter study (see :mod:`auvdp_cli.study.sweep`); returns the summary rows.
 
     ``grids`` and ``zips`` are ``KEY=V1,V2,...`` items adding to (or replacing keys of) the
     scenario's ``sweep:`` section. Finished points (files in ``out_dir/runs``) are not run
-    again.
+    again. A folder holding another study is refused unless ``force``, which starts it
+    afresh. ``notify`` gets one line on what is left to do.
     """
-    axes = build_axes(scenario, grids, zips)
-    points = expand(scenario, axes)
+    axes, points = plan_sweep(scenario, grids, zips)
     out = Path(out_dir)
-    rows = run_sweep(points, axes, out, make_executor(executor, workers, scheduler), progress)
+    rows = run_sweep(
+        points,
+        axes,
+        out,
+        make_executor(executor, workers, scheduler),
+        progress,
+        study=study_id(scenario.to_dict(), axes),
+        force=force,
+        notify=notify,
+    )
     if plots:
         from auvdp_cli.viz.sweep_figures import plot_sweep
 
@@ -135,23 +185,28 @@ def sweep_scenario(
     return rows
 
 
+def sweep_warnings(
+    scenario: Scenario, grids: Sequence[str] = (), zips: Sequence[str] = ()
+) -> list[str]:
+    """One line per condition of the paper that fails at some point of the study, e.g.
+    ``"(21) fails at 18 of 18 runs (the increment bound of Theorem 2 is not guaranteed)"``."""
+    _, points = plan_sweep(scenario, grids, zips)
+    flags = [point_conditions(p) for p in points]
+    lines = []
+    for eq, column in FLAG_COLUMNS.items():
+        failing = sum(1 for f in flags if not f[column])
+        if failing:
+            lines.append(f"{eq} fails at {failing} of {len(flags)} runs ({CONSEQUENCE[eq]})")
+    return lines
+
+
 def sweep_notes(
     scenario: Scenario, grids: Sequence[str] = (), zips: Sequence[str] = ()
 ) -> list[str]:
-    """Warnings about a sweep that may not do what it seems to."""
-    keys = {k for axis in build_axes(scenario, grids, zips) for k in axis.keys}
-    notes = []
-    for c in scenario.controllers:
-        fixed = [k for k in ("tau_max", "dtau_max") if getattr(c, k, None) is not None]
-        follows = {"tau_max": "limits.u_max", "dtau_max": "limits.du_max"}
-        for k in fixed:
-            own = f"controllers.{c.name}.{k}"
-            if follows[k] in keys and own not in keys:
-                notes.append(
-                    f"{own} is fixed at {getattr(c, k)}: it does not follow {follows[k]}; "
-                    f"pass --set {own}=null to derive it"
-                )
-    return notes
+    """Notes on how the study runs: controllers whose points share closed loops (run once,
+    measured per point)."""
+    _, points = plan_sweep(scenario, grids, zips)
+    return effects.shared_notes(points)
 
 
 def redraw(path: str | Path) -> list[tuple[Path, list[Path]]]:

@@ -16,7 +16,7 @@ controllers:
   - kind: pd
   - kind: nmpc
     horizon: 5
-    Q: &Q [1.0e4, 1.0e4, 1.0e2, 1.0e1, 1.0e1, 1.0e1]   # the paper prints five entries; see README
+    Q: &Q [1.0e4, 1.0e4, 1.0e2, 1.0e1, 1.0e1, 1.0e1]   # the paper prints five entries; see docs/theory.md
     R: &R [5.0e-3, 5.0e-3, 5.0e-2]                     # 5 diag(1e-3, 1e-3, 1e-2), weights tau
     P: &P [1.0e3, 1.0e3, 1.0e1, 1.0, 1.0, 1.0]         # Q_f of Section V
   - kind: inmpc
@@ -25,5 +25,7 @@ controllers:
     R: *R
     P: *P
     H: 200.0
-    tau_max: 318.0        # = u_max / ||B+||_inf, eq. (11), rounded as in the paper
-    dtau_max: 31.8        # = du_max / (2 ||B+||_inf), first term of (21), rounded
+    # tau_max and dtau_max are left to follow the limits: u_max / ||B+||_inf = 318.1 of
+    # (11) and du_max / (2 ||B+||_inf) = 31.8, the first term of (21) (the paper prints them
+    # rounded: 318 and 31.8). Pinning them here would stop a sweep over u_max or du_max
+    # from moving them (auvdp sweep then refuses such an axis).

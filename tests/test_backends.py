@@ -102,10 +102,10 @@ def test_inmpc_step_holds_19c_to_19f_and_agrees_with_ipopt(
     assert info.success and not info.fallback
     tau = B @ u
     assert np.allclose(u, np.linalg.pinv(B) @ tau)  # (10)
-    assert np.max(np.abs(tau)) <= 318.0 + TOL  # (19c)
+    assert np.max(np.abs(tau)) <= 500 / FALCON.b_plus + TOL  # (19c), tau_max of (11)
     xdot = np.asarray(FALCON.dynamics(e, tau, np.zeros(3))).ravel()
     assert np.max(np.abs(xdot)) <= 200.0 + TOL  # (19d) at s = 0
-    assert np.max(np.abs(tau - tau_a_hand(e))) <= 31.8 + TOL  # (19e)
+    assert np.max(np.abs(tau - tau_a_hand(e))) <= 100 / (2 * FALCON.b_plus) + TOL  # (19e)
     law = AuxiliaryLaw(FALCON, s.auxiliary)
     assert law.lyapunov_rate(e, tau) <= law.lyapunov_rate(e, law.tau(e)) + TOL  # (19f)
     assert np.allclose(tau, ipopt_steps["inmpc"][k], atol=0.1)

@@ -91,8 +91,7 @@ def test_paper_controllers(scenario: Scenario) -> None:
         )
         np.testing.assert_array_equal(as_matrix(spec.P, 6), np.diag([1e3, 1e3, 1e1, 1.0, 1.0, 1.0]))
     assert inmpc.H == 200.0
-    assert inmpc.tau_max == 318.0
-    assert inmpc.dtau_max == 31.8
+    assert inmpc.tau_max is None and inmpc.dtau_max is None  # they follow the limits
 
 
 def test_as_matrix_forms() -> None:

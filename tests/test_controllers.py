@@ -73,9 +73,9 @@ def test_derived_limits_follow_eq_11_and_21() -> None:
     b_plus = np.abs(np.linalg.pinv(FALCON.B_matrix)).sum(axis=1).max()
     assert tau_max == pytest.approx(500 / b_plus)
     assert dtau_max == pytest.approx(100 / (2 * b_plus))
-    s2 = scenario()
+    s2 = scenario("controllers.inmpc.tau_max=318", "controllers.inmpc.dtau_max=31.8")
     (spec2,) = s2.only(["inmpc"]).controllers
-    assert derived_limits(spec2, s2, FALCON) == (318.0, 31.8)  # the paper's, as set
+    assert derived_limits(spec2, s2, FALCON) == (318.0, 31.8)  # the paper's rounded, as set
 
 
 @pytest.mark.parametrize("e", STATES)
@@ -96,10 +96,10 @@ def test_inmpc_step_holds_19c_to_19f(e: np.ndarray, fresh) -> None:
     assert info.success and not info.fallback
     tau = FALCON.B_matrix @ u  # = B B+ tau*(0) = tau*(0)
     assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau)  # u = B+ tau, (10)
-    assert np.max(np.abs(tau)) <= 318.0 + TOL  # (19c)
+    assert np.max(np.abs(tau)) <= 500 / FALCON.b_plus + TOL  # (19c), tau_max of (11)
     xdot = np.asarray(FALCON.dynamics(e, tau, np.zeros(3))).ravel()
     assert np.max(np.abs(xdot)) <= 200.0 + TOL  # (19d) at s = 0
-    assert np.max(np.abs(tau - tau_a_hand(e))) <= 31.8 + TOL  # (19e)
+    assert np.max(np.abs(tau - tau_a_hand(e))) <= 100 / (2 * FALCON.b_plus) + TOL  # (19e)
     law = AuxiliaryLaw(FALCON, s.auxiliary)
     assert law.lyapunov_rate(e, tau) <= law.lyapunov_rate(e, law.tau(e)) + TOL  # (19f)
 

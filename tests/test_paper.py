@@ -74,7 +74,7 @@ def test_inmpc_stays_within_dtau_max_of_the_auxiliary_law(runs: dict[str, Trajec
     r = runs["inmpc"]
     law = AuxiliaryLaw(FALCON, load_scenario(PAPER).auxiliary)
     gap = [np.max(np.abs(r.tau[k] - law.tau(r.error[k]))) for k in range(len(r.u))]
-    assert max(gap) <= 31.8 + 1e-6
+    assert max(gap) <= 100 / (2 * FALCON.b_plus) + 1e-6  # Delta tau_max of (21)
 
 
 def test_lyapunov_function_decreases_under_pd(runs: dict[str, Trajectory]) -> None:

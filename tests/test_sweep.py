@@ -13,13 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvdp_cli.api import load_scenario, sweep_notes, sweep_scenario
+from auvdp_cli.api import load_scenario, plan_sweep, sweep_notes, sweep_scenario, sweep_warnings
 from auvdp_cli.control.incremental import derived_limits
-from auvdp_cli.errors import ConfigError
+from auvdp_cli.errors import AuvdpError, ConfigError
 from auvdp_cli.model.vehicle import FALCON
 from auvdp_cli.scenario.load import scenario_from_dict
 from auvdp_cli.store.runs import read_run
 from auvdp_cli.store.summary import read_summary_csv
+from auvdp_cli.study.effects import loop_id
 from auvdp_cli.study.executors import inline, local_pool, make_executor
 from auvdp_cli.study.sweep import (
     Outcome,
@@ -93,9 +94,56 @@ def test_du_max_moves_the_derived_dtau_max() -> None:
             point = scenario_from_dict(p.config)
             _, dtau = derived_limits(point.controllers[0], point, FALCON)
             assert dtau == pytest.approx(p.values["limits.du_max"] / (2 * FALCON.b_plus))
-    fixed = load_scenario(PAPER)
-    notes = sweep_notes(fixed, grids=["limits.du_max=50,100"])
-    assert any("controllers.inmpc.dtau_max is fixed at 31.8" in n for n in notes)
+    paper = load_scenario(PAPER)  # dtau_max follows du_max: the axis takes effect
+    _, points = plan_sweep(paper.only(["inmpc"]), grids=["limits.du_max=50,100"])
+    assert len({loop_id(p.config) for p in points}) == 2
+
+
+@pytest.mark.parametrize(
+    ("sets", "only", "words"),
+    [
+        (["controllers.inmpc.dtau_max=31.8"], ["inmpc"], "inmpc pins dtau_max = 31.8"),
+        (["controllers.inmpc.dtau_max=31.8"], ["inmpc"], "--set controllers.inmpc.dtau_max=null"),
+        ([], ["nmpc"], "nmpc (nmpc) only measures its increments against it"),
+        ([], ["pd", "nmpc"], "sweep it for inmpc entries (--only inmpc)"),
+    ],
+)
+def test_an_axis_that_changes_no_closed_loop_is_refused(
+    sets: list[str], only: list[str], words: str
+) -> None:
+    scenario = load_scenario(PAPER, sets).only(only)
+    with pytest.raises(ConfigError) as err:
+        plan_sweep(scenario, grids=["limits.du_max=50,100"])
+    message = str(err.value)
+    assert "limits.du_max: changes nothing" in message and words in message
+
+
+def test_points_sharing_a_closed_loop_run_once_and_are_measured_each(tmp_path: Path) -> None:
+    """nmpc beside inmpc under a du_max axis: nmpc's two points are one closed loop, run
+    once, each measured against its own du_max."""
+    scenario = load_scenario(PAPER, ["duration=0.5"]).only(["nmpc", "inmpc"])
+    assert any(
+        "nmpc: 2 points from 1 closed loops" in n
+        for n in sweep_notes(scenario, grids=["limits.du_max=5,1000"])
+    )
+    ran: list[str] = []
+
+    def counting(points):
+        ran.extend(p.name for p in points)
+        yield from inline(points)
+
+    axes, points = plan_sweep(scenario, grids=["limits.du_max=5,1000"])
+    rows = run_sweep(points, axes, tmp_path, counting)
+    assert sorted(ran) == ["inmpc", "inmpc", "nmpc"]
+    nmpc = {r["limits.du_max"]: r for r in rows if r["name"] == "nmpc"}
+    assert nmpc[5]["max_abs_du"] == nmpc[1000]["max_abs_du"] > 5  # the same closed loop
+    assert nmpc[5]["du_violations"] > 0 and nmpc[1000]["du_violations"] == 0
+    stored = {
+        p.values["limits.du_max"]: read_run(tmp_path / "runs" / f"{p.run_id}.h5")
+        for p in points
+        if p.name == "nmpc"
+    }
+    assert stored[5].du_max == 5 and stored[1000].du_max == 1000
 
 
 def test_command_line_grids_replace_yaml_keys_and_zip_needs_equal_lengths() -> None:
@@ -136,7 +184,9 @@ def test_sweep_writes_a_file_and_a_row_per_point_and_resumes(tmp_path: Path) -> 
     first = Counting()
     rows = run_sweep(points, axes, tmp_path, first)
     files = sorted((tmp_path / "runs").glob("*.h5"))
-    assert len(files) == 18 and len(rows) == 18 and len(first.given) == 18
+    assert len(files) == 18 and len(rows) == 18
+    # nmpc only measures du_max: its 9 points are 3 closed loops (one per kp = kd)
+    assert len(first.given) == 9 + 3
     for row in rows:
         stored = read_run(tmp_path / "runs" / f"{row['run_id']}.h5")
         assert row["status"] == "ok" and stored.name == row["name"]
@@ -151,10 +201,15 @@ def test_sweep_writes_a_file_and_a_row_per_point_and_resumes(tmp_path: Path) -> 
     assert comparable(run_sweep(points, axes, tmp_path, again)) == comparable(rows)
     assert again.given == []  # nothing run twice
     assert [f.stat().st_mtime_ns for f in files] == mtimes
-    (files[0]).unlink()
-    third = Counting()
-    run_sweep(points, axes, tmp_path, third)
-    assert third.given == [files[0].stem]  # only the missing point
+    by_name = {n: [p.run_id for p in points if p.name == n] for n in ("nmpc", "inmpc")}
+    for name in ("inmpc", "nmpc"):
+        missing = tmp_path / "runs" / f"{by_name[name][0]}.h5"
+        missing.unlink()
+        third = Counting()
+        run_sweep(points, axes, tmp_path, third)
+        assert missing.exists()
+        # inmpc's point runs again alone; nmpc's is measured from a sibling's closed loop
+        assert third.given == ([missing.stem] if name == "inmpc" else [])
 
 
 def test_a_failing_point_gets_a_row_that_says_why(tmp_path: Path) -> None:
@@ -321,3 +376,90 @@ def test_ctrl_c_keeps_finished_runs_and_a_rerun_completes_them(tmp_path: Path) -
     cut = read_summary_csv(tmp_path / "cut" / "summary.csv")
     assert comparable(cut) == comparable(read_summary_csv(tmp_path / "whole" / "summary.csv"))
     assert os.path.getsize(tmp_path / "cut" / "summary.h5") > 0
+
+
+# --- one study per folder, what a rerun says, conditions per point ------------------------
+
+
+def short_study(tmp_path: Path, grid: str, force: bool = False, notes=None):
+    scenario = load_scenario(PAPER, SHORT).only(["inmpc"])
+    return sweep_scenario(
+        scenario, tmp_path, grids=[grid], workers=1, plots=False, force=force, notify=notes
+    )
+
+
+def test_a_different_study_is_refused_and_the_folder_untouched(tmp_path: Path) -> None:
+    short_study(tmp_path, "limits.du_max=50,100")
+    before = {p: p.stat().st_mtime_ns for p in tmp_path.rglob("*") if p.is_file()}
+    with pytest.raises(AuvdpError) as err:
+        short_study(tmp_path, "auxiliary.kp=5,10")
+    assert "holds another study" in str(err.value) and "--force" in str(err.value)
+    assert {p: p.stat().st_mtime_ns for p in tmp_path.rglob("*") if p.is_file()} == before
+    rows = short_study(tmp_path, "auxiliary.kp=5,10", force=True)  # afresh
+    assert len(list((tmp_path / "runs").glob("*.h5"))) == len(rows) == 2
+    assert all("auxiliary.kp" in r and "limits.du_max" not in r for r in rows)
+
+
+def test_a_folder_that_holds_no_sweep_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "pd.h5").write_text("a run folder's file")
+    with pytest.raises(AuvdpError, match="holds no sweep"):
+        short_study(tmp_path, "limits.du_max=50,100")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pd.h5"]
+
+
+def test_a_rerun_says_what_is_left(tmp_path: Path) -> None:
+    lines: list[str] = []
+    short_study(tmp_path, "limits.du_max=50,100", notes=lines.append)
+    short_study(tmp_path, "limits.du_max=50,100", notes=lines.append)  # the same study
+    assert lines == ["2 to run", "2 of 2 runs already done, nothing to run"]
+    next(iter((tmp_path / "runs").glob("*.h5"))).unlink()
+    short_study(tmp_path, "limits.du_max=50,100", notes=lines.append)
+    assert lines[-1] == "1 to run, 1 done"
+
+
+def test_each_row_says_which_conditions_hold(tmp_path: Path) -> None:
+    rows = short_study(tmp_path, "controllers.inmpc.H=200,5000")
+    by_h = {r["controllers.inmpc.H"]: r for r in rows}
+    assert by_h[200]["holds_32"] == 0 and by_h[5000]["holds_32"] == 1  # (32): H >= 1600
+    assert all(r["holds_11"] == 1 and r["holds_21"] == 0 for r in rows)
+    header = next(iter(read_summary_csv(tmp_path / "summary.csv")))
+    assert [k for k in header if k.startswith("holds_")] == [
+        "holds_11", "holds_12", "holds_17", "holds_21", "holds_31", "holds_32"
+    ]  # fmt: skip
+    lines = sweep_warnings(
+        load_scenario(PAPER, SHORT).only(["inmpc"]), grids=["controllers.inmpc.H=200,5000"]
+    )
+    assert any(line.startswith("(21) fails at 2 of 2 runs") for line in lines)
+    assert any(line.startswith("(32) fails at 1 of 2 runs") for line in lines)
+
+
+def test_a_du_max_sweep_of_inmpc_keeps_each_points_own_limit(tmp_path: Path) -> None:
+    """The issue's example: configs/paper.yaml, --grid limits.du_max=50,100 --only inmpc."""
+    scenario = load_scenario(PAPER, ["duration=8"]).only(["inmpc"])
+    rows = sweep_scenario(
+        scenario, tmp_path, grids=["limits.du_max=50,100"], workers=1, plots=False
+    )
+    for r in rows:
+        assert r["status"] == "ok" and r["du_violations"] == 0
+        assert r["max_abs_du"] <= r["limits.du_max"] * (1 + 1e-6)
+    assert rows[0]["max_abs_du"] < 50 < rows[1]["max_abs_du"]  # the limit took effect
+
+
+def test_the_sweep_command_reports_plan_conditions_and_violations(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from auvdp_cli.cli.app import app
+
+    runner = CliRunner()
+    args = ["sweep", PAPER, "--set", "duration=0.3", "--only", "inmpc", "--workers", "1"]
+    args += ["--grid", "limits.du_max=50,100", "--out", str(tmp_path), "--no-plots"]
+    first = runner.invoke(app, args)
+    assert first.exit_code == 0, first.output
+    assert "(21) fails at 2 of 2 runs" in first.output and "2 to run" in first.output
+    assert "Δu>max" in first.output and "status" in first.output
+    again = runner.invoke(app, args)
+    assert "2 of 2 runs already done, nothing to run" in again.output
+    other = runner.invoke(app, [*args[:-5], "--grid", "auxiliary.kp=5,10", "--out", str(tmp_path)])
+    assert other.exit_code == 2 and "holds another study" in other.output
+    idle = runner.invoke(app, [*args[:5], "nmpc", *args[6:]])
+    assert idle.exit_code == 2 and "changes nothing" in idle.output

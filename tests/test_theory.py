@@ -35,7 +35,8 @@ B_PLUS = float(np.abs(np.linalg.pinv(B)).sum(axis=1).max())
 M_UNDERBAR = min(116 + 167.6, 116 + 477.2, 13.1 + 15.9)  # m - X_udot, m - Y_vdot, I_z - N_rdot
 LINEAR, QUADRATIC = (26.9, 35.8, 3.5), (241.3, 503.8, 76.9)  # X_u, Y_v, N_r; D_u, D_v, D_r
 KP = KD = 10.0
-U_MAX, DU_MAX, TAU_MAX, DTAU_MAX, H, DELTA = 500.0, 100.0, 318.0, 31.8, 200.0, 0.1
+U_MAX, DU_MAX, H, DELTA = 500.0, 100.0, 200.0, 0.1
+TAU_MAX, DTAU_MAX = U_MAX / B_PLUS, DU_MAX / (2 * B_PLUS)  # they follow the limits
 X0 = np.array([-5.0, 5.0, -np.pi / 2, 0.0, 0.0, 0.0])
 X0_NORM = float(np.sqrt(25 + 25 + np.pi**2 / 4))
 D0_BAR = max(q + lin / X0_NORM for q, lin in zip(QUADRATIC, LINEAR, strict=True))
@@ -161,13 +162,19 @@ def test_warnings_one_line_per_violated_condition(paper: Report) -> None:
     assert len(lines) == 3
     assert lines[0].startswith("(21) does not hold: 3778.1 > 100 (")
     assert lines[2].startswith("(32) does not hold: 1599.5 > 200 (")
-    assert warnings(check("controllers.inmpc.H=5000", "limits.du_max=1000000")) == []
+    assert warnings(check(*VALID)) == []
 
 
 # --- configs that break one condition, and the suggested fixes ------------------------
 
-#: every condition holds: H covers (32), du_max covers (21) even with sqrt6 Lambda_F
-VALID = ["controllers.inmpc.H=5000", "limits.du_max=1000000"]
+#: every condition holds: H covers (32), du_max covers (21) even with sqrt6 Lambda_F, with
+#: tau_max and dtau_max pinned at the paper's rounded values (else dtau_max follows du_max)
+VALID = [
+    "controllers.inmpc.H=5000",
+    "limits.du_max=1000000",
+    "controllers.inmpc.tau_max=318",
+    "controllers.inmpc.dtau_max=31.8",
+]
 PSI0 = "-1.5707963267948966"
 
 
@@ -207,7 +214,7 @@ def test_breaking_a_condition_and_applying_its_suggestion(
 def test_suggested_gain_is_the_closed_form_largest_k() -> None:
     report = check(*VALID, "auxiliary.kp=20", "auxiliary.kd=20")
     k12 = U_MAX / (S2 * B_PLUS * (1 + S2) * X0_NORM)
-    k31 = TAU_MAX / ((2 + S2) * X0_NORM)
+    k31 = 318.0 / ((2 + S2) * X0_NORM)  # VALID pins tau_max = 318
     (k,) = set(re.findall(r"auxiliary\.kp=(\S+)", report.condition("(12)").suggestion))
     assert min(k12, k31) * (1 - 1e-3) <= float(k) <= min(k12, k31)
 

@@ -167,6 +167,10 @@ def sweep(
     out: Annotated[
         Optional[Path], typer.Option("--out", "-o", help="Folder [default: results/NAME-sweep].")
     ] = None,
+    force: Annotated[
+        bool,
+        typer.Option("--force", help="Start --out afresh if it holds another study (or no sweep)."),
+    ] = False,
     plots: PlotsOpt = True,
 ) -> None:
     """Run a parameter study: every point of the grids for every controller, resumable."""
@@ -175,7 +179,7 @@ def sweep(
     with _reported():
         scenario = _scenario(config, overrides, only)
         out_dir = out if out is not None else Path("results") / f"{scenario.name}-sweep"
-        _warn(api.condition_warnings(scenario))
+        _warn(api.sweep_warnings(scenario, grid or [], zipped or []))
         for note in api.sweep_notes(scenario, grid or [], zipped or []):
             errors.print(Text.assemble(("note: ", "yellow"), note))
         with _sweep_progress() as advance:
@@ -189,6 +193,8 @@ def sweep(
                 scheduler=scheduler,
                 plots=plots,
                 progress=advance,
+                force=force,
+                notify=console.print,
             )
         console.print(tables.sweep_table(rows))
         failed = sum(1 for r in rows if r["status"] != "ok")

@@ -73,14 +73,18 @@ def runs_check_table(rows: Sequence[RunCheck]) -> Table:
 
 
 def sweep_table(rows: Sequence[dict[str, Any]], limit: int = 40) -> Table:
-    """The sweep's rows (at most ``limit``) with the swept values and main metrics."""
+    """The sweep's rows (at most ``limit``): the swept values, the status, the main metrics
+    and the violation counts (increments over du_max, thrusts over u_max, contraction)."""
     keys = list(rows[0]) if rows else ["kind", "status"]
     swept = keys[keys.index("kind") + 1 : keys.index("status")]  # the summary's schema
     shown = {
         "settling_time": "settle s",
         "max_abs_u": "max|u|",
         "max_abs_du": "max|Δu|",
-        "fallbacks": "fallback",
+        "u_violations": "u>max",
+        "du_violations": "Δu>max",
+        "contraction_violations": "(4d)✗",
+        "fallbacks": "fb",
         "solve_time_median": "solve ms",
     }
     title = f"{len(rows)} runs" + (f" (first {limit})" if len(rows) > limit else "")

@@ -2,11 +2,13 @@
 
 A row per run: ``run_id`` (a hash of the run's resolved config, see :func:`run_id`),
 ``name`` (the controller entry), ``kind``, then one column per swept key (sweep folders
-only, named by its dotted path), ``status``, then the metrics of :data:`SUMMARY_METRICS`
-in that order (NaN where a run has none, or did not run), then any other metric a run
-carries. Written as ``summary.csv``, and in sweep folders also as ``summary.h5`` (group
-``summary``, a dataset per column), atomically. A run folder has no ``summary.h5``: its run
-files are ``<name>.h5`` beside it, and an entry may be called ``summary``.
+only, named by its dotted path), ``status``, one column per condition of the paper
+(``holds_11`` ... ``holds_32``: 1 if it holds for the run's scenario, 0 if not), then the
+metrics of :data:`SUMMARY_METRICS` in that order (NaN where a run has none, or did not
+run), then any other metric a run carries. Written as ``summary.csv``, and in sweep folders
+also as ``summary.h5`` (group ``summary``, a dataset per column), atomically. A run folder
+has no ``summary.h5``: its run files are ``<name>.h5`` beside it, and an entry may be
+called ``summary``.
 """
 
 from __future__ import annotations
@@ -63,21 +65,30 @@ def summary_row(
     kind: str,
     values: Mapping[str, Any] | None = None,
     status: str = "not run",
+    conditions: Mapping[str, int] | None = None,
 ) -> dict[str, Any]:
-    """One row: the run's keys, its swept ``values``, its status and its metrics (without
-    a run, ``status`` says why and the metrics are NaN)."""
+    """One row: the run's keys, its swept ``values``, its status, which conditions hold
+    (``conditions``, the columns of :data:`auvdp_cli.analysis.conditions.FLAG_COLUMNS`) and
+    its metrics (without a run, ``status`` says why and the metrics are NaN)."""
     row: dict[str, Any] = {"run_id": run_id, "name": name, "kind": kind}
     row |= {k: _cell(v) for k, v in (values or {}).items()}
     row["status"] = run.status if run is not None else status
+    row |= dict(conditions or {})
     metrics = run.metrics if run is not None else {}
     row |= {m: metrics.get(m, float("nan")) for m in SUMMARY_METRICS}
     row |= {m: v for m, v in metrics.items() if m not in row}
     return row
 
 
-def run_rows(runs: Sequence[Trajectory]) -> list[dict[str, Any]]:
-    """The rows of a run folder (nothing swept)."""
-    return [summary_row(r, run_id=run_id(r.config), name=r.name, kind=r.controller) for r in runs]
+def run_rows(
+    runs: Sequence[Trajectory], conditions: Sequence[Mapping[str, int]] | None = None
+) -> list[dict[str, Any]]:
+    """The rows of a run folder (nothing swept), with each run's condition flags."""
+    flags = conditions or [{}] * len(runs)
+    return [
+        summary_row(r, run_id=run_id(r.config), name=r.name, kind=r.controller, conditions=c)
+        for r, c in zip(runs, flags, strict=True)
+    ]
 
 
 def write_summary(

@@ -22,10 +22,12 @@ from typing import Any
 import numpy as np
 import yaml
 
+from auvdp_cli.analysis.conditions import condition_flags
 from auvdp_cli.analysis.minimum_time import with_time_bound
 from auvdp_cli.analysis.quantities import roa_radius
 from auvdp_cli.atomic import write_text
 from auvdp_cli.errors import AuvdpError, ConfigError
+from auvdp_cli.experiment.metrics import compute_metrics
 from auvdp_cli.experiment.run import run_controller
 from auvdp_cli.experiment.trajectory import Trajectory
 from auvdp_cli.model.allocation import scenario_box
@@ -35,6 +37,7 @@ from auvdp_cli.scenario.schema import Scenario
 from auvdp_cli.scenario.yamlio import dump_yaml, parse_yaml
 from auvdp_cli.store.runs import read_run, write_run
 from auvdp_cli.store.summary import run_id, summary_row, write_summary
+from auvdp_cli.study import effects, folder
 
 
 @dataclass(frozen=True)
@@ -242,31 +245,85 @@ def run_sweep(
     out_dir: Path,
     executor: Executor,
     progress: SweepProgress | None = None,
+    *,
+    study: str | None = None,
+    force: bool = False,
+    notify: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Run the points whose files are missing, write each file as it arrives, then the
-    summary. Returns the summary rows (a row per point)."""
+    summary. Returns the summary rows (a row per point).
+
+    ``study`` (:func:`auvdp_cli.study.folder.study_id`) makes the folder this study's: a
+    different study there is refused unless ``force`` (:func:`auvdp_cli.study.folder.prepare`).
+    Points that share a closed loop (:mod:`auvdp_cli.study.effects`) run once and are
+    measured per point. ``notify`` receives one line on what is left to do.
+    """
+    if study is not None:
+        folder.prepare(out_dir, study, [p.run_id for p in points], force)
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    write_text(out_dir / "sweep.yaml", dump_yaml(manifest(axes, points)))
+    flags = {p.run_id: point_conditions(p) for p in points}
+    write_text(out_dir / "sweep.yaml", dump_yaml(manifest(axes, points, study, flags)))
     done = {p.run_id: t for p in points if (t := _finished(runs_dir / f"{p.run_id}.h5"))}
     errors: dict[str, str] = {}
     todo = [p for p in points if p.run_id not in done]
-    configs = {p.run_id: p.config for p in todo}
+    known = {effects.loop_id(p.config): done[p.run_id] for p in points if p.run_id in done}
+    groups = effects.shared_loops(todo)
+    to_run = [group[0] for loop, group in groups.items() if loop not in known]
+    if notify:
+        notify(_plan(len(points), len(done), len(todo), len(to_run)))
+
+    def measured(traj: Trajectory, group: Sequence[Point]) -> None:
+        for p in group:
+            run = _measured(traj, p)
+            write_run(run, runs_dir / f"{p.run_id}.h5")
+            done[p.run_id] = run
+
     if progress:
         progress(len(done), len(points), 0)
-    for outcome in executor(todo):
+    for loop, group in groups.items():
+        if loop in known:
+            measured(known[loop], group)
+    for outcome in executor(to_run):
+        group = groups[effects.loop_id(_config_of(outcome.run_id, to_run))]
         if outcome.trajectory is not None:
-            scenario = scenario_from_dict(configs[outcome.run_id])  # it ran: it is valid
-            traj = with_time_bound(outcome.trajectory, scenario)
-            write_run(traj, runs_dir / f"{outcome.run_id}.h5")
-            done[outcome.run_id] = traj
+            measured(outcome.trajectory, group)
         else:
-            errors[outcome.run_id] = outcome.error
+            errors |= {p.run_id: outcome.error for p in group}
         if progress:
             progress(len(done) + len(errors), len(points), len(errors))
-    rows = summary_rows(points, done, errors)
+    rows = summary_rows(points, done, errors, flags)
     write_summary(rows, out_dir, hdf5=True)
     return rows
+
+
+def _config_of(run_id: str, points: Sequence[Point]) -> dict[str, Any]:
+    return next(p.config for p in points if p.run_id == run_id)
+
+
+def _measured(traj: Trajectory, point: Point) -> Trajectory:
+    """A closed loop as the run of ``point``: its config, its metrics, its time bound."""
+    run = Trajectory(**{**traj.__dict__, "config": point.config})
+    run = Trajectory(**{**run.__dict__, "metrics": compute_metrics(run)})
+    return with_time_bound(run, scenario_from_dict(point.config))  # it ran: it is valid
+
+
+def _plan(total: int, done: int, todo: int, loops: int) -> str:
+    """What a (re)run of the sweep has left to do, in one line."""
+    if not todo:
+        return f"{done} of {total} runs already done, nothing to run"
+    shared = f" ({loops} closed loops)" if loops != todo else ""
+    return f"{todo} to run{shared}, {done} done" if done else f"{todo} to run{shared}"
+
+
+def point_conditions(point: Point) -> dict[str, int]:
+    """Which of the paper's conditions hold at the point, for its controller (none for a
+    point that is not a valid run: it will fail and say why)."""
+    try:
+        scenario = scenario_from_dict(point.config, source=f"run {point.run_id}")
+        return condition_flags(scenario, point.name if point.kind == "inmpc" else None)
+    except AuvdpError:
+        return {}
 
 
 def _finished(path: Path) -> Trajectory | None:
@@ -279,23 +336,45 @@ def _finished(path: Path) -> Trajectory | None:
         return None
 
 
-def manifest(axes: Sequence[Axis], points: Sequence[Point]) -> dict[str, Any]:
-    """What ``sweep.yaml`` records: the axes, and each run id with its point."""
-    return {
-        "axes": [{"keys": list(a.keys), "values": [list(v) for v in a.values]} for a in axes],
-        "runs": [
-            {"run_id": p.run_id, "name": p.name, "kind": p.kind, "values": p.values} for p in points
-        ],
-    }
+def manifest(
+    axes: Sequence[Axis],
+    points: Sequence[Point],
+    study: str | None = None,
+    flags: dict[str, dict[str, int]] | None = None,
+) -> dict[str, Any]:
+    """What ``sweep.yaml`` records: the study's id, the axes, and each run id with its
+    point and the conditions that hold there."""
+    flags = flags or {}
+    data: dict[str, Any] = {} if study is None else {"study_id": study}
+    data["base"] = _base(points)
+    data["axes"] = [{"keys": list(a.keys), "values": [list(v) for v in a.values]} for a in axes]
+    data["runs"] = [
+        {"run_id": p.run_id, "name": p.name, "kind": p.kind, "values": p.values}
+        | ({"conditions": flags[p.run_id]} if p.run_id in flags else {})
+        for p in points
+    ]
+    return data
+
+
+def _base(points: Sequence[Point]) -> dict[str, Any]:
+    """The scenario's name and its controller entries, for the reader of sweep.yaml."""
+    first = points[0].config if points else {}
+    names = list(dict.fromkeys(p.name for p in points))
+    return {"name": first.get("name", ""), "controllers": names}
 
 
 # --- the summary -----------------------------------------------------------------------
 
 
 def summary_rows(
-    points: Sequence[Point], runs: dict[str, Trajectory], errors: dict[str, str]
+    points: Sequence[Point],
+    runs: dict[str, Trajectory],
+    errors: dict[str, str],
+    flags: dict[str, dict[str, int]] | None = None,
 ) -> list[dict[str, Any]]:
-    """A row per point (:func:`auvdp_cli.store.summary.summary_row`, with its swept values)."""
+    """A row per point (:func:`auvdp_cli.store.summary.summary_row`, with its swept values
+    and the conditions that hold there)."""
+    flags = flags or {}
     return [
         summary_row(
             runs.get(p.run_id),
@@ -304,6 +383,7 @@ def summary_rows(
             kind=p.kind,
             values=p.values,
             status=errors.get(p.run_id, "not run"),
+            conditions=flags.get(p.run_id),
         )
         for p in points
     ]
@@ -319,7 +399,8 @@ def load_sweep(folder: Path) -> tuple[list[Axis], list[dict[str, Any]]]:
             Point(r["run_id"], r.get("name", r.get("controller")), r["kind"], r["values"], {})
             for r in data["runs"]
         ]
+        flags = {r["run_id"]: r["conditions"] for r in data["runs"] if "conditions" in r}
     except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
         raise AuvdpError(f"{folder}/sweep.yaml: not a sweep manifest: {exc}") from None
     runs = {p.run_id: t for p in points if (t := _finished(folder / "runs" / f"{p.run_id}.h5"))}
-    return axes, summary_rows(points, runs, {})
+    return axes, summary_rows(points, runs, {}, flags)

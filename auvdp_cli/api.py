@@ -13,14 +13,11 @@ from pathlib import Path
 from typing import Any
 
 from auvdp_cli.analysis.check import RunCheck, check_runs
-from auvdp_cli.analysis.conditions import (
-    CONSEQUENCE,
-    FLAG_COLUMNS,
-    check_scenario,
-    condition_flags,
-)
-from auvdp_cli.analysis.conditions import warnings as theory_warnings
+from auvdp_cli.analysis.conditions import check_scenario
 from auvdp_cli.analysis.minimum_time import minimum_time, with_time_bound
+from auvdp_cli.analysis.verdicts import CONSEQUENCE, FLAG_COLUMNS, condition_flags
+from auvdp_cli.analysis.verdicts import warnings as theory_warnings
+from auvdp_cli.atomic import output_folder
 from auvdp_cli.errors import AuvdpError
 from auvdp_cli.experiment.run import RunProgress
 from auvdp_cli.experiment.run import run_controller as experiment_run
@@ -33,16 +30,8 @@ from auvdp_cli.store.summary import run_rows, write_summary
 from auvdp_cli.study import effects
 from auvdp_cli.study.executors import make_executor
 from auvdp_cli.study.folder import study_id
-from auvdp_cli.study.sweep import (
-    Axis,
-    Point,
-    SweepProgress,
-    build_axes,
-    expand,
-    load_sweep,
-    point_conditions,
-    run_sweep,
-)
+from auvdp_cli.study.grid import Axis, Point, build_axes, expand
+from auvdp_cli.study.sweep import SweepProgress, load_sweep, point_conditions, run_sweep
 
 __all__ = [
     "load_scenario",
@@ -84,6 +73,8 @@ def run_scenario(
     AuvdpError
         If ``out_dir`` holds run files of a different scenario and ``force`` is False.
     """
+    if out_dir is not None:
+        output_folder(out_dir)
     if out_dir is not None and not force:
         refuse_foreign_results(scenario, Path(out_dir))
     runs = []
@@ -117,8 +108,11 @@ def refuse_foreign_results(scenario: Scenario, out_dir: Path) -> None:
     for path in run_files(out_dir):
         try:  # resolved again: files from before a key existed read with its default
             theirs = scenario_from_dict(read_run(path).config).to_dict()
-        except AuvdpError:
-            theirs = {}
+        except AuvdpError as exc:  # damaged, or not ours: never overwritten unasked
+            raise AuvdpError(
+                f"{exc}; choose another --out, or pass --force to run there anyway (a file "
+                "of the same name is replaced)"
+            ) from None
         entry = (theirs.pop("controllers", None) or [{}])[0]
         name = entry.get("name")
         if theirs != mine or (name in entries and entry != entries[name]):
@@ -167,7 +161,7 @@ def sweep_scenario(
     afresh. ``notify`` gets one line on what is left to do.
     """
     axes, points = plan_sweep(scenario, grids, zips)
-    out = Path(out_dir)
+    out = output_folder(out_dir)
     rows = run_sweep(
         points,
         axes,

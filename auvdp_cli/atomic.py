@@ -15,6 +15,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from auvdp_cli.errors import AuvdpError
+
 
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
@@ -39,3 +41,20 @@ def write_text(path: str | Path, text: str) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path)
+
+
+def output_folder(path: str | Path) -> Path:
+    """``path`` as an output folder, checked before any work: an existing folder, or one
+    that can be made. Raises AuvdpError when it is a file, lies below a file, or its
+    nearest existing folder cannot be written."""
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        raise AuvdpError(f"{folder}: is a file, not a folder: choose another --out")
+    parent = folder
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise AuvdpError(f"{folder}: lies below {parent}, which is a file: choose another --out")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise AuvdpError(f"{folder}: cannot write in {parent} (permission denied)")
+    return folder

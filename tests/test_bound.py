@@ -38,6 +38,7 @@ def stepped() -> MinimumTime:
     return solve_minimum_time(load_scenario(PAPER), with_increments=True)
 
 
+@pytest.mark.slow
 def test_minimum_times_are_below_the_controllers_settling_times(
     free: MinimumTime, stepped: MinimumTime
 ) -> None:
@@ -79,6 +80,7 @@ def test_stepped_manoeuvre_respects_the_increments_and_can_hold(stepped: Minimum
     assert gap.min() <= DU_MAX * (1 + 1e-4)
 
 
+@pytest.mark.slow
 def test_increments_from_rest_and_smaller_increments_take_longer(
     free: MinimumTime, stepped: MinimumTime
 ) -> None:

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from auvdp_cli.cli.app import app
@@ -47,6 +48,7 @@ def test_check_json_names_every_condition_and_exits_zero_when_some_fail() -> Non
     )
 
 
+@pytest.mark.slow
 def test_check_applies_overrides_and_bound_adds_minimum_times() -> None:
     result = runner.invoke(
         app, ["check", PAPER, "--json", "--bound", "--set", "controllers.inmpc.H=1600"]

@@ -188,7 +188,7 @@ def test_set_without_equals(tmp_path: Path) -> None:
 
 def test_set_an_invalid_value(tmp_path: Path) -> None:
     result = invoke("run", SMOKE, "--out", tmp_path / "out", "--set", "dt=-1")
-    assert_clean_error(result, f"{SMOKE}: dt: Input should be greater than 0 (got -1)")
+    assert_clean_error(result, "--set: dt: Input should be greater than 0 (got -1)")  # not the file
 
 
 def test_only_an_unknown_name(tmp_path: Path) -> None:
@@ -264,7 +264,8 @@ def test_run_file_of_another_format_is_refused(run_dir: Path) -> None:
     (run_dir / "pd.h5").write_bytes(b"not an hdf5 file")
     before = snapshot(run_dir)
     result = invoke("run", SMOKE, "--out", run_dir, *SHORT)
-    assert_clean_error(result, "holds the results of another scenario")
+    assert_clean_error(result, "pd.h5")  # named, and kept
+    assert "--force" in result.output
     assert snapshot(run_dir) == before
 
 

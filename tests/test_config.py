@@ -16,8 +16,9 @@ from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
 from auvdp_cli.errors import ConfigError
+from auvdp_cli.scenario.controllers import INMPCSpec, NMPCSpec, PDSpec
 from auvdp_cli.scenario.load import apply_override, load_scenario, scenario_from_dict
-from auvdp_cli.scenario.schema import INMPCSpec, NMPCSpec, PDSpec, Scenario, as_matrix
+from auvdp_cli.scenario.schema import Scenario, as_matrix
 from auvdp_cli.scenario.yamlio import parse_yaml
 from tests.conftest import CONFIGS
 
@@ -189,10 +190,15 @@ def test_missing_required_key() -> None:
 @pytest.mark.parametrize(
     ("key", "value", "expect"),
     [
-        ("dt", "fast", "Input should be a valid number (got 'fast')"),
-        ("duration", True, "Input should be a valid number (got True)"),
-        ("name", 5, "Input should be a valid string (got 5)"),
-        ("x0", "origin", "Input should be a valid list (got 'origin')"),
+        ("dt", "fast", "expected a number, got 'fast'"),
+        ("duration", True, "expected a number, got True"),
+        ("name", 5, "expected a text, got 5"),
+        (
+            "x0",
+            "origin",
+            "expected a list of 6 numbers [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s), "
+            "got 'origin'",
+        ),
     ],
 )
 def test_wrong_type(key: str, value: Any, expect: str) -> None:
@@ -204,7 +210,7 @@ def test_wrong_type_nested() -> None:
     data["controllers"][1]["horizon"] = 2.5
     path, msg = only_problem(data)
     assert path == "controllers.1.horizon"
-    assert "valid integer" in msg and "2.5" in msg
+    assert msg == "expected a whole number, got 2.5"
 
 
 @pytest.mark.parametrize("key", ["dt", "duration"])
@@ -254,11 +260,13 @@ def test_non_finite_matrix_entry() -> None:
     assert msg.startswith("expected finite numbers") and "inf" in msg
 
 
-@pytest.mark.parametrize(("x0", "word"), [([1, 2, 3], "at least 6"), ([0] * 7, "at most 6")])
-def test_x0_of_wrong_length(x0: list[float], word: str) -> None:
+@pytest.mark.parametrize("x0", [[1, 2, 3], [0] * 7])
+def test_x0_of_wrong_length(x0: list[float]) -> None:
     path, msg = only_problem(paper(x0=x0))
     assert path == "x0"
-    assert word in msg and str(len(x0)) in msg
+    assert msg == (
+        f"expected 6 numbers [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s), got {len(x0)}"
+    )
 
 
 def test_Q_of_wrong_size() -> None:
@@ -425,7 +433,7 @@ def test_missing_file(tmp_path: Path) -> None:
 def test_folder_instead_of_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError) as info:
         load_scenario(tmp_path)
-    assert info.value.problems[0][1].startswith("cannot read the file")
+    assert info.value.problems == [("", "is a folder, not a scenario file")]
 
 
 def test_error_text_is_file_path_message(tmp_path: Path) -> None:
@@ -511,7 +519,7 @@ def test_override_mapping_value_and_equals_sign_in_value() -> None:
 def test_override_then_validation_names_the_file() -> None:
     with pytest.raises(ConfigError) as info:
         load("dt=-1")
-    assert info.value.source == str(PAPER)
+    assert info.value.source == "--set"
     assert info.value.problems == [("dt", "Input should be greater than 0 (got -1)")]
 
 
@@ -700,7 +708,7 @@ def test_huge_integer_in_matrix_is_a_config_error() -> None:
 def test_huge_integer_scalar_is_a_config_error() -> None:
     path, msg = only_problem(paper(dt=10**400))
     assert path == "dt"
-    assert "valid number" in msg
+    assert msg.startswith("expected a number, got an integer of about 1e400")
 
 
 # --- property: nothing but ConfigError escapes ---------------------------------------

@@ -10,17 +10,10 @@ import pytest
 from pydantic import BaseModel
 
 from auvdp_cli.scenario import schema
+from auvdp_cli.scenario.controllers import KINDS, DisturbanceEstimate, NMPCSpec
 from auvdp_cli.scenario.reference import configuration_markdown, main
-from auvdp_cli.scenario.schema import (
-    KINDS,
-    Auxiliary,
-    DisturbanceEstimate,
-    Limits,
-    Metrics,
-    NMPCSpec,
-    Record,
-    Scenario,
-)
+from auvdp_cli.scenario.schema import Auxiliary, Limits, Metrics, Scenario
+from auvdp_cli.scenario.values import Record
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "configuration.md"

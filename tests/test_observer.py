@@ -10,7 +10,8 @@ from auvdp_cli.control import make_controller
 from auvdp_cli.control.observer import DisturbanceObserver, body_force
 from auvdp_cli.experiment.metrics import TOLERANCE
 from auvdp_cli.model.vehicle import FALCON, rotation
-from auvdp_cli.scenario.schema import ConfigError, DisturbanceEstimate
+from auvdp_cli.scenario.controllers import DisturbanceEstimate
+from auvdp_cli.scenario.schema import ConfigError
 from tests.conftest import CONFIGS
 
 CURRENT = str(CONFIGS / "current.yaml")

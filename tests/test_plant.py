@@ -11,7 +11,7 @@ from auvdp_cli.experiment.metrics import TOLERANCE
 from auvdp_cli.experiment.trajectory import error_state
 from auvdp_cli.model.plant import Plant, plant_vehicle
 from auvdp_cli.model.vehicle import FALCON, rotation
-from auvdp_cli.study.sweep import build_axes
+from auvdp_cli.study.grid import build_axes
 from tests.conftest import CONFIGS
 
 SMOKE = str(CONFIGS / "smoke.yaml")

@@ -22,16 +22,8 @@ from auvdp_cli.store.runs import read_run
 from auvdp_cli.store.summary import read_summary_csv
 from auvdp_cli.study.effects import loop_id
 from auvdp_cli.study.executors import inline, local_pool, make_executor
-from auvdp_cli.study.sweep import (
-    Outcome,
-    Point,
-    build_axes,
-    expand,
-    load_sweep,
-    parse_values,
-    run_point,
-    run_sweep,
-)
+from auvdp_cli.study.grid import Outcome, Point, build_axes, expand, parse_values
+from auvdp_cli.study.sweep import load_sweep, run_point, run_sweep
 from tests.conftest import CONFIGS, HANG, auvdp_signalled_in_loop, stop, wait_for
 
 SWEEP = str(CONFIGS / "paper-sweep.yaml")
@@ -177,6 +169,7 @@ class Counting:
         yield from inline(points)
 
 
+@pytest.mark.slow
 def test_sweep_writes_a_file_and_a_row_per_point_and_resumes(tmp_path: Path) -> None:
     scenario = load_scenario(SWEEP, SHORT)
     axes = build_axes(scenario)

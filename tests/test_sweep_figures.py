@@ -16,7 +16,7 @@ from matplotlib.image import AxesImage
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
-from auvdp_cli.study.sweep import Axis
+from auvdp_cli.study.grid import Axis
 from auvdp_cli.viz.sweep_figures import (
     COLORBAR_GID,
     NO_RUN_GID,

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from auvdp_cli.analysis.check import check_runs
-from auvdp_cli.analysis.conditions import Report, check_scenario, overrides, warnings
+from auvdp_cli.analysis.conditions import Report, check_scenario, overrides
+from auvdp_cli.analysis.verdicts import warnings
 from auvdp_cli.errors import ConfigError
 from auvdp_cli.experiment.trajectory import Trajectory
 from auvdp_cli.model.lyapunov import AuxiliaryLaw

@@ -211,6 +211,7 @@ def test_bluerov2_lyapunov_rate_under_the_pd_law_is_eq_9(
     assert got <= 1e-12
 
 
+@pytest.mark.slow
 @settings(max_examples=25)
 @given(states, forces)
 def test_bluerov2_plant_step_matches_the_published_model(x: np.ndarray, tau: np.ndarray) -> None:

@@ -36,7 +36,8 @@ def time_runs(config: str, duration: float, workers: int) -> float:
     """Wall seconds of the run phase of the 8-run sweep, in this process."""
     from auvdp_cli.scenario.load import load_scenario
     from auvdp_cli.study.executors import make_executor
-    from auvdp_cli.study.sweep import build_axes, expand, run_sweep
+    from auvdp_cli.study.grid import build_axes, expand
+    from auvdp_cli.study.sweep import run_sweep
 
     scenario = load_scenario(config, [f"duration={duration}"])
     axes = build_axes(scenario, _GRID, _ZIP)

@@ -22,6 +22,7 @@ from rich.progress import (
 from rich.text import Text
 
 from auvdp_cli import __version__
+from auvdp_cli.atomic import output_folder
 from auvdp_cli.cli import tables
 from auvdp_cli.errors import AuvdpError
 from auvdp_cli.experiment import interrupt
@@ -116,7 +117,7 @@ def run(
 
     with _reported():
         scenario = _scenario(config, overrides, only)
-        out_dir = out if out is not None else Path("results") / scenario.name
+        out_dir = output_folder(out if out is not None else Path("results") / scenario.name)
         if not force:
             api.refuse_foreign_results(scenario, out_dir)
         _warn(api.condition_warnings(scenario))
@@ -178,7 +179,9 @@ def sweep(
 
     with _reported():
         scenario = _scenario(config, overrides, only)
-        out_dir = out if out is not None else Path("results") / f"{scenario.name}-sweep"
+        out_dir = output_folder(
+            out if out is not None else Path("results") / f"{scenario.name}-sweep"
+        )
         _warn(api.sweep_warnings(scenario, grid or [], zipped or []))
         for note in api.sweep_notes(scenario, grid or [], zipped or []):
             errors.print(Text.assemble(("note: ", "yellow"), note))

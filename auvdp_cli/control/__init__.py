@@ -11,7 +11,8 @@ from auvdp_cli.control.nmpc import NMPC
 from auvdp_cli.control.pd import PD
 from auvdp_cli.errors import ConfigError, did_you_mean
 from auvdp_cli.model.vehicle import Vehicle, vehicle_of
-from auvdp_cli.scenario.schema import ControllerSpec, Scenario
+from auvdp_cli.scenario.controllers import ControllerSpec
+from auvdp_cli.scenario.schema import Scenario
 
 REGISTRY: dict[str, Callable[[Any, Scenario, Vehicle], Controller]] = {
     "pd": PD,

@@ -15,7 +15,8 @@ import numpy as np
 from auvdp_cli.control.nmpc import NMPC, Symbolic, _Constraints
 from auvdp_cli.model.allocation import allocate, scenario_box
 from auvdp_cli.model.vehicle import NTAU, Vehicle
-from auvdp_cli.scenario.schema import INMPCSpec, Scenario
+from auvdp_cli.scenario.controllers import INMPCSpec
+from auvdp_cli.scenario.schema import Scenario
 
 
 def derived_limits(spec: INMPCSpec, scenario: Scenario, vehicle: Vehicle) -> tuple[float, float]:

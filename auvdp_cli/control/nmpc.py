@@ -49,7 +49,8 @@ from auvdp_cli.model.allocation import (
 )
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import NTAU, NX, Vehicle
-from auvdp_cli.scenario.schema import NMPCSpec, Scenario, as_matrix
+from auvdp_cli.scenario.controllers import NMPCSpec
+from auvdp_cli.scenario.schema import Scenario, as_matrix
 
 Symbolic = Any  # ca.SX or ca.MX expression
 

@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from auvdp_cli.model.vehicle import NTAU, Vehicle, rotation
-from auvdp_cli.scenario.schema import DisturbanceEstimate
+from auvdp_cli.scenario.controllers import DisturbanceEstimate
 
 
 def body_force(w_hat, psi):

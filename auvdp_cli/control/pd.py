@@ -11,7 +11,8 @@ from auvdp_cli.control.integral import IntegralTerm
 from auvdp_cli.model.allocation import allocate, scenario_box
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import Vehicle
-from auvdp_cli.scenario.schema import PDSpec, Scenario
+from auvdp_cli.scenario.controllers import PDSpec
+from auvdp_cli.scenario.schema import Scenario
 
 
 class PD:

@@ -7,21 +7,26 @@ reverse.
 
 from __future__ import annotations
 
-import copy
 import re
-import typing
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import BaseModel, ValidationError
+from pydantic import ValidationError
 
 from auvdp_cli.errors import ConfigError, did_you_mean
-from auvdp_cli.scenario.schema import KINDS, Scenario
+from auvdp_cli.scenario.messages import Problem, key_text, model_at, one_line, problems
+from auvdp_cli.scenario.schema import Scenario
 from auvdp_cli.scenario.values import _show
-from auvdp_cli.scenario.yamlio import parse_yaml
+from auvdp_cli.scenario.yamlio import RefusedDocument, parse_yaml
 
 # --- loading -------------------------------------------------------------------------
+
+#: a scenario file is a few kilobytes; past this it is not one (and reading stops there)
+MAX_FILE_BYTES = 1 << 20
+#: problems shown of one document (the rest are counted)
+MAX_PROBLEMS = 20
 
 
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
@@ -30,194 +35,223 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
     Raises
     ------
     ConfigError
-        With one problem per wrong key, naming the file, the key, the value and what was
-        expected.
+        With one problem per wrong key, naming the file (or ``--set`` for a value an
+        override gave), the key, the value and what was expected.
     """
     path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError([("", "file not found")], source) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError([("", f"cannot read the file: {exc}")], source) from None
+    text = _read_text(path, source)
     try:
         data = parse_yaml(text)
+    except RefusedDocument as exc:
+        raise ConfigError([("", str(exc))], source) from None
+    except yaml.reader.ReaderError as exc:
+        character = exc.character if isinstance(exc.character, int) else 0
+        raise ConfigError(
+            [
+                (
+                    "",
+                    f"not YAML text (character U+{character:04X} at position {exc.position}): "
+                    "a scenario is a YAML text file",
+                )
+            ],
+            source,
+        ) from None
     except yaml.YAMLError as exc:
         where = getattr(exc, "problem_mark", None)
         at = f" at line {where.line + 1}, column {where.column + 1}" if where else ""
         problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError([("", f"malformed YAML{at}: {problem}")], source) from None
+        raise ConfigError([("", f"malformed YAML{at}: {one_line(problem)}")], source) from None
     return scenario_from_dict(data, overrides, source)
+
+
+def _read_text(path: Path, source: str) -> str:
+    """The text of a scenario file, checked before any work: a file (not a folder), that
+    can be read, of at most :data:`MAX_FILE_BYTES`, UTF-8.
+
+    Raises
+    ------
+    ConfigError
+        One line naming what the path is instead.
+    """
+
+    def refuse(message: str) -> ConfigError:
+        return ConfigError([("", message)], source)
+
+    try:
+        if path.is_dir():
+            raise refuse("is a folder, not a scenario file")
+        with path.open("rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise refuse("file not found") from None
+    except IsADirectoryError:
+        raise refuse("is a folder, not a scenario file") from None
+    except PermissionError:
+        raise refuse("cannot read the file: permission denied") from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise refuse(f"cannot read the file: {one_line(reason[:1].lower() + reason[1:])}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise refuse(
+            f"the file is larger than {MAX_FILE_BYTES >> 20} MiB: a scenario is a short YAML "
+            "text file"
+        )
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        utf16 = (
+            " (it looks like UTF-16: save it as UTF-8)"
+            if raw[:2] in (b"\xff\xfe", b"\xfe\xff")
+            else ""
+        )
+        raise refuse(
+            f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}): a scenario "
+            f"is a YAML text file{utf16}"
+        ) from None
 
 
 def scenario_from_dict(
     data: Any, overrides: list[str] | None = None, source: str = "<config>"
 ) -> Scenario:
-    """Validate a scenario given as plain data (a parsed YAML document)."""
+    """Validate a scenario given as plain data (a parsed YAML document).
+
+    A problem in a value an override set (its key, or a key below it) is reported against
+    ``--set``, the others against ``source``.
+    """
     if data is None:
         raise ConfigError([("", "the document is empty: expected a mapping of keys")], source)
     if not isinstance(data, dict):
         raise ConfigError(
             [("", f"expected a mapping of keys at the top, got {type(data).__name__}")], source
         )
-    data = copy.deepcopy(data)
-    for item in overrides or []:
-        apply_override(data, item)
+    data = _unshared(data)
+    overridden = [apply_override(data, item) for item in overrides or []]
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(_problems(exc, data), source) from None
+        raise _config_error(problems(exc, data), source, overridden) from None
 
 
-def apply_override(data: dict[str, Any], item: str) -> None:
+class SourcedConfigError(ConfigError):
+    """Problems of more than one source (the file and its ``--set`` overrides), each line
+    naming its own: ``parts`` holds one ConfigError per run of problems of one source;
+    ``problems`` all of them and ``source`` the first part's."""
+
+    def __init__(self, parts: Sequence[ConfigError]) -> None:
+        self.parts = list(parts)
+        super().__init__([p for part in self.parts for p in part.problems], self.parts[0].source)
+
+    def __str__(self) -> str:
+        return "\n".join(str(part) for part in self.parts)
+
+    def __reduce__(self) -> tuple[Any, ...]:  # ConfigError's own args are its text
+        return (_sourced, ([(part.problems, part.source) for part in self.parts],))
+
+
+def _sourced(parts: list[tuple[list[tuple[str, str]], str]]) -> SourcedConfigError:
+    return SourcedConfigError([ConfigError(problems, source) for problems, source in parts])
+
+
+def _config_error(
+    problems: list[Problem], source: str, overridden: list[tuple[str, ...]]
+) -> ConfigError:
+    """One ConfigError for the problems: those whose key is or lies below an overridden
+    key name ``--set``, the others ``source``."""
+
+    def origin(problem: Problem) -> str:
+        subject = tuple(str(p) for p in problem.subject)
+        hit = any(subject[: len(key)] == key for key in overridden)
+        return "--set" if hit else source
+
+    shown = problems[:MAX_PROBLEMS]
+    parts: list[tuple[str, list[tuple[str, str]]]] = []
+    for problem in shown:
+        where = origin(problem)
+        if not parts or parts[-1][0] != where:
+            parts.append((where, []))
+        parts[-1][1].append((problem.path, problem.message))
+    if len(problems) > len(shown):
+        more = len(problems) - len(shown)
+        parts[-1][1].append(("", f"and {more} more problem{'s' if more > 1 else ''}"))
+    errors = [ConfigError(found, where) for where, found in parts]
+    return errors[0] if len(errors) == 1 else SourcedConfigError(errors)
+
+
+def _unshared(node: Any, above: frozenset[int] = frozenset()) -> Any:
+    """A copy of plain data in which no two keys share a list or a mapping (a YAML alias
+    shares its anchor's: an override of one must not change the other)."""
+    if id(node) in above or not isinstance(node, (dict, list)):
+        return node  # a value that contains itself stays as it is: validation names it
+    inner = above | {id(node)}
+    if isinstance(node, dict):
+        return {k: _unshared(v, inner) for k, v in node.items()}
+    return [_unshared(v, inner) for v in node]
+
+
+def apply_override(data: dict[str, Any], item: str) -> tuple[str, ...]:
     """Set ``KEY=VALUE`` (dotted key, YAML-typed value) in a raw scenario mapping, in place.
 
     A path must name a key the schema knows (present in the file or not); controller
-    entries are named by index or by name.
+    entries are named by index or by name. Returns the key it set, resolved (controller
+    names and negative indices as indices).
     """
     key, sep, text = item.partition("=")
     if not sep or not key.strip():
-        raise ConfigError([(item, "expected KEY=VALUE, e.g. auxiliary.kp=5")], "--set")
+        raise ConfigError([(key_text(item), "expected KEY=VALUE, e.g. auxiliary.kp=5")], "--set")
     try:
         value = parse_yaml(text)
+    except RefusedDocument as exc:
+        raise ConfigError([(key_text(key.strip()), str(exc))], "--set") from None
     except yaml.YAMLError:
         value = text  # not YAML: take it as the string it is
-    set_path(data, key.strip(), value)
+    return set_path(data, key.strip(), value)
 
 
-def set_path(data: dict[str, Any], key: str, value: Any, source: str = "--set") -> None:
+def set_path(data: dict[str, Any], key: str, value: Any, source: str = "--set") -> tuple[str, ...]:
     """Set a dotted key of a raw scenario mapping to a value, in place (see
-    :func:`apply_override`)."""
+    :func:`apply_override`); returns the key resolved, as the parts of its path."""
     node: Any = data
     path: list[Any] = []
     parts = key.split(".")
+    shown = key_text(key)
     for i, part in enumerate(parts):
         last = i == len(parts) - 1
         if isinstance(node, list):
-            index = _list_index(node, part, ".".join(parts[: i + 1]), key, source)
+            index = _list_index(node, part, ".".join(parts[: i + 1]), shown, source)
             path.append(index)
             if last:
                 node[index] = value
-                return
+                break
             node = node[index]
             continue
         if not isinstance(node, dict):
-            where = ".".join(parts[:i])
-            raise ConfigError([(key, f"{where} is {_show(node)}, not a mapping")], source)
-        model = _model_at(path, data)
+            where = key_text(".".join(parts[:i]))
+            raise ConfigError([(shown, f"{where} is {_show(node)}, not a mapping")], source)
+        model = model_at(path, data)
         if model is not None and part not in model.model_fields:
             hint = did_you_mean(part, sorted(model.model_fields))
-            where = ".".join(parts[:i]) or "the top level"
-            raise ConfigError([(key, f"no key {part!r} at {where}{hint}")], source)
+            where = key_text(".".join(parts[:i])) or "the top level"
+            raise ConfigError([(shown, f"no key {part!r} at {where}{hint}")], source)
         path.append(part)
         if last:
             node[part] = value
-            return
+            break
         if node.get(part) is None:
             node[part] = {}
         node = node[part]
+    return tuple(str(p) for p in path)
 
 
 def _list_index(node: list[Any], part: str, here: str, key: str, source: str) -> int:
     if re.fullmatch(r"-?[0-9]+", part) and -len(node) <= int(part) < len(node):
-        return int(part)
-    names = [str(e.get("name") or e.get("kind")) for e in node if isinstance(e, dict)]
-    if part in names:
+        return int(part) % len(node)
+    names = [str(e.get("name") or e.get("kind")) if isinstance(e, dict) else "" for e in node]
+    if part and part in names:
         return names.index(part)
-    hint = did_you_mean(part, names)
+    hint = did_you_mean(part, [n for n in names if n])
+    here = key_text(here)
     raise ConfigError(
         [(key, f"no entry {part!r} at {here}{hint}: use an index below {len(node)} or a name")],
         source,
     )
-
-
-def _entry_model(entry: Any) -> type[BaseModel] | None:
-    return KINDS.get(str(entry.get("kind"))) if isinstance(entry, dict) else None
-
-
-def _model_at(path: list[Any], data: dict[str, Any]) -> type[BaseModel] | None:
-    """The model that validates the mapping at ``path`` in ``data``, or None (free form)."""
-    model: type[BaseModel] | None = Scenario
-    i = 0
-    while model is not None and i < len(path):
-        if model is Scenario and path[i] == "controllers":
-            model = _entry_model(_lookup(data, path[: i + 2])) if i + 1 < len(path) else None
-            i += 2
-            continue
-        field = model.model_fields.get(str(path[i]))
-        model = _record_of(field.annotation) if field else None
-        i += 1
-    return model
-
-
-def _record_of(annotation: Any) -> type[BaseModel] | None:
-    """The model of a field's annotation: the model itself, or the one of ``Model | None``."""
-    for ann in (annotation, *typing.get_args(annotation)):
-        if isinstance(ann, type) and issubclass(ann, BaseModel):
-            return ann
-    return None
-
-
-# --- error messages ------------------------------------------------------------------
-
-
-def _problems(exc: ValidationError, data: dict[str, Any]) -> list[tuple[str, str]]:
-    problems = []
-    for err in exc.errors():
-        loc = _clean_loc(err["loc"], data)
-        path = ".".join(str(p) for p in loc)
-        problems.append((path, _message(err, loc, data)))
-    return problems
-
-
-def _clean_loc(loc: tuple[Any, ...], data: dict[str, Any]) -> list[Any]:
-    """Drop pydantic's union tags (the controller kind, 'list[...]' of matrices)."""
-    out: list[Any] = []
-    for part in loc:
-        if isinstance(part, str) and (
-            part in KINDS and out[:1] == ["controllers"] and len(out) == 2
-        ):
-            continue
-        if isinstance(part, str) and (part.startswith(("list[", "float", "function-after"))):
-            continue
-        out.append(part)
-    return out
-
-
-def _message(err: Any, loc: list[Any], data: dict[str, Any]) -> str:
-    kind = err["type"]
-    value = err.get("input")
-    if kind == "extra_forbidden":
-        model = _model_at(loc[:-1], data)
-        known = sorted(model.model_fields) if model else []
-        hint = did_you_mean(str(loc[-1]), known)
-        return f"unknown key{hint}" + ("" if hint or not known else f"; known: {', '.join(known)}")
-    if kind == "missing":
-        return "required key is missing"
-    if kind == "union_tag_invalid" or kind == "union_tag_not_found":
-        got = value.get("kind") if isinstance(value, dict) else value
-        return f"kind {got!r} is not one of {', '.join(KINDS)}{did_you_mean(str(got), list(KINDS))}"
-    msg = str(err["msg"]).removeprefix("Value error, ")
-    if kind.endswith("_type") or kind in (
-        "literal_error",
-        "greater_than",
-        "greater_than_equal",
-        "less_than",
-        "less_than_equal",
-        "too_short",
-        "too_long",
-        "finite_number",
-    ):
-        return f"{msg} (got {_show(value)})"
-    return msg
-
-
-def _lookup(data: Any, loc: list[Any]) -> Any:
-    node = data
-    for part in loc:
-        try:
-            node = node[part]
-        except (KeyError, IndexError, TypeError):
-            return None
-    return node

@@ -19,7 +19,9 @@ import annotated_types as at
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
-from auvdp_cli.scenario.schema import KINDS, ControllerSpec, Scenario
+from auvdp_cli.scenario import ceilings
+from auvdp_cli.scenario.controllers import KINDS, ControllerSpec
+from auvdp_cli.scenario.schema import Scenario
 from auvdp_cli.scenario.values import P6, Q6, R3, Gain, PerThruster, SafeName
 
 #: The file this module writes, from the repository root.
@@ -293,7 +295,32 @@ def _controller_sections() -> Iterator[str]:
 
 def configuration_markdown() -> str:
     """The text of ``docs/configuration.md``: deterministic, from the models alone."""
-    return "\n".join([INTRO, *_sections()])
+    return "\n".join([INTRO, *_sections(), _ceilings()])
+
+
+def _ceilings() -> str:
+    """The size ceilings (:mod:`auvdp_cli.scenario.ceilings`), with their defaults."""
+    rows = [
+        ("samples of one run, duration / dt", ceilings.SAMPLES),
+        ("estimated memory of one run's log, MB", ceilings.RUN_MB),
+        ("an NMPC entry's horizon, samples", ceilings.HORIZON),
+        (
+            "runs of one sweep (points x controller entries; also one axis's values)",
+            ceilings.POINTS,
+        ),
+    ]
+    lines = [
+        "## Size ceilings",
+        "",
+        "Checked before anything is allocated, built or run: a request past one is answered",
+        "with one line naming the key, the value, the ceiling and the estimate, and exit code 2.",
+        "An environment variable raises (or lowers) each one.",
+        "",
+        "| what | default | variable |",
+        "|------|--------:|----------|",
+    ]
+    lines += [f"| {what} | {c.default:.10g} | `{c.variable}` |" for what, c in rows]
+    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,7 +10,7 @@ import re
 from typing import Annotated, Any, Union
 
 import numpy as np
-from pydantic import AfterValidator, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -51,7 +51,10 @@ def _show(value: Any) -> str:
     """A value as an error message quotes it (also used by :mod:`auvdp_cli.scenario.load`)."""
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
-    text = repr(value)
+    try:
+        text = repr(value)
+    except ValueError:  # an integer of more than 4300 digits (Python's limit on int -> str)
+        return f"an integer of about {int(abs(value).bit_length() * math.log10(2))} digits"
     return text if len(text) <= 60 else text[:57] + "..."
 
 
@@ -88,7 +91,9 @@ def _matrix_check(n: int, definite: bool) -> AfterValidator:
 def _gain_check(value: float | list[Finite]) -> float | list[Finite]:
     arr = np.atleast_1d(np.asarray(value, dtype=float))
     if arr.shape not in ((1,), (3,)) or not np.all(arr > 0):
-        raise ValueError("expected a positive number or 3 positive diagonal entries")
+        raise ValueError(
+            f"expected a positive number or 3 positive diagonal entries, got {_show(value)}"
+        )
     return value
 
 
@@ -121,3 +126,9 @@ NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 Scale3 = Union[Positive, Annotated[list[Positive], Field(min_length=3, max_length=3)]]
 ScaleM = Union[Positive, Annotated[list[Positive], Field(min_length=1)]]  # one per thruster
+
+
+class Record(BaseModel):
+    """Frozen, strict, and unknown keys rejected."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)

@@ -83,7 +83,8 @@ def read_run(path: str | Path) -> Trajectory:
     Raises
     ------
     StoreError
-        If the file is missing, not HDF5, or not of the ``auvdp-run/1`` format.
+        If the file is missing, not of the ``auvdp-run/1`` format, or not a complete run
+        file: cut short by a crash (a truncated or empty file), or damaged.
     """
     path = Path(path)
     try:
@@ -102,8 +103,23 @@ def read_run(path: str | Path) -> Trajectory:
             )
     except FileNotFoundError:
         raise StoreError(f"{path}: no such file") from None
-    except (OSError, KeyError, TypeError, yaml.YAMLError) as exc:
-        raise StoreError(f"{path}: cannot read the run file: {exc}") from None
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError) as exc:
+        raise StoreError(f"{path}: cannot read the run file: {_why(path, exc)}") from None
+
+
+def _why(path: Path, exc: Exception) -> str:
+    """Why a file that is there is no run. Files are renamed into place whole, so a partial
+    one is what a crash, a full disk or a cut copy leaves: say so, not just HDF5's words."""
+    if path.is_dir():
+        return "it is a folder"
+    if isinstance(exc, PermissionError):
+        return "permission denied"
+    try:
+        empty = path.stat().st_size == 0
+    except OSError:
+        empty = False
+    detail = "the file is empty" if empty else str(exc)
+    return f"not a complete run file (truncated or damaged): {detail}"
 
 
 def run_files(folder: str | Path) -> list[Path]:

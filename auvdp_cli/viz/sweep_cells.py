@@ -10,7 +10,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from auvdp_cli.study.sweep import Axis
+from auvdp_cli.study.grid import Axis
 
 #: metric -> the meaning of its NaN for a run that ended ok
 NAN_MEANINGS = {"settling_time": "not settled"}

@@ -39,7 +39,7 @@ from matplotlib.patches import Patch, Rectangle
 from matplotlib.transforms import blended_transform_factory, offset_copy
 
 from auvdp_cli.atomic import atomic_path
-from auvdp_cli.study.sweep import Axis
+from auvdp_cli.study.grid import Axis
 from auvdp_cli.viz.sweep_cells import (
     NAN_MEANINGS,
     NO_VALUE,

@@ -1,0 +1,125 @@
+"""The controller entries of a scenario: ``pd``, ``nmpc`` (problem (4)) and ``inmpc``
+(problem (19)), with the NMPCs' prediction and force estimate; :data:`KINDS` names them."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import Field, model_validator
+
+from auvdp_cli.scenario.values import P6, Q6, R3, Positive, Record, SafeName
+
+
+class Prediction(Record):
+    """The NMPC's internal discretization of (3)."""
+
+    method: Literal["rk4", "euler"] = Field(
+        "rk4", description="the NMPC's own discretization of (3): `rk4` or `euler`"
+    )
+    substeps: int = Field(
+        1, ge=1, description="integration steps of the prediction per sampling period"
+    )
+
+
+class ControllerSpec(Record):
+    """Keys every controller entry has."""
+
+    kind: str = Field(description="the controller: `pd`, `nmpc` or `inmpc` (their keys below)")
+    name: SafeName = Field(
+        "",
+        description="name of the entry, unique among the controllers (letters, digits, "
+        "`_ - .`); empty or left out: the kind",
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_name(cls, data: Any) -> Any:
+        if isinstance(data, dict) and not data.get("name"):
+            return {**data, "name": data.get("kind", "")}
+        return data
+
+
+class PDSpec(ControllerSpec):
+    """The multivariate nonlinear PD law (5) with allocation (10), saturated to u_max."""
+
+    kind: Literal["pd"] = Field(
+        description="`pd`: the multivariate nonlinear PD law (5) with allocation (10), "
+        "saturated to u_max"
+    )
+
+
+class DisturbanceEstimate(Record):
+    """An estimate w_hat of a constant external force, fed to the NMPC's prediction model
+    and h(x) for offset-free DP (see auvdp_cli/control/observer.py)."""
+
+    gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = Field(
+        0.2, description="observer gain L in (0, 1]; 1: a constant force in one sample"
+    )
+    limit: Positive | None = Field(
+        None, description="clamps each component, |w_hat_i| <= limit, N and N m; none: no clamp"
+    )
+
+
+class NMPCSpec(ControllerSpec):
+    """Problem (4): thrusts as decision variables, |u_i| <= u_max, contraction (4d)."""
+
+    kind: Literal["nmpc"] = Field(
+        description="`nmpc`: problem (4), thrusts as decision variables, |u_i| <= u_max, "
+        "contraction (4d)"
+    )
+    horizon: int = Field(5, ge=1, description="prediction horizon N, samples; the horizon T = N dt")
+    Q: Q6 = Field([1e4, 1e4, 1e2, 1e1, 1e1, 1e1], description="6x6 state weight (the paper's)")
+    R: R3 = Field(
+        [5e-3, 5e-3, 5e-2],
+        description="3x3 weight of the generalized force tau (tau = B u for `nmpc`; the paper's)",
+    )
+    P: P6 = Field(
+        [1e3, 1e3, 1e1, 1.0, 1.0, 1.0],
+        description="6x6 terminal weight (Q_f of Section V; the paper's)",
+    )
+    prediction: Prediction = Field(Prediction(), description="the NMPC's own discretization of (3)")
+    solver: Literal["sqp", "ipopt"] = Field(
+        "sqp",
+        description="NLP backend: `sqp` (SQP with HPIPM on the scaled NLP, compiled, IPOPT "
+        "rescue) or `ipopt` (the NLP as written); see auvdp_cli/control/nlp/backends.py",
+    )
+    solver_options: dict[str, Union[bool, int, float, str]] = Field(
+        default_factory=dict,
+        description="options of the backend's solver, e.g. for `ipopt` `{max_iter: 50, tol: 1e-6}`",
+    )
+    disturbance_estimate: DisturbanceEstimate | None = Field(
+        None,
+        description="offset-free NMPC: `{gain: L, limit: N}` estimates a constant external "
+        "force w_hat (target frame) and feeds it to the prediction model and h(x); `{}` turns "
+        "it on with the defaults; none: off",
+    )
+    max_solve_time: Positive | None = Field(
+        None,
+        description="time budget of a step, s: a solve that takes longer is not applied; the "
+        "step applies the auxiliary law and is logged as a fallback",
+    )
+
+
+class INMPCSpec(NMPCSpec):
+    """Problem (19): forces as decision variables with the incremental input constraints."""
+
+    kind: Literal["inmpc"] = Field(  # type: ignore[assignment]
+        description="`inmpc`: problem (19), forces as decision variables with the "
+        "incremental input constraints"
+    )
+    H: Positive = Field(200.0, description="bound of (19d), ||f(x, tau)||_inf <= H")
+    tau_max: Positive | None = Field(
+        None,
+        description="|tau_i| <= tau_max (19c); none: u_max / ||B+||_inf (318.1 with the "
+        "default limits), eq. (11), following the limits",
+    )
+    dtau_max: Positive | None = Field(
+        None,
+        description="|tau_i(t_k) - tau_i(t_k-1)| <= dtau_max (19e); none: du_max / "
+        "(2 ||B+||_inf) (31.8 with the default limits), the first term of (21), following "
+        "the limits",
+    )
+
+
+Controller = Annotated[Union[PDSpec, NMPCSpec, INMPCSpec], Field(discriminator="kind")]
+KINDS: dict[str, type[ControllerSpec]] = {"pd": PDSpec, "nmpc": NMPCSpec, "inmpc": INMPCSpec}

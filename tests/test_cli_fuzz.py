@@ -3,6 +3,7 @@ random values give exit 0 or 2, never a traceback, and never a file outside --ou
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -77,7 +78,8 @@ grids = st.lists(
 
 
 @settings(
-    max_examples=40,
+    max_examples=int(os.environ.get("AUVDP_FUZZ_EXAMPLES", "40")),
+    derandomize=os.environ.get("AUVDP_FUZZ_EXAMPLES") is None,  # CI: the same examples
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )

@@ -148,6 +148,7 @@ def test_thruster_geometry_gives_the_published_b() -> None:
         (["vehicle.quadratic_damping=[1, 1, -0.1]"], "vehicle.quadratic_damping.2"),
         (["vehicle.mass=[1, .inf, 1]"], "vehicle.mass.1"),
         (["vehicle.preset=bluerov2"], "bluerov2-heavy"),
+        (["vehicle.preset=[]"], "vehicle.preset"),  # found by tests/test_cli_fuzz.py
         (["limits.u_max=[500, 500]"], "one value per thruster (4"),
         (["limits.u_min=[-1, -1, -1, 1]"], "negative"),
         (["limits.u_min=[-1, -1, -1]"], "one value per thruster (4"),

@@ -109,7 +109,8 @@ class VehicleSpec(BaseModel):
         """Fill the keys the scenario leaves out (or sets to null) from the preset."""
         if not isinstance(data, dict):
             return data
-        preset = PRESETS.get(data.get("preset", "falcon"))
+        name = data.get("preset", "falcon")
+        preset = PRESETS.get(name) if isinstance(name, str) else None
         if preset is None:
             return data  # the Literal names the presets
         out = dict(data)

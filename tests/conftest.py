@@ -23,8 +23,11 @@ from hypothesis import settings
 
 from auvdp_cli.model.vehicle import rotation
 
-settings.register_profile("auvdp", deadline=None)
-settings.load_profile("auvdp")
+# Deterministic: the same examples on every run (CI included), so that a run's verdict never
+# depends on a draw; HYPOTHESIS_PROFILE=explore draws new ones (to hunt for bugs).
+settings.register_profile("auvdp", deadline=None, derandomize=True)
+settings.register_profile("explore", deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "auvdp"))
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"

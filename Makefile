@@ -25,7 +25,7 @@ smoke: $(STAMP)     ## a 3-second run of the three controllers
 test: $(STAMP)      ## the whole test suite
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
-test-fast: $(STAMP) ## everything but the long closed loops and Dask clusters (about a minute)
+test-fast: $(STAMP) ## all but the tests marked slow: long loops, minimum-time solves, pools, Dask
 	MPLBACKEND=Agg $(BIN)/python -m pytest -m "not slow"
 
 lint: $(STAMP)      ## ruff, mypy and the import layers (import-linter)

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from auvdp_cli.model.allocation import thrust_box
 from auvdp_cli.model.vehicle import rotation, wrap_angle
 
 
@@ -123,10 +124,9 @@ class Trajectory:
     @property
     def u_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Thrust limits (u_min, u_max) per thruster, N, shape (m,) each."""
-        limits, m = self.config["limits"], self.u.shape[1]
-        hi = np.broadcast_to(np.asarray(limits["u_max"], dtype=float), (m,))
-        u_min = limits.get("u_min")
-        return (-hi if u_min is None else np.asarray(u_min, dtype=float)), hi
+        limits = self.config["limits"]
+        box = thrust_box(limits["u_max"], limits.get("u_min"), self.u.shape[1])
+        return box.lo, box.hi
 
     @property
     def du_max(self) -> float:

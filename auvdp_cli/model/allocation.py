@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 
 from auvdp_cli.model.vehicle import Vehicle
-from auvdp_cli.scenario.schema import Limits, Scenario
+from auvdp_cli.scenario.schema import Scenario
 
 
 @dataclass(frozen=True)
@@ -39,16 +39,18 @@ class ThrustBox:
         return np.clip(u, self.lo, self.hi)
 
 
-def thrust_box(limits: Limits, m: int) -> ThrustBox:
-    """The box of ``limits`` for m thrusters (``u_min`` defaults to -u_max)."""
-    hi = np.array(np.broadcast_to(np.asarray(limits.u_max, dtype=float), (m,)))
-    lo = -hi if limits.u_min is None else np.asarray(limits.u_min, dtype=float)
+def thrust_box(u_max: float | list[float], u_min: list[float] | None, m: int) -> ThrustBox:
+    """The box of the limits ``limits.u_max`` (a number or one per thruster) and
+    ``limits.u_min`` (one per thruster, default -u_max) for m thrusters."""
+    hi = np.array(np.broadcast_to(np.asarray(u_max, dtype=float), (m,)))
+    lo = -hi if u_min is None else np.asarray(u_min, dtype=float)
     return ThrustBox(lo, hi)
 
 
 def scenario_box(scenario: Scenario) -> ThrustBox:
     """The thrust box of a scenario, sized by its vehicle."""
-    return thrust_box(scenario.limits, scenario.vehicle.n_thrusters)
+    limits = scenario.limits
+    return thrust_box(limits.u_max, limits.u_min, scenario.vehicle.n_thrusters)
 
 
 def allocate(vehicle: Vehicle, tau: np.ndarray, box: ThrustBox | None = None) -> np.ndarray:

@@ -94,6 +94,7 @@ def run_sweep(
     known = {effects.loop_id(p.config): done[p.run_id] for p in points if p.run_id in done}
     groups = effects.shared_loops(todo)
     to_run = [group[0] for loop, group in groups.items() if loop not in known]
+    loop_of = {group[0].run_id: loop for loop, group in groups.items()}
     if notify:
         notify(_plan(len(points), len(done), len(todo), len(to_run)))
 
@@ -109,7 +110,7 @@ def run_sweep(
         if loop in known:
             measured(known[loop], group)
     for outcome in executor(to_run):
-        group = groups[effects.loop_id(_config_of(outcome.run_id, to_run))]
+        group = groups[loop_of[outcome.run_id]]
         if outcome.trajectory is not None:
             measured(outcome.trajectory, group)
         else:
@@ -119,10 +120,6 @@ def run_sweep(
     rows = summary_rows(points, done, errors, flags)
     write_summary(rows, out_dir, hdf5=True)
     return rows
-
-
-def _config_of(run_id: str, points: Sequence[Point]) -> dict[str, Any]:
-    return next(p.config for p in points if p.run_id == run_id)
 
 
 def _measured(traj: Trajectory, point: Point) -> Trajectory:

@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install run smoke test test-fast lint bench plot figures docs clean
+.PHONY: install run smoke test test-fast lint bench plot figures docs smoothness clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,8 +29,8 @@ test-fast: $(STAMP) ## all but the tests marked slow: long loops, minimum-time s
 	MPLBACKEND=Agg $(BIN)/python -m pytest -m "not slow"
 
 lint: $(STAMP)      ## ruff, mypy and the import layers (import-linter)
-	$(BIN)/ruff check auvdp_cli tests
-	$(BIN)/ruff format --check auvdp_cli tests
+	$(BIN)/ruff check auvdp_cli tests tools
+	$(BIN)/ruff format --check auvdp_cli tests tools
 	$(BIN)/mypy auvdp_cli
 	$(BIN)/lint-imports
 
@@ -54,6 +54,14 @@ figures: run       ## refresh the README's figures from fresh runs
 	cp results/offset-free/fig4_disturbance.png docs/figures/offset-free_fig4_disturbance.png
 	cp results/paper-sweep/sweep_*.png docs/figures/
 	for f in results/bluerov2/fig*.png; do cp $$f docs/figures/bluerov2_$$(basename $$f); done
+
+smoothness: run    ## the evidence of docs/smoothness.md: runs, sweep, ablations, replay, figures
+	$(BIN)/auvdp run configs/smooth.yaml --force
+	$(BIN)/auvdp sweep configs/smooth-sweep.yaml --force
+	$(BIN)/python tools/smoothness_evidence.py compare
+	$(BIN)/python tools/smoothness_evidence.py replay
+	$(BIN)/python tools/smoothness_evidence.py ablations
+	$(BIN)/python tools/smoothness_evidence.py figures
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -33,6 +33,26 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 DATA = Path(__file__).resolve().parent / "data"
 
+# --- the paper scenario's controllers -----------------------------------------------------
+
+
+def paper_scenario(*overrides: str):
+    """configs/paper.yaml with ``--set``-style overrides."""
+    from auvdp_cli.scenario.load import load_scenario
+
+    return load_scenario(str(CONFIGS / "paper.yaml"), list(overrides))
+
+
+def build_controller(name: str, *overrides: str):
+    """The paper scenario's controller entry ``name`` (after the overrides), and the
+    scenario."""
+    from auvdp_cli.control import make_controller
+
+    s = paper_scenario(*overrides)
+    (spec,) = s.only([name]).controllers
+    return make_controller(spec, s), s
+
+
 # --- error states and the auxiliary law (5), by hand -------------------------------------
 
 TOL = 1e-6

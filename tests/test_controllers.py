@@ -11,18 +11,7 @@ from auvdp_cli.control.nmpc import NMPC
 from auvdp_cli.control.pd import PD
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import FALCON
-from auvdp_cli.scenario.load import load_scenario
-from tests.conftest import CONFIGS, STATES, TOL, tau_a_hand
-
-
-def scenario(*overrides: str):
-    return load_scenario(str(CONFIGS / "paper.yaml"), list(overrides))
-
-
-def build(name: str, *overrides: str):
-    s = scenario(*overrides)
-    (spec,) = s.only([name]).controllers
-    return make_controller(spec, s), s
+from tests.conftest import STATES, TOL, build_controller, paper_scenario, tau_a_hand
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +23,7 @@ def fresh():
 
     def get(name: str):
         if name not in built:
-            built[name] = build(name)
+            built[name] = build_controller(name)
         ctrl, s = built[name]
         ctrl.reset()
         return ctrl, s
@@ -43,7 +32,7 @@ def fresh():
 
 
 def test_factory_builds_each_kind() -> None:
-    s = scenario()
+    s = paper_scenario()
     built = {spec.kind: make_controller(spec, s) for spec in s.controllers}
     assert isinstance(built["pd"], PD)
     assert type(built["nmpc"]) is NMPC
@@ -54,26 +43,26 @@ def test_factory_builds_each_kind() -> None:
 
 @pytest.mark.parametrize("e", STATES)
 def test_pd_is_pseudo_inverse_of_eq_5(e: np.ndarray) -> None:
-    pd, _ = build("pd")
+    pd, _ = build_controller("pd")
     u, info = pd.step(e)
     assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau_a_hand(e))
     assert not info.fallback and info.iterations == 0
 
 
 def test_pd_saturates_at_u_max() -> None:
-    pd, _ = build("pd")
+    pd, _ = build_controller("pd")
     u, _ = pd.step(np.array([-500.0, 300.0, 0.0, 0.0, 0.0, 0.0]))
     assert np.max(np.abs(u)) == pytest.approx(500.0)
 
 
 def test_derived_limits_follow_eq_11_and_21() -> None:
-    s = scenario("controllers.inmpc.tau_max=null", "controllers.inmpc.dtau_max=null")
+    s = paper_scenario("controllers.inmpc.tau_max=null", "controllers.inmpc.dtau_max=null")
     (spec,) = s.only(["inmpc"]).controllers
     tau_max, dtau_max = derived_limits(spec, s, FALCON)
     b_plus = np.abs(np.linalg.pinv(FALCON.B_matrix)).sum(axis=1).max()
     assert tau_max == pytest.approx(500 / b_plus)
     assert dtau_max == pytest.approx(100 / (2 * b_plus))
-    s2 = scenario("controllers.inmpc.tau_max=318", "controllers.inmpc.dtau_max=31.8")
+    s2 = paper_scenario("controllers.inmpc.tau_max=318", "controllers.inmpc.dtau_max=31.8")
     (spec2,) = s2.only(["inmpc"]).controllers
     assert derived_limits(spec2, s2, FALCON) == (318.0, 31.8)  # the paper's rounded, as set
 
@@ -107,7 +96,7 @@ def test_inmpc_step_holds_19c_to_19f(e: np.ndarray, fresh) -> None:
 def test_inmpc_with_tight_H_keeps_predicted_rates_bounded() -> None:
     """(19d) binds when H is small: the force is limited so that |f| <= H."""
     e = np.array([-3.0, 2.0, -0.8, 0.4, 0.1, 0.2])
-    inmpc, _ = build("inmpc", "controllers.inmpc.H=2.0")
+    inmpc, _ = build_controller("inmpc", "controllers.inmpc.H=2.0")
     u, info = inmpc.step(e)
     assert info.success
     xdot = np.asarray(FALCON.dynamics(e, FALCON.B_matrix @ u, np.zeros(3))).ravel()
@@ -116,7 +105,7 @@ def test_inmpc_with_tight_H_keeps_predicted_rates_bounded() -> None:
 
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
 def test_failed_solve_falls_back_to_the_auxiliary_law(name: str) -> None:
-    ctrl, _ = build(name, f"controllers.{name}.solver_options.max_iter=0")
+    ctrl, _ = build_controller(name, f"controllers.{name}.solver_options.max_iter=0")
     e = STATES[1]
     u, info = ctrl.step(e)
     assert info.fallback and not info.success
@@ -125,7 +114,7 @@ def test_failed_solve_falls_back_to_the_auxiliary_law(name: str) -> None:
 
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
 def test_nmpc_is_deterministic_after_reset(name: str) -> None:
-    ctrl, _ = build(name)  # a new controller, not the fixture's
+    ctrl, _ = build_controller(name)  # a new controller, not the fixture's
     first = [ctrl.step(e)[0] for e in STATES]
     ctrl.reset()
     again = [ctrl.step(e)[0] for e in STATES]
@@ -135,7 +124,7 @@ def test_nmpc_is_deterministic_after_reset(name: str) -> None:
 def test_euler_prediction_is_selectable(fresh) -> None:
     """At the paper's horizon: the RK4 reference is then the NLP the other tests compile
     too (on a cold cache of compiled code, one NLP fewer to compile)."""
-    ctrl, _ = build("nmpc", "controllers.nmpc.prediction.method=euler")
+    ctrl, _ = build_controller("nmpc", "controllers.nmpc.prediction.method=euler")
     rk4, _ = fresh("nmpc")
     u, info = ctrl.step(STATES[1])
     assert info.success and ctrl.horizon == rk4.horizon == 5
@@ -145,10 +134,14 @@ def test_euler_prediction_is_selectable(fresh) -> None:
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
 def test_a_step_over_its_time_budget_falls_back(name: str) -> None:
     """max_solve_time: a solve slower than the budget is not applied; the candidate is."""
-    ctrl, _ = build(name, f"controllers.{name}.max_solve_time=1e-12")  # any solve is slower
+    ctrl, _ = build_controller(
+        name, f"controllers.{name}.max_solve_time=1e-12"
+    )  # any solve is slower
     e = STATES[1]
     u, info = ctrl.step(e)
     assert info.fallback and "time budget" in info.status
     assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau_a_hand(e))
-    roomy, _ = build(name, f"controllers.{name}.max_solve_time=1e9")  # no solve is slower
+    roomy, _ = build_controller(
+        name, f"controllers.{name}.max_solve_time=1e9"
+    )  # no solve is slower
     assert not roomy.step(e)[1].fallback

@@ -51,7 +51,11 @@ def test_run_id_is_the_hash_of_the_sorted_config() -> None:
 def test_run_folder_summary_in_csv_and_hdf5(runs: list[Trajectory], tmp_path: Path) -> None:
     csv_path, h5_path = write_summary(run_rows(runs), tmp_path, hdf5=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.csv", "summary.h5"]
-    assert header(csv_path) == [*KEYS, "status", *SUMMARY_METRICS]
+    leading = [*KEYS, "status", *SUMMARY_METRICS]
+    assert header(csv_path)[: len(leading)] == leading
+    names = ("du_sign_flips", "u_total_variation")
+    per_thruster = {f"{m}_{i}" for m in names for i in (1, 2, 3, 4)}
+    assert set(header(csv_path)[len(leading) :]) == per_thruster  # the other metrics, after
     rows = read_summary_csv(csv_path)
     assert [r["name"] for r in rows] == ["pd", "inmpc"]
     assert [r["kind"] for r in rows] == ["pd", "inmpc"]
@@ -65,7 +69,7 @@ def test_run_folder_summary_in_csv_and_hdf5(runs: list[Trajectory], tmp_path: Pa
                 assert row[key] == value, key  # written with repr precision
     with h5py.File(h5_path) as f:
         group = f["summary"]
-        assert list(group) == [*KEYS, "status", *SUMMARY_METRICS]
+        assert list(group)[: len(leading)] == leading
         assert list(group["name"].asstr()[()]) == ["pd", "inmpc"]
         assert list(group["max_abs_u"][()]) == [r.metrics["max_abs_u"] for r in runs]
 
@@ -78,7 +82,10 @@ def test_sweep_rows_add_the_swept_keys_between_kind_and_status(runs: list[Trajec
     missing = summary_row(None, run_id="def", name="pd", kind="pd", values=values, status="error")
     assert missing["status"] == "error"
     assert all(math.isnan(missing[m]) for m in SUMMARY_METRICS)
-    assert list(missing) == list(row)  # the same schema for a point that did not run
+    # the same fixed schema for a point that did not run (the per-thruster metrics a run
+    # carries follow them; write_summary fills them with NaN for such a point)
+    assert list(missing) == list(row)[: len(missing)]
+    assert list(missing)[-1] == SUMMARY_METRICS[-1]
 
 
 def test_other_metrics_follow_the_fixed_ones(runs: list[Trajectory], tmp_path: Path) -> None:

@@ -102,6 +102,8 @@ class NMPC:
             if estimate is None
             else DisturbanceObserver(estimate, vehicle, self.predict, scenario.dt)
         )
+        self.rated = spec.R_delta is not None  # the rate term, see :meth:`_transcribe`
+        self._tau_prev = np.zeros(NTAU)
         self._problem = self._transcribe()
         self.solver: Solver = make_solver(
             self.backend, f"{self.kind}_{self.name}", self._problem, spec.solver_options
@@ -171,19 +173,23 @@ class NMPC:
         c.add(gap, -ca.inf, 0.0)
 
     def _weights(self) -> list[np.ndarray]:
-        """Q, R, P as matrices."""
-        return [
+        """Q, R, P, and R_delta when the cost has the rate term, as matrices."""
+        weights = [
             as_matrix(self.spec.Q, NX),
             as_matrix(self.spec.R, NTAU),
             as_matrix(self.spec.P, NX),
         ]
+        if self.spec.R_delta is not None:
+            weights.append(as_matrix(self.spec.R_delta, NTAU))
+        return weights
 
     def _theta(self) -> np.ndarray:
-        """Parameters of the scaled form: objective scale, input scale, Q, R, P, and the
-        gains of h(x) (diagonals of K_p and K_d)."""
-        Q, R, P = self._weights()
+        """Parameters of the scaled form: objective scale, input scale, Q, R, P (and
+        R_delta), and the gains of h(x) (diagonals of K_p and K_d)."""
+        weights = self._weights()
+        Q, P = weights[0], weights[2]
         objective = 1.0 / max(1.0, self.dt * self.horizon * np.abs(Q).max() + np.abs(P).max())
-        flat = [m.ravel("F") for m in (Q, R, P)]
+        flat = [m.ravel("F") for m in weights]
         return np.concatenate([[objective, self._input_scale()], *flat, self.law.gains])
 
     def _tau_a(self, x: Symbolic) -> Symbolic:
@@ -199,61 +205,77 @@ class NMPC:
         return self.law.rate_of(x, tau, self._gains[0])
 
     def _symbolic_weights(self, theta: Symbolic) -> list[Symbolic]:
-        """Q, R, P: constants as written, slices of the parameter theta when scaled."""
+        """Q, R, P (and R_delta): constants as written, slices of theta when scaled."""
         if not self.scaled:
             return [ca.DM(m) for m in self._weights()]
         out, start = [], 2
-        for n in (NX, NTAU, NX):
+        for n in (NX, NTAU, NX, NTAU)[: 4 if self.rated else 3]:
             out.append(ca.reshape(theta[start : start + n * n], n, n))
             start += n * n
         return out
 
     def _transcribe(self) -> Problem:
-        """The NLP in this backend's form (see the module docstring)."""
+        """The NLP in this backend's form (see the module docstring).
+
+        With the rate term (``R_delta`` set), the cost gains dt sum_k |tau_k - tau_k-1|^2
+        weighted by R_delta, tau_-1 the previously applied force (a parameter). To keep
+        the cost stage-wise, as HPIPM needs, each predicted state carries the previous
+        stage's force: x_k+1 is followed by p_k+1 = tau_k (in input-scale units), and
+        p_0 = tau_-1. No constraint of (4)/(19) changes.
+        """
         sym: Any = ca.SX if self.scaled else ca.MX
         values = self._theta() if self.scaled else np.zeros(0)
         x0, w_hat = sym.sym("x0", NX), sym.sym("w_hat", NTAU)
+        tau_prev = sym.sym("tau_prev", NTAU if self.rated else 0)
         theta = sym.sym("theta", values.size)
-        Q, R, P = self._symbolic_weights(theta)
+        Q, R, P, *rate = self._symbolic_weights(theta)
         self._gains = (theta[-6:-3], theta[-3:]) if self.scaled else None
         f_scale, z_scale = (theta[0], theta[1]) if self.scaled else (1.0, 1.0)
         z_unit = float(values[1]) if self.scaled else 1.0
         lo, hi = (b / z_unit for b in self._input_bound())
+        n_p = NTAU if self.rated else 0
         variables, lbx, ubx, scale, ng = [], [], [], [], []
         c = _Constraints()
         cost: Symbolic = 0
-        xk = x0
+        xk, pk = x0, tau_prev / z_scale
         for k in range(self.horizon):
             zk, x_next = sym.sym(f"z{k}", self.nz), sym.sym(f"x{k + 1}", NX)
-            variables += [zk, x_next]
-            lbx += [*lo, *[-np.inf] * NX]
-            ubx += [*hi, *[np.inf] * NX]
-            scale += [z_unit] * self.nz + [1.0] * NX
+            p_next = sym.sym(f"p{k + 1}", n_p)
+            variables += [zk, x_next, p_next]
+            lbx += [*lo, *[-np.inf] * (NX + n_p)]
+            ubx += [*hi, *[np.inf] * (NX + n_p)]
+            scale += [z_unit] * self.nz + [1.0] * NX + [z_unit] * n_p
             tau = self._to_tau(z_scale * zk)
             w = body_force(w_hat, xk[2])  # rest needs tau = -w: R weighs tau + w
             cost += self.dt * (ca.bilin(Q, xk, xk) + ca.bilin(R, tau + w, tau + w))
             c.add(x_next - self.predict(xk, tau, w), 0.0, 0.0)
+            if self.rated:
+                step = tau - z_scale * pk
+                cost += self.dt * ca.bilin(rate[0], step, step)
+                c.add(p_next - tau / z_scale, 0.0, 0.0)
             rows = len(c.lb)
             self._stage_constraints(k, xk, tau, w, c)
             ng.append(len(c.lb) - rows)
-            xk = x_next
+            xk, pk = x_next, p_next
         cost += ca.bilin(P, xk, xk)
         nlp = {
             "x": ca.vertcat(*variables),
-            "p": ca.vertcat(x0, w_hat, theta),
+            "p": ca.vertcat(x0, w_hat, tau_prev, theta),
             "f": f_scale * cost,
             "g": ca.vertcat(*c.g),
         }
         N = self.horizon
-        stages = Stages(nx=(0, *[NX] * N), nu=(*[self.nz] * N, 0), ng=(*ng, 0))
+        stages = Stages(nx=(0, *[NX + n_p] * N), nu=(*[self.nz] * N, 0), ng=(*ng, 0))
         lbx_, ubx_, lbg, ubg = (np.array(a, dtype=float) for a in (lbx, ubx, c.lb, c.ub))
         return Problem(nlp, lbx_, ubx_, lbg, ubg, stages, values, np.array(scale))
 
     # --- stepping --------------------------------------------------------------------
 
     def reset(self) -> None:
-        """Forget the warm start and the force estimate."""
+        """Forget the warm start, the force estimate and the previous force (the thrusters
+        start idle: tau_-1 = 0)."""
         self.solver.reset()
+        self._tau_prev = np.zeros(NTAU)
         if self.observer is not None:
             self.observer.reset()
 
@@ -265,7 +287,7 @@ class NMPC:
             z = self._candidate_input(x, w)
             tau = self._to_tau(ca.DM(z))
             x = np.asarray(self.predict(x, tau, w)).ravel()
-            guess += [z, x]
+            guess += [z, x, np.asarray(tau).ravel()[: NTAU if self.rated else 0]]
         return np.concatenate(guess) / self._problem.scale
 
     def step(self, e: np.ndarray) -> tuple[np.ndarray, StepInfo]:
@@ -278,7 +300,8 @@ class NMPC:
         w_hat = np.zeros(NTAU) if self.observer is None else self.observer.update(e)
         guess = None if self.solver.warm else self._rollout(e, w_hat)
         start = time.perf_counter()
-        sol = self.solver.solve(np.concatenate([e, w_hat]), guess)
+        p = np.concatenate([e, w_hat, self._tau_prev if self.rated else []])
+        sol = self.solver.solve(p, guess)
         elapsed = time.perf_counter() - start
         status, budget = sol.status, self.spec.max_solve_time
         late = budget is not None and elapsed > budget  # too late to apply: the candidate
@@ -290,8 +313,9 @@ class NMPC:
             u = self._fallback_thrusts(e, w)
         else:
             u = self._thrusts(sol.x[: self.nz] * self._problem.scale[: self.nz])
+        self._tau_prev = self.vehicle.B_matrix @ u
         if self.observer is not None:
-            self.observer.applied(e, self.vehicle.B_matrix @ u)
+            self.observer.applied(e, self._tau_prev)
         info = StepInfo(
             solve_time=elapsed,
             h=self.law.tau(e) - w,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from auvdp_cli.experiment.smoothness import smoothness_metrics
 from auvdp_cli.experiment.trajectory import Trajectory
 
 #: Relative and absolute slack of the constraint checks (solver tolerance, float noise).
@@ -42,7 +43,9 @@ def compute_metrics(traj: Trajectory) -> dict[str, float]:
         ``du_violations`` (increments with some |Delta u_i| > du_max),
         ``contraction_violations`` (non-fallback steps where dV/dx f(x, tau) exceeds
         dV/dx f(x, h(x))), ``max_contraction_residual`` (W),
-        ``solve_time_median``, ``solve_time_p95``, ``solve_time_max`` (s).
+        ``solve_time_median``, ``solve_time_p95``, ``solve_time_max`` (s), and the
+        smoothness metrics of :func:`auvdp_cli.experiment.smoothness.smoothness_metrics`
+        (``u_hf_share``, ``du_sign_flips``, ``u_total_variation``, ...).
     """
     cfg = traj.config["metrics"]
     e = traj.error
@@ -70,4 +73,5 @@ def compute_metrics(traj: Trajectory) -> dict[str, float]:
         "solve_time_median": float(np.median(traj.solve_time)),
         "solve_time_p95": float(np.percentile(traj.solve_time, 95)),
         "solve_time_max": float(traj.solve_time.max()),
+        **smoothness_metrics(traj.u, traj.x[:, 5], traj.dt),
     }

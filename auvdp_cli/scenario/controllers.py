@@ -7,7 +7,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import Field, model_validator
 
-from auvdp_cli.scenario.values import P6, Q6, R3, Positive, Record, SafeName
+from auvdp_cli.scenario.values import P6, Q6, R3, Positive, R3Semi, Record, SafeName
 
 
 class Prediction(Record):
@@ -76,6 +76,14 @@ class NMPCSpec(ControllerSpec):
     P: P6 = Field(
         [1e3, 1e3, 1e1, 1.0, 1.0, 1.0],
         description="6x6 terminal weight (Q_f of Section V; the paper's)",
+    )
+    R_delta: R3Semi | None = Field(
+        None,
+        description="rate weight: adds dt sum_k |tau_k - tau_k-1|^2 to the cost, over the "
+        "horizon, with tau_-1 the force applied at the previous sample (3 diagonal entries or "
+        "3x3, may be zero); a remedy for chattering that changes no constraint and no "
+        "guarantee (docs/smoothness.md); a parameter of the compiled code; none: the paper's "
+        "cost",
     )
     prediction: Prediction = Field(Prediction(), description="the NMPC's own discretization of (3)")
     solver: Literal["sqp", "ipopt"] = Field(

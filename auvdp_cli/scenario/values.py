@@ -119,6 +119,8 @@ PerThruster = Annotated[Any, AfterValidator(_per_thruster_check)]
 Q6 = Annotated[Matrix, _matrix_check(6, definite=False)]
 P6 = Annotated[Matrix, _matrix_check(6, definite=False)]
 R3 = Annotated[Matrix, _matrix_check(3, definite=True)]
+#: a 3x3 weight that may be zero (the rate weight R_delta)
+R3Semi = Annotated[Matrix, _matrix_check(3, definite=False)]
 
 
 Ki = Annotated[float, Field(ge=0, allow_inf_nan=False)]

@@ -1,0 +1,271 @@
+"""The evidence of docs/smoothness.md: why both NMPCs of the paper chatter, and what the
+rate weight R_delta does about it. Prints markdown tables and draws two figures.
+
+    python tools/smoothness_evidence.py ablations      # closed loops with one cause removed
+    python tools/smoothness_evidence.py replay         # the logged steps of results/paper
+    python tools/smoothness_evidence.py compare        # results/smooth against results/paper
+    python tools/smoothness_evidence.py figures        # docs/figures/smoothness_*.png
+
+``replay``, ``compare`` and ``figures`` read the run folders of ``auvdp run configs/paper.yaml``,
+``auvdp run configs/smooth.yaml`` and ``auvdp sweep configs/smooth-sweep.yaml``
+(``make smoothness`` runs all of it). The ablations change a controller's NLP by
+overriding its transcription here, in this script: the tool offers no switch that removes a
+constraint of the paper, on purpose.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from auvdp_cli.control.incremental import IncrementalNMPC, derived_limits
+from auvdp_cli.control.nmpc import NMPC
+from auvdp_cli.experiment.metrics import compute_metrics
+from auvdp_cli.experiment.simulate import simulate
+from auvdp_cli.model.vehicle import vehicle_of
+from auvdp_cli.scenario.load import load_scenario, scenario_from_dict
+from auvdp_cli.store.runs import read_run
+from auvdp_cli.store.summary import read_summary_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER, SMOOTH = ROOT / "configs" / "paper.yaml", ROOT / "configs" / "smooth.yaml"
+RESULTS = ROOT / "results"
+FIGURES = ROOT / "docs" / "figures"
+WINDOW = 150  # samples replayed: the first 15 s, where the paper's runs chatter most
+
+
+def _header(*columns: str) -> None:
+    """A markdown table's header: the first two columns left-aligned, the rest right."""
+    print("| " + " | ".join(columns) + " |")
+    print("|" + "|".join("---" if i < 2 else "--:" for i in range(len(columns))) + "|")
+
+
+def _ablated(kind: str, drop: str) -> type[NMPC]:
+    """The kind's controller with one constraint of its NLP left out (``drop``:
+    ``contraction``, ``19e``, or ``""`` for none)."""
+    base: type[NMPC] = IncrementalNMPC if kind == "inmpc" else NMPC
+
+    class Ablated(base):  # type: ignore[valid-type, misc]
+        def _contraction(self, x0: Any, tau0: Any, w0: Any, c: Any) -> None:
+            if drop != "contraction":
+                super()._contraction(x0, tau0, w0, c)
+
+        def _stage_constraints(self, k: int, x: Any, tau: Any, w: Any, c: Any) -> None:
+            if drop == "19e" and isinstance(self, IncrementalNMPC):
+                if k == 0:
+                    self._contraction(x, tau, w, c)
+                c.add(self.vehicle.dynamics(x, tau, w), -self.H, self.H)  # (19d)
+                return
+            super()._stage_constraints(k, x, tau, w, c)
+
+    return Ablated
+
+
+VARIANTS = [  # label, config, overrides of the controller entry, dropped constraint
+    ("the paper's formulation", PAPER, [], ""),
+    ("IPOPT, tol 1e-11", PAPER, ["solver=ipopt", "solver_options.tol=1e-11"], ""),
+    ("no contraction (4d)/(19f)", PAPER, [], "contraction"),
+    ("no (19e)", PAPER, [], "19e"),
+    ("rate weight R_delta (configs/smooth.yaml)", SMOOTH, [], ""),
+]
+COLUMNS = ["settling_time", "u_hf_share", "du_sign_flips", "u_total_variation", "r_hf_share"]
+
+
+def ablations() -> None:
+    """Closed loops of the paper scenario, one candidate cause removed at a time."""
+    _header(
+        "NMPC",
+        "variant",
+        "settling [s]",
+        "power above f_N/2",
+        "sign flips",
+        "TV [N]",
+        "yaw rate power above f_N/2",
+    )
+    for kind in ("nmpc", "inmpc"):
+        for label, config, overrides, drop in VARIANTS:
+            if drop == "19e" and kind != "inmpc":
+                continue
+            scenario = load_scenario(config, [f"controllers.{kind}.{o}" for o in overrides])
+            (spec,) = scenario.only([kind]).controllers
+            controller = _ablated(kind, drop)(spec, scenario, vehicle_of(scenario))
+            m = compute_metrics(simulate(scenario, controller))
+            cells = [f"{m['settling_time']:.1f}", f"{m['u_hf_share']:.1%}"]
+            cells += [
+                str(m["du_sign_flips"]),
+                f"{m['u_total_variation']:.0f}",
+                f"{m['r_hf_share']:.1%}",
+            ]
+            print(f"| {kind} | {label} | " + " | ".join(cells) + " |")
+
+
+def _turn(nu: np.ndarray) -> np.ndarray:
+    """Angle, in degrees, between consecutive body velocities nu_k, nu_k+1: the normal of
+    the contraction's half-space nu^T (tau - h(x)) <= 0 turns by as much."""
+    a, b = nu[:-1], nu[1:]
+    cos = np.sum(a * b, axis=1) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1) + 1e-300)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def replay() -> None:
+    """The logged steps of the paper's NMPCs: which constraints are active, how far the
+    contraction's half-space turns between samples, and whether a tight IPOPT solve of the
+    same NLP at the logged states gives the logged forces (so that the chattering is the
+    NLP's solution, not the solver's error)."""
+    _header(
+        "NMPC",
+        "run",
+        "contraction active",
+        "(19e) active in N",
+        "half-space turn per sample, median [deg]",
+        "tight re-solve: max abs(tau - logged) [N]",
+    )
+    for kind in ("nmpc", "inmpc"):
+        for folder in ("paper", "smooth"):
+            run = read_run(RESULTS / folder / f"{kind}.h5")
+            k = slice(0, WINDOW)
+            gap = (run.lyapunov_rate - run.lyapunov_rate_aux)[k]
+            active = np.abs(gap) <= 1e-6 * np.maximum(1.0, np.abs(run.lyapunov_rate_aux[k]))
+            moving = np.linalg.norm(run.x[k, 3:], axis=1) > 1e-6
+            turn = float(np.median(_turn(run.x[: WINDOW + 1, 3:][1:])))
+            band = "-"
+            if kind == "inmpc":
+                scenario = scenario_from_dict(run.config)
+                (spec,) = scenario.controllers
+                _, dtau = derived_limits(spec, scenario, vehicle_of(scenario))
+                band = f"{np.mean(np.abs(run.tau[k, 2] - run.h[k, 2]) >= dtau * (1 - 1e-6)):.0%}"
+            worst = _resolve(run, kind) if folder == "paper" else float("nan")
+            resolve = "-" if np.isnan(worst) else f"{worst:.2g}"
+            print(
+                f"| {kind} | {folder} | {np.mean(active[moving[: len(active)]]):.0%} | {band} | "
+                f"{turn:.0f} | {resolve} |"
+            )
+
+
+def _resolve(run: Any, kind: str) -> float:
+    """Largest difference between the logged force and a cold IPOPT solve (tol 1e-11, the
+    NLP as written) at each logged state of the window."""
+    scenario = load_scenario(
+        PAPER, [f"controllers.{kind}.solver=ipopt", f"controllers.{kind}.solver_options.tol=1e-11"]
+    )
+    (spec,) = scenario.only([kind]).controllers
+    vehicle = vehicle_of(scenario)
+    controller = (IncrementalNMPC if kind == "inmpc" else NMPC)(spec, scenario, vehicle)
+    e = run.error[:-1]
+    worst = 0.0
+    for step in range(WINDOW):
+        controller.reset()
+        u, info = controller.step(e[step])
+        if info.fallback:
+            continue
+        worst = max(worst, float(np.abs(vehicle.B_matrix @ u - run.tau[step]).max()))
+    return worst
+
+
+def compare() -> None:
+    """The issue's targets: each NMPC of configs/smooth.yaml against the same NMPC of
+    configs/paper.yaml, from the logged thrusts of results/smooth and results/paper."""
+    _header(
+        "NMPC",
+        "sign flips paper -> smooth",
+        "power above f_N/2",
+        "TV [N]",
+        "settling [s]",
+        "max abs(u) [N]",
+        "max abs(du) [N]",
+        "u, du, contraction violations; fallbacks",
+    )
+    for kind in ("nmpc", "inmpc"):
+        a = read_run(RESULTS / "paper" / f"{kind}.h5").metrics
+        b = read_run(RESULTS / "smooth" / f"{kind}.h5").metrics
+        print(
+            f"| {kind} | {a['du_sign_flips']} -> {b['du_sign_flips']} "
+            f"({a['du_sign_flips'] / max(b['du_sign_flips'], 1):.0f}x fewer) | "
+            f"{a['u_hf_share']:.1%} -> {b['u_hf_share']:.1%} | "
+            f"{a['u_total_variation']:.0f} -> {b['u_total_variation']:.0f} "
+            f"({b['u_total_variation'] / a['u_total_variation']:.1%}) | "
+            f"{a['settling_time']:.1f} -> {b['settling_time']:.1f} "
+            f"({b['settling_time'] / a['settling_time'] - 1:+.1%}) | "
+            f"{b['max_abs_u']:.0f} | {b['max_abs_du']:.0f} | "
+            f"{b['u_violations']}, {b['du_violations']}, {b['contraction_violations']}; "
+            f"{b['fallbacks']} |"
+        )
+
+
+def figures() -> None:
+    """Beside the paper's Fig. 3: the thrust increments of both NMPCs, paper formulation
+    against the rate weight; and the trade-off of the sweep over the rate weight."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True, layout="constrained")
+    for row, kind in enumerate(("nmpc", "inmpc")):
+        for col, folder in enumerate(("paper", "smooth")):
+            run = read_run(RESULTS / folder / f"{kind}.h5")
+            ax = axes[row, col]
+            t = run.t[1 : len(run.du) + 1]
+            for i in range(run.du.shape[1]):
+                ax.plot(t, run.du[:, i], lw=0.8, label=f"$\\Delta u_{i + 1}$")
+            ax.axhspan(-run.du_max, run.du_max, color="0.9", zorder=0)
+            ax.set_xlim(0, 20)
+            ax.set_ylim(-1.6 * run.du_max, 1.6 * run.du_max)
+            ax.set_ylabel(f"{kind}: $\\Delta u$ [N]")
+            name = "paper's cost" if folder == "paper" else "with R_delta (smooth.yaml)"
+            m = run.metrics
+            ax.text(
+                0.98,
+                0.04,
+                f"{name}\n{m['du_sign_flips']} sign flips, TV {m['u_total_variation']:.0f} N",
+                transform=ax.transAxes,
+                ha="right",
+                va="bottom",
+                fontsize=8,
+                bbox={"fc": "white", "ec": "0.7"},
+            )
+    for ax in axes[1]:
+        ax.set_xlabel("t [s]")
+    axes[0, 1].legend(loc="upper right", fontsize=8, ncol=4)
+    fig.savefig(FIGURES / "smoothness_increments.png", dpi=150)
+
+    rows = read_summary_csv(RESULTS / "smooth-sweep" / "summary.csv")
+    fig, ax = plt.subplots(figsize=(6, 4), layout="constrained")
+    _header("NMPC", "s", "R_delta", "settling [s]", "TV [N]", "power above f_N/2", "sign flips")
+    for kind, marker in (("nmpc", "o"), ("inmpc", "s")):
+        mine = sorted(
+            (r for r in rows if r["kind"] == kind), key=lambda r: r[f"controllers.{kind}.R_delta.2"]
+        )
+        ts = [r["settling_time"] for r in mine]
+        tv = [r["u_total_variation"] for r in mine]
+        ax.plot(tv, ts, marker=marker, label=kind)
+        for r in mine:
+            s = r[f"controllers.{kind}.R_delta.2"] / 0.3
+            weights = ", ".join(f"{r[f'controllers.{kind}.R_delta.{i}']:g}" for i in range(3))
+            ax.annotate(
+                f"s={s:g}",
+                (r["u_total_variation"], r["settling_time"]),
+                fontsize=7,
+                xytext=(3, 3),
+                textcoords="offset points",
+            )
+            print(
+                f"| {kind} | {s:g} | [{weights}] | {r['settling_time']:.1f} | "
+                f"{r['u_total_variation']:.0f} | {r['u_hf_share']:.1%} | "
+                f"{int(r['du_sign_flips'])} |"
+            )
+    ax.set_xscale("log")
+    ax.set_xlabel("total variation of the worst thrust [N] (log)")
+    ax.set_ylabel("settling time [s]")
+    ax.legend()
+    fig.savefig(FIGURES / "smoothness_tradeoff.png", dpi=150)
+
+
+if __name__ == "__main__":
+    commands = {"ablations": ablations, "replay": replay, "compare": compare, "figures": figures}
+    if len(sys.argv) != 2 or sys.argv[1] not in commands:
+        sys.exit(f"usage: python {sys.argv[0]} {{{','.join(commands)}}}")
+    commands[sys.argv[1]]()

@@ -25,13 +25,14 @@ from auvdp_cli.experiment.trajectory import Trajectory
 from auvdp_cli.model.vehicle import Vehicle
 from auvdp_cli.scenario.load import load_scenario, scenario_from_dict
 from auvdp_cli.scenario.schema import Scenario
-from auvdp_cli.store.runs import read_run, read_runs, run_files, write_run
+from auvdp_cli.store.runs import folder_order, read_run, read_runs, run_files, write_run
 from auvdp_cli.store.summary import run_rows, write_summary
 from auvdp_cli.study import effects
 from auvdp_cli.study.executors import make_executor
 from auvdp_cli.study.folder import study_id
 from auvdp_cli.study.grid import Axis, Point, build_axes, expand
 from auvdp_cli.study.sweep import SweepProgress, load_sweep, point_conditions, run_sweep
+from auvdp_cli.viz.options import FigureOptions
 
 __all__ = [
     "load_scenario",
@@ -63,10 +64,13 @@ def run_scenario(
     force: bool = False,
     plots: bool = True,
     progress: RunProgress | None = None,
+    figures: FigureOptions | None = None,
 ) -> list[Trajectory]:
     """Run every controller of a scenario; with ``out_dir``, write the run files
     ``<name>.h5``, ``summary.csv`` (:mod:`auvdp_cli.store.summary`) and (unless
-    ``plots=False``) the three figures (four under a disturbance).
+    ``plots=False``) the three figures (four under a disturbance) as ``figures`` says
+    (formats, dpi, style; default PNG). The table and the figures list the scenario's
+    entries in its order, then the folder's other runs in their previous order.
 
     Raises
     ------
@@ -86,11 +90,11 @@ def run_scenario(
     if out_dir is not None:  # the folder's table and figures show all of its runs
         from auvdp_cli.viz.figures import plot_runs  # matplotlib: not in sweep workers
 
-        order = {c.name: i for i, c in enumerate(scenario.controllers)}
-        stored = sorted(read_runs(out_dir), key=lambda r: (order.get(r.name, len(order)), r.name))
+        order = [*(c.name for c in scenario.controllers), *folder_order(out_dir)]
+        stored = read_runs(out_dir, order)
         write_summary(run_rows(stored, [run_conditions(r) for r in stored]), out_dir)
         if plots:
-            plot_runs(stored, Path(out_dir))
+            plot_runs(stored, Path(out_dir), **(figures or FigureOptions()).keywords())
     return runs
 
 
@@ -152,13 +156,15 @@ def sweep_scenario(
     progress: SweepProgress | None = None,
     force: bool = False,
     notify: Callable[[str], None] | None = None,
+    figures: FigureOptions | None = None,
 ) -> list[dict[str, Any]]:
     """Run a parameter study (see :mod:`auvdp_cli.study.sweep`); returns the summary rows.
 
     ``grids`` and ``zips`` are ``KEY=V1,V2,...`` items adding to (or replacing keys of) the
     scenario's ``sweep:`` section. Finished points (files in ``out_dir/runs``) are not run
     again. A folder holding another study is refused unless ``force``, which starts it
-    afresh. ``notify`` gets one line on what is left to do.
+    afresh. ``notify`` gets one line on what is left to do. ``figures``: the formats, dpi
+    and style of the figures (default PNG).
     """
     axes, points = plan_sweep(scenario, grids, zips)
     out = output_folder(out_dir)
@@ -175,7 +181,7 @@ def sweep_scenario(
     if plots:
         from auvdp_cli.viz.sweep_figures import plot_sweep
 
-        plot_sweep(rows, axes, out)
+        plot_sweep(rows, axes, out, **(figures or FigureOptions()).keywords())
     return rows
 
 
@@ -203,9 +209,11 @@ def sweep_notes(
     return effects.shared_notes(points)
 
 
-def redraw(path: str | Path) -> list[tuple[Path, list[Path]]]:
+def redraw(path: str | Path, figures: FigureOptions | None = None) -> list[tuple[Path, list[Path]]]:
     """Redraw the figures of every run folder and sweep folder at or below ``path``, from
-    the stored files alone; returns each folder with the files written."""
+    the stored files alone, as ``figures`` says (formats, dpi, style; default PNG); returns
+    each folder with the files written. A run folder's legend order is that of its
+    ``summary.csv`` (the order ``auvdp run`` drew), then by file name."""
     from auvdp_cli.viz.figures import plot_runs
     from auvdp_cli.viz.sweep_figures import plot_sweep
 
@@ -217,10 +225,11 @@ def redraw(path: str | Path) -> list[tuple[Path, list[Path]]]:
     folders = sorted({p.parent for p in root.rglob("*.h5")} - inside)
     if not folders and not sweeps:
         raise AuvdpError(f"{root}: no run files (*.h5) in it or below it")
-    done = [(f, plot_runs(read_runs(f), f)) for f in folders]
+    keywords = (figures or FigureOptions()).keywords()
+    done = [(f, plot_runs(read_runs(f, folder_order(f)), f, **keywords)) for f in folders]
     for folder in sweeps:
         axes, rows = load_sweep(folder)
-        done.append((folder, plot_sweep(rows, axes, folder)))
+        done.append((folder, plot_sweep(rows, axes, folder, **keywords)))
     return done
 
 

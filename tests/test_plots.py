@@ -98,29 +98,40 @@ def test_empty_list_raises(tmp_path: Path) -> None:
 
 
 def test_increments_content(runs: list[Trajectory]) -> None:
+    """A row of panels per run (legend order, top first), a column per thruster."""
     fig = plots.increments_figure(runs)
     axes = fig.get_axes()
-    assert len(axes) == 4
-    for i, ax in enumerate(axes):
+    assert len(axes) == 3 * 4
+    for k, ax in enumerate(axes):
+        j, i = divmod(k, 4)  # run j, thruster i
         lines = run_lines(ax)
-        assert sorted(lines) == ["inmpc", "nmpc", "pd"]
-        nmpc = lines["nmpc"]
-        np.testing.assert_allclose(ydata(nmpc), np.diff(runs[1].u[:, i]))
-        np.testing.assert_allclose(np.asarray(nmpc.get_xdata(), dtype=float), runs[1].t[1:K])
+        assert list(lines) == [runs[j].name]
+        line = lines[runs[j].name]
+        np.testing.assert_allclose(ydata(line), np.diff(runs[j].u[:, i]))
+        np.testing.assert_allclose(np.asarray(line.get_xdata(), dtype=float), runs[j].t[1:K])
         assert band_levels(ax) == [-100.0, 100.0]
         assert any(p.get_gid() == "du_max" for p in ax.patches)  # shaded band
+    assert [ax.get_ylabel().split("\n")[0] for ax in axes[::4]] == ["pd", "nmpc", "inmpc"]
 
 
 def test_increments_distinct_limits_draw_each() -> None:
     runs = [make_traj("nmpc", du_max=100.0), make_traj("inmpc", du_max=40.0)]
-    ax = plots.increments_figure(runs).get_axes()[0]
-    assert band_levels(ax) == [-100.0, -40.0, 40.0, 100.0]
+    fig = plots.increments_figure(runs)
+    axes = fig.get_axes()
+    assert band_levels(axes[0]) == [-100.0, 100.0]
+    assert band_levels(axes[4]) == [-40.0, 40.0]  # inmpc's row: its own limit
+    (legend,) = fig.legends
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert (
+        labels[:2] == ["nmpc", "inmpc"]
+        and sum("= 100 N" in x or "= 40 N" in x for x in labels) == 2
+    )
 
 
 def test_colours_follow_the_paper(runs: list[Trajectory]) -> None:
     runs = [*runs, make_traj("other", name="mystery")]
     for fig in (plots.states_figure(runs), plots.increments_figure(runs)):
-        lines = run_lines(fig.get_axes()[0])
+        lines = {n: ln for ax in fig.get_axes() for n, ln in run_lines(ax).items()}
         assert to_rgba(lines["pd"].get_color()) == to_rgba("black")
         assert to_rgba(lines["nmpc"].get_color()) == to_rgba("blue")
         assert to_rgba(lines["inmpc"].get_color()) == to_rgba("red")

@@ -1,4 +1,6 @@
-"""Tests of :mod:`auvdp_cli.store.runs`: the ``auvdp-run/1`` HDF5 format."""
+"""Tests of :mod:`auvdp_cli.store.runs`: the ``auvdp-run/2`` HDF5 format written today
+(``tests/test_golden_run_file.py`` reads ``auvdp-run/1``, ``tests/test_run_format_v2.py``
+the dimensions and attributes of ``auvdp-run/2``)."""
 
 from __future__ import annotations
 
@@ -90,7 +92,7 @@ def test_round_trip_of_an_nmpc_run(inmpc: Trajectory, tmp_path: Path) -> None:
 def test_file_layout(traj: Trajectory, scenario: Scenario, tmp_path: Path) -> None:
     path = write_run(traj, tmp_path / "pd.h5")
     with h5py.File(path, "r") as f:
-        assert f.attrs["format"] == FORMAT == "auvdp-run/1"
+        assert f.attrs["format"] == FORMAT == "auvdp-run/2"
         assert f.attrs["controller"] == "pd"
         assert f.attrs["name"] == "pd"
         assert f.attrs["status"] == "ok"
@@ -99,33 +101,25 @@ def test_file_layout(traj: Trajectory, scenario: Scenario, tmp_path: Path) -> No
         assert scenario_from_dict(config) == scenario.only(["pd"])
         assert config == traj.config
 
-        shapes = {
-            "t": (K + 1,),
-            "x": (K + 1, 6),
-            "u": (K, 4),
-            "tau": (K, 3),
-            "w": (K, 3),
-            "fallback": (K,),
-            "solver/time": (K,),
-            "solver/iterations": (K,),
-            "solver/success": (K,),
-            "lyapunov/V": (K + 1,),
-            "lyapunov/rate": (K,),
-            "lyapunov/rate_aux": (K,),
-            "target": (3,),
-        }
-        for key, shape in shapes.items():
-            assert f[key].shape == shape, key
+        for key in ("t", "V"):  # along t: K+1
+            assert f[key].shape == (K + 1,), key
+        per_step = ("fallback", "solve_time", "iterations", "success", "rescue", "backend")
+        for key in (*per_step, "lyapunov_rate", "lyapunov_rate_aux"):  # along t_input: K
+            assert f[key].shape == (K,), key
+        assert f["x"].shape == (K + 1, 6) and f["target"].shape == (3,)
+        assert f["u"].shape == (K, 4) and f["du"].shape == (K - 1, 4)
+        assert f["tau"].shape == f["w"].shape == (K, 3)
         np.testing.assert_allclose(f["t"][()], 0.1 * np.arange(K + 1), rtol=0, atol=1e-12)
         np.testing.assert_array_equal(f["x"][0], scenario.x0)
         u = f["u"][()]
         np.testing.assert_allclose(f["tau"][()], u @ FALCON.B_matrix.T, rtol=1e-12, atol=1e-9)
         np.testing.assert_array_equal(f["w"][()], np.zeros((K, 3)))
-        assert f["fallback"].dtype == np.bool_
-        assert f["solver/success"].dtype == np.bool_
+        assert f["fallback"].dtype == np.uint8  # flags as 0/1, for MATLAB's h5read
+        assert f["success"].dtype == np.uint8
         assert not f["fallback"][()].any()
-        assert f["solver/success"][()].all()
-        np.testing.assert_array_equal(f["solver/iterations"][()], np.zeros(K))  # PD law
+        assert f["success"][()].all()
+        np.testing.assert_array_equal(f["du"][()], np.diff(u, axis=0))
+        np.testing.assert_array_equal(f["iterations"][()], np.zeros(K))  # PD law
         np.testing.assert_array_equal(f["target"][()], [0.0, 0.0, 0.0])
 
         assert isinstance(f["metrics"], h5py.Group)
@@ -191,7 +185,7 @@ def test_read_truncated_file(traj: Trajectory, tmp_path: Path) -> None:
         read_run(path)
 
 
-@pytest.mark.parametrize("attrs", [{}, {"format": "auvdp-run/2"}, {"format": "other"}])
+@pytest.mark.parametrize("attrs", [{}, {"format": "auvdp-run/0"}, {"format": "other"}])
 def test_read_hdf5_of_another_format(tmp_path: Path, attrs: dict[str, str]) -> None:
     path = tmp_path / "other.h5"
     with h5py.File(path, "w") as f:
@@ -199,13 +193,21 @@ def test_read_hdf5_of_another_format(tmp_path: Path, attrs: dict[str, str]) -> N
         f.attrs.update(attrs)
     with pytest.raises(StoreError) as info:
         read_run(path)
-    assert str(info.value) == f"{path}: not an auvdp run file (format 'auvdp-run/1' expected)"
+    if attrs.get("format", "").startswith("auvdp-run/"):
+        assert str(info.value) == (
+            f"{path}: run file format 'auvdp-run/0': this auvdp {__version__} reads "
+            "'auvdp-run/1' or 'auvdp-run/2'"
+        )
+    else:
+        assert str(info.value) == (
+            f"{path}: not an auvdp run file (format 'auvdp-run/1' or 'auvdp-run/2' expected)"
+        )
 
 
 def test_read_run_file_missing_a_dataset(traj: Trajectory, tmp_path: Path) -> None:
     path = write_run(traj, tmp_path / "pd.h5")
     with h5py.File(path, "a") as f:
-        del f["solver/time"]
+        del f["solve_time"]
     with pytest.raises(StoreError) as info:
         read_run(path)
     assert str(info.value).startswith(f"{path}: cannot read the run file")
@@ -234,8 +236,8 @@ def test_each_step_logs_its_h_backend_and_rescue(
     write_run(inmpc, tmp_path / "inmpc.h5")
     with h5py.File(tmp_path / "inmpc.h5") as f:
         assert f["h"].shape == (K, 3)
-        assert list(f["solver/backend"].asstr()[()]) == list(inmpc.backend)
-        assert f["solver/rescue"].shape == (K,)
+        assert list(f["backend"].asstr()[()]) == list(inmpc.backend)
+        assert f["rescue"].shape == (K,)
     back = read_run(tmp_path / "inmpc.h5")
     np.testing.assert_array_equal(back.h, inmpc.h)
     np.testing.assert_array_equal(back.backend, inmpc.backend)

@@ -254,8 +254,7 @@ def test_lines_mark_violations_unsettled_and_failed_points() -> None:
     assert list(failed.get_xdata()) == [40.0]  # type: ignore[attr-defined]
     low, _ = ax.get_ylim()
     assert low < 8.0 - 0.05 * (12.0 - 8.0)  # room for the strip under the values
-    legend = ax.get_legend()
-    assert legend is not None
+    (legend,) = fig.legends  # under the axes, outside the data
     labels = [t.get_text() for t in legend.get_texts()]
     assert labels[0] == "nmpc" and any("constraint violated" in t for t in labels)
     assert "not settled" in labels and any("status not ok" in t for t in labels)
@@ -290,8 +289,9 @@ def test_plot_sweep_over_one_axis_and_nothing(tmp_path: Path) -> None:
 
 
 def test_figure_sizes_are_kept() -> None:
+    """The default look's sizes (at 150 dpi): 4.6 in per panel and 1 in for the colour bar."""
     two = sweep_figure(grid_rows("a") + grid_rows("b"), [KP, DU], "max_abs_du", "x")
-    assert tuple(two.get_size_inches()) == pytest.approx((8.4, 3.8))
+    assert tuple(two.get_size_inches()) == pytest.approx((10.2, 4.2))
     kp = Axis(("auxiliary.kp",), ((5,), (10,), (20,), (40,)))
     one = sweep_figure(line_rows(), [kp], "max_abs_du", "x")
-    assert tuple(one.get_size_inches()) == pytest.approx((6.0, 4.0))
+    assert tuple(one.get_size_inches()) == pytest.approx((6.4, 4.6))

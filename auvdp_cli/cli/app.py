@@ -27,6 +27,7 @@ from auvdp_cli.cli import tables
 from auvdp_cli.errors import AuvdpError
 from auvdp_cli.experiment import interrupt
 from auvdp_cli.scenario.schema import Scenario
+from auvdp_cli.viz.options import FigureOptions
 
 app = typer.Typer(
     name="auvdp",
@@ -54,6 +55,24 @@ OnlyOpt = Annotated[
 ]
 
 PlotsOpt = Annotated[bool, typer.Option("--plots/--no-plots", help="Draw the figures.")]
+FormatOpt = Annotated[
+    Optional[list[str]],
+    typer.Option(
+        "--format",
+        help="Figure file formats: png, pdf, svg; comma-separated or repeated (default: png).",
+    ),
+]
+DpiOpt = Annotated[
+    Optional[int],
+    typer.Option("--dpi", help="Resolution of PNG figures (default: 150; 300 for paper styles)."),
+]
+StyleOpt = Annotated[
+    str,
+    typer.Option(
+        "--style",
+        help="Figure look: default, paper (3.5 in, one column) or paper-wide (7 in).",
+    ),
+]
 
 
 def _scenario(config: Path, overrides: list[str] | None, only: list[str] | None) -> Scenario:
@@ -111,18 +130,29 @@ def run(
         bool, typer.Option("--force", help="Replace results of another scenario in --out.")
     ] = False,
     plots: PlotsOpt = True,
+    formats: FormatOpt = None,
+    dpi: DpiOpt = None,
+    style: StyleOpt = "default",
 ) -> None:
     """Run the closed loops of a scenario: HDF5 logs, summary.csv and the paper's figures."""
     from auvdp_cli import api
 
     with _reported():
+        figure_options = FigureOptions.from_cli(formats, dpi, style)
         scenario = _scenario(config, overrides, only)
         out_dir = output_folder(out if out is not None else Path("results") / scenario.name)
         if not force:
             api.refuse_foreign_results(scenario, out_dir)
         _warn(api.condition_warnings(scenario))
         with _progress() as advance:
-            runs = api.run_scenario(scenario, out_dir, force=force, plots=plots, progress=advance)
+            runs = api.run_scenario(
+                scenario,
+                out_dir,
+                force=force,
+                plots=plots,
+                progress=advance,
+                figures=figure_options,
+            )
         console.print(tables.summary_table(runs, title=f"{scenario.name}: {out_dir}"))
         figures = ""
         if plots:
@@ -173,11 +203,15 @@ def sweep(
         typer.Option("--force", help="Start --out afresh if it holds another study (or no sweep)."),
     ] = False,
     plots: PlotsOpt = True,
+    formats: FormatOpt = None,
+    dpi: DpiOpt = None,
+    style: StyleOpt = "default",
 ) -> None:
     """Run a parameter study: every point of the grids for every controller, resumable."""
     from auvdp_cli import api
 
     with _reported():
+        figure_options = FigureOptions.from_cli(formats, dpi, style)
         scenario = _scenario(config, overrides, only)
         out_dir = output_folder(
             out if out is not None else Path("results") / f"{scenario.name}-sweep"
@@ -198,6 +232,7 @@ def sweep(
                 progress=advance,
                 force=force,
                 notify=console.print,
+                figures=figure_options,
             )
         console.print(tables.sweep_table(rows))
         failed = sum(1 for r in rows if r["status"] != "ok")
@@ -297,12 +332,16 @@ def plot(
     path: Annotated[
         Path, typer.Argument(help="A run folder, or a folder of them (e.g. results/).")
     ],
+    formats: FormatOpt = None,
+    dpi: DpiOpt = None,
+    style: StyleOpt = "default",
 ) -> None:
     """Redraw the figures of run and sweep folders from their HDF5 files alone."""
     from auvdp_cli import api
 
     with _reported():
-        for folder, written in api.redraw(path):
+        figure_options = FigureOptions.from_cli(formats, dpi, style)
+        for folder, written in api.redraw(path, figure_options):
             console.print(f"{folder}/: {', '.join(p.name for p in written)}")
 
 

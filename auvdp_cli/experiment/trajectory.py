@@ -4,17 +4,27 @@ and reads, and the plots and metrics read. Nothing here reaches into a controlle
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from auvdp_cli.experiment import arrays
 from auvdp_cli.model.allocation import thrust_box
 from auvdp_cli.model.vehicle import rotation, wrap_angle
 
+if TYPE_CHECKING:  # optional dependencies (the extra ``xarray``)
+    import pandas as pd
+    import xarray as xr
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, repr=False)
 class Trajectory:
     """One closed-loop run, sampled at t_k = k dt, k = 0..K.
+
+    Its arrays have three lengths: K+1 (states, at t_0..t_K), K (what each step applied or
+    met over [t_k, t_k+1)) and K-1 (the increments ``du``, at t_1..t_K-1);
+    :mod:`auvdp_cli.experiment.arrays` names their dimensions and units, and
+    :meth:`to_pandas` and :meth:`to_xarray` give them as one table.
 
     Attributes
     ----------
@@ -115,6 +125,59 @@ class Trajectory:
         for name, default in defaults.items():
             if getattr(self, name) is None:
                 object.__setattr__(self, name, default())
+
+    def __repr__(self) -> str:
+        """One line: ``Trajectory('inmpc', kind 'inmpc', 31 samples t = 0..3 s, dt 0.1 s, ok)``."""
+        t = np.asarray(self.t, dtype=float)
+        span = f"t = {t[0]:g}..{t[-1]:g} s" if len(t) else "no time"
+        dt = self.config.get("dt", float(t[1] - t[0]) if len(t) > 1 else float("nan"))
+        return (
+            f"Trajectory({self.name!r}, kind {self.controller!r}, {len(t)} samples {span}, "
+            f"dt {dt:g} s, {self.status})"
+        )
+
+    def to_pandas(self) -> pd.DataFrame:
+        """The run as one table, a row per sample time.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Indexed by ``t`` (t_0..t_K, K+1 rows, s), a column per component: the state
+            ``x, y, psi, u, v, r`` and ``V``; the per-step values (K of them, the row of
+            the t_k their period starts from, NaN or <NA> in the last row) ``u1..um``,
+            ``u1_delivered..``, ``tau_X, tau_Y, tau_N``, ``w_*``, ``w_hat_*``, ``h_*``,
+            ``x_meas..r_meas``, ``lyapunov_rate``, ``lyapunov_rate_aux``, ``solve_time``,
+            ``iterations`` (Int64), ``success``, ``fallback``, ``rescue`` (boolean),
+            ``backend`` (string); the increments ``du1..dum`` (K-1 of them, at the row of
+            their later sample t_k, k = 1..K-1: <NA> in the first and last rows).
+            ``attrs``: ``name``, ``controller``, ``status``, ``units`` (column -> units)
+            and ``metrics``. The target pose is ``self.target``.
+
+        Raises
+        ------
+        ImportError
+            Without pandas (the extra ``xarray``: ``pip install 'auvdp[xarray]'``).
+        """
+        return arrays.to_dataframe(self)
+
+    def to_xarray(self) -> xr.Dataset:
+        """The run as an xarray Dataset with named dimensions, the same as
+        ``xarray.open_dataset(run_file, engine="h5netcdf")`` reads from its run file.
+
+        Returns
+        -------
+        xarray.Dataset
+            A variable per array of :data:`auvdp_cli.experiment.arrays.ARRAYS`, with
+            ``units`` and ``long_name``; dimensions ``t`` (K+1), ``t_input`` (K),
+            ``t_increment`` (K-1), ``state``, ``thruster``, ``force``, ``pose``, each with
+            its coordinate. ``attrs``: ``name``, ``controller``, ``status``.
+
+        Raises
+        ------
+        ImportError
+            Without xarray (the extra ``xarray``: ``pip install 'auvdp[xarray]'``).
+        """
+        return arrays.to_dataset(self)
 
     @property
     def dt(self) -> float:

@@ -1,10 +1,14 @@
-"""The three figures of the paper, drawn from a list of :class:`Trajectory` records.
+"""The figures of a run folder, drawn from a list of :class:`Trajectory` records.
 
 Fig. 1 the x-y footprints with headings, Fig. 2 the error state, Fig. 3 the thrust
-increments against +-Delta u_max; the controllers share each figure (pd black, nmpc blue,
-inmpc red). Runs under an external force get a fourth: the force and the NMPCs' estimates
-of it. Figures are pyplot-free Agg :class:`~matplotlib.figure.Figure` objects, so
-nothing is shown and nothing is kept alive by a global registry.
+increments against +-Delta u_max (:mod:`auvdp_cli.viz.increments`); the controllers share
+each figure (pd black, nmpc blue, inmpc red), in the order of the list: the legend order.
+Runs under an external force get a fourth: the force and the NMPCs' estimates of it.
+
+Each figure function takes a ``style`` (:data:`auvdp_cli.viz.options.STYLES`: ``default``,
+``paper``, ``paper-wide``) and returns a pyplot-free Agg :class:`~matplotlib.figure.Figure`,
+so nothing is shown and nothing is kept alive by a global registry; :func:`plot_runs`
+writes them all, in any of the formats png, pdf and svg. ``docs/figures.md`` is the guide.
 """
 
 from __future__ import annotations
@@ -13,68 +17,52 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib as mpl
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
-from auvdp_cli.atomic import atomic_path
 from auvdp_cli.experiment.trajectory import Trajectory
 from auvdp_cli.model.vehicle import rotation
+from auvdp_cli.viz.increments import BAND_GID, increments_figure
+from auvdp_cli.viz.options import FigureOptions, FigureStyle
+from auvdp_cli.viz.output import drawing, save_figure
+from auvdp_cli.viz.styles import (
+    KIND_COLOURS,
+    LEGEND_GID,
+    check_runs,
+    legend_below,
+    plot_run,
+    run_handles,
+    run_styles,
+)
 
-KIND_COLOURS = {"pd": "black", "nmpc": "blue", "inmpc": "red"}
-LOOKALIKES = {"#1f77b4", "#d62728"}  # tab:blue, tab:red: skipped for other runs
-LINESTYLES = ("-", "--", "-.", ":")
+__all__ = [
+    "BAND_GID",
+    "DISTURBANCE_FILE",
+    "FILE_NAMES",
+    "KIND_COLOURS",
+    "LEGEND_GID",
+    "STATE_LABELS",
+    "disturbance_figure",
+    "footprints_figure",
+    "has_disturbance",
+    "increments_figure",
+    "plot_runs",
+    "run_styles",
+    "states_figure",
+    "target_frame_force",
+]
+
 STATE_LABELS = ("x [m]", "y [m]", r"$\psi$ [rad]", "u [m/s]", "v [m/s]", "r [rad/s]")
-FILE_NAMES = ("fig1_footprints.png", "fig2_states.png", "fig3_increments.png")
-DISTURBANCE_FILE = "fig4_disturbance.png"
+#: the file stems of Figs. 1-3, and of Fig. 4 (under an external force)
+STEMS = ("fig1_footprints", "fig2_states", "fig3_increments")
+DISTURBANCE_STEM = "fig4_disturbance"
+FILE_NAMES = tuple(f"{s}.png" for s in STEMS)  # the files of the default format
+DISTURBANCE_FILE = f"{DISTURBANCE_STEM}.png"
 FORCE_LABELS = ("X [N]", "Y [N]", "N [N m]")
-DPI = 120
 N_HEADINGS = 12  # heading arrows per run along the footprint
-BAND_GID = "du_max"
 QUIVER: dict[str, Any] = {"angles": "xy", "scale_units": "xy", "scale": 1.0, "width": 0.0035}
-Style = dict[str, Any]  # matplotlib line keywords: color, linestyle
-
-
-def _check(runs: Sequence[Trajectory]) -> None:
-    """Raise ``ValueError`` when there is nothing to draw."""
-    if len(runs) == 0:
-        raise ValueError("no trajectories to plot")
-
-
-def run_styles(runs: Sequence[Trajectory]) -> list[Style]:
-    """Colour and line style of each run.
-
-    Parameters
-    ----------
-    runs : sequence of Trajectory
-        The runs, in legend order.
-
-    Returns
-    -------
-    list of dict
-        ``color`` (by controller kind or name, else the matplotlib cycle less its blue and
-        red) and ``linestyle`` (successive styles for runs sharing a colour) per run.
-    """
-    cycle = [c for c in mpl.rcParams["axes.prop_cycle"].by_key()["color"] if c not in LOOKALIKES]
-    styles: list[Style] = []
-    n_other = 0
-    for traj in runs:
-        colour = KIND_COLOURS.get(traj.controller, KIND_COLOURS.get(traj.name.lower()))
-        if colour is None:
-            colour = cycle[n_other % len(cycle)]
-            n_other += 1
-        repeat = sum(s["color"] == colour for s in styles)
-        styles.append({"color": colour, "linestyle": LINESTYLES[repeat % len(LINESTYLES)]})
-    return styles
-
-
-def _new_figure(figsize: tuple[float, float]) -> Figure:
-    """Create a pyplot-free figure with an Agg canvas and tight layout."""
-    fig = Figure(figsize=figsize, dpi=DPI, layout="tight")
-    FigureCanvasAgg(fig)
-    return fig
 
 
 def _arrow_length(runs: Sequence[Trajectory]) -> float:
@@ -100,125 +88,79 @@ def _draw_headings(ax: Axes, x: np.ndarray, length: float, colour: str) -> None:
     ax.quiver(x[idx, 0], x[idx, 1], dx, dy, color=colour, zorder=3, **QUIVER)
 
 
-def _plot_run(ax: Axes, traj: Trajectory, style: Style, xs: np.ndarray, ys: np.ndarray) -> None:
-    """Draw one run's line, labelled by its name and tagged ``run:<name>``."""
-    ax.plot(xs, ys, label=traj.name, gid=f"run:{traj.name}", **style)
-
-
-def footprints_figure(runs: Sequence[Trajectory]) -> Figure:
+def footprints_figure(runs: Sequence[Trajectory], style: str | FigureStyle = "default") -> Figure:
     """Fig. 1: the footprints in the inertial x-y plane, headings along the path.
 
     Parameters
     ----------
     runs : sequence of Trajectory
-        The runs to compare.
+        The runs to compare, in legend order.
+    style : str or FigureStyle
+        A look of :data:`auvdp_cli.viz.options.STYLES`.
 
     Returns
     -------
     Figure
-        One line per run with heading arrows, starts as circles, targets as stars.
+        One line per run with heading arrows, starts as circles, targets as stars; equal
+        scales on x and y.
     """
-    _check(runs)
-    fig = _new_figure((7.0, 6.0))
-    ax = fig.add_subplot()
-    length = _arrow_length(runs)
-    for traj, style in zip(runs, run_styles(runs), strict=True):
-        x = np.asarray(traj.x)
-        _plot_run(ax, traj, style, x[:, 0], x[:, 1])
-        _draw_headings(ax, x, length, style["color"])
-        ax.plot(x[0, 0], x[0, 1], "o", color=style["color"], mfc="white", ms=8, zorder=4)
-    targets = np.unique(np.array([np.asarray(r.target, dtype=float) for r in runs]), axis=0)
-    for i, tgt in enumerate(targets):
-        ax.plot(
-            tgt[0], tgt[1], "*", color="green", ms=14, zorder=5, label="target" if i == 0 else None
-        )
-        _draw_headings(ax, tgt[None, :], length, "green")
-    ax.plot([], [], "o", color="gray", mfc="white", ms=8, label="start")
-    ax.set(xlabel="x [m]", ylabel="y [m]", title="Footprints (arrows: heading)")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best")
+    check_runs(runs)
+    with drawing(style, (7.0, 6.0), 3.3, 5.0) as (fig, look):
+        ms = 8.0 if look.column == "screen" else 5.0  # marker size, pt
+        ax = fig.add_subplot()
+        length = _arrow_length(runs)
+        for traj, style_j in zip(runs, run_styles(runs), strict=True):
+            x = np.asarray(traj.x)
+            plot_run(ax, traj, style_j, x[:, 0], x[:, 1])
+            _draw_headings(ax, x, length, style_j["color"])
+            ax.plot(x[0, 0], x[0, 1], "o", color=style_j["color"], mfc="white", ms=ms, zorder=4)
+        targets = np.unique(np.array([np.asarray(r.target, dtype=float) for r in runs]), axis=0)
+        for i, tgt in enumerate(targets):
+            label = "target" if i == 0 else None
+            ax.plot(tgt[0], tgt[1], "*", color="green", ms=1.75 * ms, zorder=5, label=label)
+            _draw_headings(ax, tgt[None, :], length, "green")
+        ax.plot([], [], "o", color="gray", mfc="white", ms=ms, label="start")
+        ax.set(xlabel="x [m]", ylabel="y [m]")
+        if look.titles:
+            ax.set_title("Footprints (arrows: heading)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=look.font_size).set_gid(LEGEND_GID)
     return fig
 
 
-def states_figure(runs: Sequence[Trajectory]) -> Figure:
+def states_figure(runs: Sequence[Trajectory], style: str | FigureStyle = "default") -> Figure:
     """Fig. 2: the six components of the error from the target against time.
 
     Parameters
     ----------
     runs : sequence of Trajectory
-        The runs to compare.
+        The runs to compare, in legend order.
+    style : str or FigureStyle
+        A look of :data:`auvdp_cli.viz.options.STYLES`.
 
     Returns
     -------
     Figure
-        3x2 axes of ``traj.error`` (target frame, heading wrapped): x, y, psi | u, v, r.
+        3x2 axes of ``traj.error`` (target frame, heading wrapped): x, y, psi | u, v, r;
+        the legend under them.
     """
-    _check(runs)
-    fig = _new_figure((10.0, 7.5))
-    axes = fig.subplots(3, 2, sharex=True)
-    styles = run_styles(runs)
-    for j, label in enumerate(STATE_LABELS):
-        ax = axes[j % 3, j // 3]
-        for traj, style in zip(runs, styles, strict=True):
-            _plot_run(ax, traj, style, traj.t, traj.error[:, j])
-        ax.axhline(0.0, color="gray", lw=0.8, ls=":", gid="zero")
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("t [s]")
-    axes[0, 0].legend(loc="best")
-    fig.suptitle("State error from target (target frame; target = 0)")
-    return fig
-
-
-def _draw_band(ax: Axes, runs: Sequence[Trajectory], styles: list[Style]) -> None:
-    """Dashed lines at +-du_max: gray and shaded if all runs agree, else each run's colour."""
-    limits: dict[float, str] = {}
-    for traj, style in zip(runs, styles, strict=True):
-        limits.setdefault(traj.du_max, style["color"])
-    if len(limits) == 1:
-        ax.axhspan(-runs[0].du_max, runs[0].du_max, color="gray", alpha=0.12, gid=BAND_GID)
-        limits = {runs[0].du_max: "gray"}
-    for lim, colour in limits.items():
-        ax.axhline(
-            lim,
-            color=colour,
-            ls="--",
-            lw=1.0,
-            gid=BAND_GID,
-            label=rf"$\pm\Delta u_{{max}}$ = {lim:g} N",
-        )
-        ax.axhline(-lim, color=colour, ls="--", lw=1.0, gid=BAND_GID)
-
-
-def increments_figure(runs: Sequence[Trajectory]) -> Figure:
-    """Fig. 3: the thrust increments Delta u_i = u_k - u_{k-1} against time.
-
-    Parameters
-    ----------
-    runs : sequence of Trajectory
-        The runs to compare.
-
-    Returns
-    -------
-    Figure
-        One axis per thruster, ``traj.du[:, i]`` against ``t[1:K]``, band +-du_max.
-    """
-    _check(runs)
-    n_thrusters = int(np.asarray(runs[0].u).shape[1])
-    fig = _new_figure((9.0, 2.0 * n_thrusters + 0.5))
-    axes = fig.subplots(n_thrusters, 1, sharex=True, squeeze=False)[:, 0]
-    styles = run_styles(runs)
-    for i, ax in enumerate(axes):
-        for traj, style in zip(runs, styles, strict=True):
-            _plot_run(ax, traj, style, traj.t[1 : len(traj.u)], traj.du[:, i])
-        _draw_band(ax, runs, styles)
-        ax.set_ylabel(rf"$\Delta u_{i + 1}$ [N]")
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize="small")
-    axes[-1].set_xlabel("t [s]")
-    fig.suptitle(r"Thrust increments $\Delta u_i = u_k - u_{k-1}$")
+    check_runs(runs)
+    with drawing(style, (10.0, 7.5), 4.6, 4.6) as (fig, look):
+        axes = fig.subplots(3, 2, sharex=True)
+        styles = run_styles(runs)
+        for j, label in enumerate(STATE_LABELS):
+            ax = axes[j % 3, j // 3]
+            for traj, style_j in zip(runs, styles, strict=True):
+                plot_run(ax, traj, style_j, traj.t, traj.error[:, j])
+            ax.axhline(0.0, color="gray", lw=0.8, ls=":", gid="zero")
+            ax.set_ylabel(label)
+            ax.grid(True, alpha=0.3)
+        for ax in axes[-1]:
+            ax.set_xlabel("t [s]")
+        legend_below(fig, run_handles(runs, styles), look)
+        if look.titles:
+            fig.suptitle("State error from target (target frame; target = 0)")
     return fig
 
 
@@ -233,42 +175,55 @@ def has_disturbance(runs: Sequence[Trajectory]) -> bool:
     return any(np.any(r.w) or np.any(r.w_hat) for r in runs)
 
 
-def disturbance_figure(runs: Sequence[Trajectory]) -> Figure:
+def disturbance_figure(runs: Sequence[Trajectory], style: str | FigureStyle = "default") -> Figure:
     """Fig. 4: the external force w and each estimating run's w_hat, target frame.
 
     Parameters
     ----------
     runs : sequence of Trajectory
-        The runs to compare.
+        The runs to compare, in legend order.
+    style : str or FigureStyle
+        A look of :data:`auvdp_cli.viz.options.STYLES`.
 
     Returns
     -------
     Figure
-        Three axes (X, Y, N): w of each run in gray, w_hat of each run that estimates it.
+        Three axes (X, Y, N): w of each run in gray, w_hat of each run that estimates it;
+        the legend under them.
     """
-    _check(runs)
-    fig = _new_figure((9.0, 6.5))
-    axes = fig.subplots(3, 1, sharex=True)
-    styles = run_styles(runs)
-    for traj, style in zip(runs, styles, strict=True):
-        t = traj.t[: len(traj.w)]
-        w = target_frame_force(traj)
-        for j, ax in enumerate(axes):
-            ax.plot(t, w[:, j], color="gray", lw=2.5, alpha=0.5, gid="w")
+    check_runs(runs)
+    with drawing(style, (9.0, 6.5), 4.2, 4.4) as (fig, look):
+        axes = fig.subplots(3, 1, sharex=True)
+        true = Line2D([], [], color="gray", lw=2.5, alpha=0.5, label="w (true)")
+        handles = [true]
+        for traj, style_j in zip(runs, run_styles(runs), strict=True):
+            t = traj.t[: len(traj.w)]
+            w = target_frame_force(traj)
+            for j, ax in enumerate(axes):
+                ax.plot(t, w[:, j], color="gray", lw=2.5, alpha=0.5, gid="w")
+                if np.any(traj.w_hat):
+                    ax.plot(t, traj.w_hat[:, j], lw=1.2, label=rf"{traj.name} $\hat w$", **style_j)
             if np.any(traj.w_hat):
-                ax.plot(t, traj.w_hat[:, j], lw=1.2, label=rf"{traj.name} $\hat w$", **style)
-    for ax, label in zip(axes, FORCE_LABELS, strict=True):
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-    axes[0].plot([], [], color="gray", lw=2.5, alpha=0.5, label="w (true)")
-    axes[0].legend(loc="best", fontsize="small")
-    axes[-1].set_xlabel("t [s]")
-    fig.suptitle("External force and its estimates (target frame)")
+                handles.append(axes[0].get_lines()[-1])
+        for ax, label in zip(axes, FORCE_LABELS, strict=True):
+            ax.set_ylabel(label)
+            ax.grid(True, alpha=0.3)
+        axes[-1].set_xlabel("t [s]")
+        legend_below(fig, handles, look)
+        if look.titles:
+            fig.suptitle("External force and its estimates (target frame)")
     return fig
 
 
-def plot_runs(runs: Sequence[Trajectory], out_dir: Path) -> list[Path]:
-    """Write the three figures (four under a disturbance) as PNG files.
+def plot_runs(
+    runs: Sequence[Trajectory],
+    out_dir: Path,
+    *,
+    formats: Sequence[str] = ("png",),
+    dpi: int | None = None,
+    style: str = "default",
+) -> list[Path]:
+    """Write the three figures (four under a disturbance), once per format.
 
     Parameters
     ----------
@@ -276,24 +231,35 @@ def plot_runs(runs: Sequence[Trajectory], out_dir: Path) -> list[Path]:
         The runs to compare, in legend order.
     out_dir : Path
         Output directory, created if missing.
+    formats : sequence of str
+        File formats: ``png``, ``pdf``, ``svg``.
+    dpi : int, optional
+        Resolution of PNG files (and of images in vector files); default the style's
+        (150; 300 for the paper looks).
+    style : str
+        ``default``, ``paper`` (single column, 3.5 in) or ``paper-wide`` (double
+        column, 7 in).
 
     Returns
     -------
     list of Path
-        ``fig1_footprints.png``, ``fig2_states.png``, ``fig3_increments.png`` in out_dir,
-        and ``fig4_disturbance.png`` when a run has an external force or an estimate.
+        ``fig1_footprints``, ``fig2_states``, ``fig3_increments`` in out_dir, and
+        ``fig4_disturbance`` when a run has an external force or an estimate; for each,
+        one file per format, in the order of ``formats``.
+
+    Raises
+    ------
+    ValueError
+        For no runs (nothing is written).
+    ConfigError
+        For an unknown format or style, or a dpi out of range (nothing is written).
     """
-    _check(runs)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths: list[Path] = []
-    makers = [*zip((footprints_figure, states_figure, increments_figure), FILE_NAMES, strict=True)]
+    options = FigureOptions(tuple(formats), dpi, style)
+    check_runs(runs)
+    makers = [*zip((footprints_figure, states_figure, increments_figure), STEMS, strict=True)]
     if has_disturbance(runs):
-        makers.append((disturbance_figure, DISTURBANCE_FILE))
-    for make, name in makers:
-        fig = make(runs)
-        with atomic_path(out_dir / name) as tmp:
-            fig.savefig(tmp, dpi=DPI, format="png")
-        fig.clear()  # drop the artists now rather than at the next garbage collection
-        paths.append(out_dir / name)
+        makers.append((disturbance_figure, DISTURBANCE_STEM))
+    paths: list[Path] = []
+    for make, stem in makers:
+        paths += save_figure(make(runs, options.look), Path(out_dir), stem, options)
     return paths

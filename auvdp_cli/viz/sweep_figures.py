@@ -19,12 +19,12 @@ The figures cannot hide a broken run. Each cell (or point, in the line plots) is
 Over more than two axes the further ones are averaged, and a cell is marked when any of
 its points is. The colour scale spans the finite cell values only; with none there is no
 colour bar and the panels say so. Figures are pyplot-free Agg
-:class:`~matplotlib.figure.Figure` objects.
+:class:`~matplotlib.figure.Figure` objects, in a look of :data:`auvdp_cli.viz.options.STYLES`
+(``default``, ``paper``, ``paper-wide``), written in any of the formats png, pdf and svg.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -32,53 +32,65 @@ from typing import Any
 import matplotlib as mpl
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
-from matplotlib.transforms import blended_transform_factory, offset_copy
 
-from auvdp_cli.atomic import atomic_path
 from auvdp_cli.study.grid import Axis
-from auvdp_cli.viz.sweep_cells import (
-    NAN_MEANINGS,
-    NO_VALUE,
-    Cell,
-    axis_values,
-    entry_names,
-    point_cell,
-    sweep_cells,
+from auvdp_cli.viz.options import FigureOptions, FigureStyle, get_style
+from auvdp_cli.viz.output import new_figure, save_figure, styled
+from auvdp_cli.viz.sweep_cells import Cell, axis_values, entry_names, point_cell, sweep_cells
+from auvdp_cli.viz.sweep_lines import lines_figure
+from auvdp_cli.viz.sweep_marks import (
+    COLORBAR_GID,
+    LEGEND_GID,
+    NO_RUN_GID,
+    NO_RUN_LABEL,
+    NOT_OK_COLOUR,
+    NOT_OK_GID,
+    NOT_OK_HATCH,
+    NOT_OK_LABEL,
+    NOT_SETTLED_COLOUR,
+    NOT_SETTLED_GID,
+    NOTE_GID,
+    VIOLATION_GID,
+    VIOLATION_LABEL,
+    nan_meaning,
+    nan_text,
+    no_value_note,
+    violation_style,
 )
+
+__all__ = [
+    "COLORBAR_GID",
+    "LEGEND_GID",
+    "NOTE_GID",
+    "NOT_OK_GID",
+    "NOT_SETTLED_GID",
+    "NO_RUN_GID",
+    "SWEEP_METRICS",
+    "VIOLATION_GID",
+    "Cell",
+    "plot_sweep",
+    "point_cell",
+    "sweep_cells",
+    "sweep_figure",
+]
 
 #: metric -> axis label
 SWEEP_METRICS = {"settling_time": "settling time [s]", "max_abs_du": "max |Δu| [N]"}
-#: metric -> what a NaN of a run that ended "ok" means (default :data:`NO_VALUE`)
-#: the counts of a run that say it broke a constraint
-
-# gids of the marks, so that they can be found in a Figure
-VIOLATION_GID = "violation"
-NOT_OK_GID = "not-ok"
-NOT_SETTLED_GID = "not-settled"
-NO_RUN_GID = "no-run"
-NOTE_GID = "no-value-note"
-COLORBAR_GID = "colorbar"
-LEGEND_GID = "marks-legend"
-
-VIOLATION_LABEL = "× : constraint violated (u, Δu or contraction)"
-NOT_OK_LABEL = "status not ok: failed / diverged / not run"
-NO_RUN_LABEL = "no run ended ok"
-
-NOT_SETTLED_COLOUR = "0.82"
-NOT_OK_HATCH = "////"
-NOT_OK_COLOUR = "0.35"
-VIOLATION_STYLE: dict[str, Any] = {"marker": "x", "color": "red", "markersize": 9, "mew": 2.2}
-DPI = 120
-NOT_OK_MARKER = r"$\mathbf{!}$"
-STRIP_BASE, STRIP_ROW = 0.035, 0.05  # the line plots' bottom strip, axes fractions
 
 
-def plot_sweep(rows: Sequence[dict[str, Any]], axes: Sequence[Axis], out_dir: Path) -> list[Path]:
-    """Draw ``sweep_<metric>.png`` for each metric of :data:`SWEEP_METRICS`.
+def plot_sweep(
+    rows: Sequence[dict[str, Any]],
+    axes: Sequence[Axis],
+    out_dir: Path,
+    *,
+    formats: Sequence[str] = ("png",),
+    dpi: int | None = None,
+    style: str = "default",
+) -> list[Path]:
+    """Draw ``sweep_<metric>`` for each metric of :data:`SWEEP_METRICS`, once per format.
 
     Parameters
     ----------
@@ -89,28 +101,42 @@ def plot_sweep(rows: Sequence[dict[str, Any]], axes: Sequence[Axis], out_dir: Pa
         averaged (see :func:`sweep_figure` for the marks).
     out_dir : Path
         Folder the figures are written to (atomically).
+    formats : sequence of str
+        File formats: ``png``, ``pdf``, ``svg``.
+    dpi : int, optional
+        Resolution of PNG files (and of the heatmaps' images in vector files); default the
+        style's (150; 300 for the paper looks).
+    style : str
+        ``default``, ``paper`` (single column, 3.5 in) or ``paper-wide`` (double column,
+        7 in).
 
     Returns
     -------
     list of Path
-        The files written; none if nothing was swept or there are no rows.
+        The files written, a metric's formats together; none if nothing was swept or there
+        are no rows.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown format or style, or a dpi out of range (nothing is written).
     """
+    options = FigureOptions(tuple(formats), dpi, style)
     if not axes or not rows:
         return []
     written = []
     for metric, label in SWEEP_METRICS.items():
-        fig = sweep_figure(rows, axes, metric, label)
-        path = out_dir / f"sweep_{metric}.png"
-        FigureCanvasAgg(fig)
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=DPI, format="png")
-        fig.clear()
-        written.append(path)
+        fig = sweep_figure(rows, axes, metric, label, style=options.look)
+        written += save_figure(fig, Path(out_dir), f"sweep_{metric}", options)
     return written
 
 
 def sweep_figure(
-    rows: Sequence[dict[str, Any]], axes: Sequence[Axis], metric: str, label: str
+    rows: Sequence[dict[str, Any]],
+    axes: Sequence[Axis],
+    metric: str,
+    label: str,
+    style: str | FigureStyle = "default",
 ) -> Figure:
     """The figure of one metric: heatmaps over two or more axes, lines over one.
 
@@ -124,6 +150,8 @@ def sweep_figure(
         The row key drawn.
     label : str
         Its axis label.
+    style : str or FigureStyle
+        A look of :data:`auvdp_cli.viz.options.STYLES`.
 
     Returns
     -------
@@ -135,52 +163,44 @@ def sweep_figure(
         ``Δu`` or contraction), a grey hatch one where some run did not end ``"ok"``
         (failed, diverged or not run), light grey a cell where a run ended ``"ok"`` without
         a value (``settling_time``: not settled; printed ``n.s.``), white one where no run
-        ended ``"ok"``; a legend under the panels says so.
+        ended ``"ok"``; a legend under the panels says so. The panels are laid out in
+        rows as the style's width allows; the paper looks have no figure title (the colour
+        bar's label says what is averaged).
 
         Lines (one axis): a line per controller entry through its finite values, broken
         where there is none (NaN is skipped, never drawn as a value). A red ``×`` marks a
         violating point, at its value or, without one, in a grey strip at the bottom (a row
         per controller entry), where an open circle of the line's colour also marks a not
         settled point (``settling_time``; "no value" for other metrics) and a ``!`` of the
-        line's colour a point where some run did not end ``"ok"``.
+        line's colour a point where some run did not end ``"ok"``; the legend under the
+        axes.
     """
     if not axes:
         raise ValueError("no swept axis to draw")
-    if len(axes) >= 2:
-        return _heatmaps(rows, axes, metric, label)
-    return _lines(rows, axes[0], metric, label)
+    look = get_style(style)
+    with styled(look):
+        if len(axes) >= 2:
+            fig = _heatmaps(rows, axes, metric, label, look)
+        else:
+            fig = lines_figure(rows, axes[0], metric, label, look)
+    return fig
 
 
-def _nan_meaning(metric: str) -> str:
-    return NAN_MEANINGS.get(metric, NO_VALUE)
-
-
-def _nan_text(metric: str) -> str:
-    return "n.s." if metric == "settling_time" else "n/a"
-
-
-def _note(metric: str) -> str:
-    return "no run settled" if metric == "settling_time" else f"no {metric} value"
-
-
-def _no_value_note(ax: Axes, metric: str) -> None:
-    """The panel's note that no cell has a value (e.g. "no run settled")."""
-    ax.text(
-        0.5,
-        0.5,
-        _note(metric),
-        transform=ax.transAxes,
-        ha="center",
-        va="center",
-        fontsize=9,
-        bbox={"facecolor": "white", "edgecolor": "0.5", "alpha": 0.9},
-        gid=NOTE_GID,
-        zorder=5,
-    )
+def _panel_grid(n: int, look: FigureStyle) -> tuple[int, int]:
+    """(rows, columns) of the panels: one row on screen; in the paper looks, up to two
+    panels a row in a single column, three in a double one."""
+    if look.column == "screen":
+        return 1, n
+    cols = min(n, 2 if look.column == "single" else 3)
+    return -(-n // cols), cols
 
 
 def _heatmaps(
-    rows: Sequence[dict[str, Any]], axes: Sequence[Axis], metric: str, label: str
+    rows: Sequence[dict[str, Any]],
+    axes: Sequence[Axis],
+    metric: str,
+    label: str,
+    look: FigureStyle,
 ) -> Figure:
     names = entry_names(rows)
     xs, ys = axis_values(axes[0]), axis_values(axes[1])
@@ -189,8 +209,13 @@ def _heatmaps(
     finite = [float(v) for g in values.values() for v in g.ravel() if np.isfinite(v)]
     low, high = (min(finite), max(finite)) if finite else (0.0, 1.0)
     cmap = mpl.colormaps["viridis"].with_extremes(bad=(0.0, 0.0, 0.0, 0.0))
-    fig = Figure(figsize=(4.2 * len(names), 3.8), layout="constrained")
-    panels = fig.subplots(1, len(names), squeeze=False)[0]
+    n_rows, n_cols = _panel_grid(len(names), look)
+    size = look.figsize((4.6 * len(names) + 1.0, 4.2), 2.2 * n_rows + 1.3, 2.8 * n_rows + 1.0)
+    fig = new_figure(size, look)
+    grid = fig.subplots(n_rows, n_cols, squeeze=False)
+    panels = list(grid.ravel()[: len(names)])
+    for spare in grid.ravel()[len(names) :]:
+        spare.remove()
     image = None
     for ax, name in zip(panels, names, strict=True):
         ax.set_facecolor("white")
@@ -202,41 +227,53 @@ def _heatmaps(
             vmin=low,
             vmax=high,
         )  # one scale: panels compare
-        _mark_cells(ax, grids[name], low, high, _nan_text(metric))
+        _mark_cells(ax, grids[name], (low, high), nan_text(metric), look)
         if not np.isfinite(values[name]).any():
-            _no_value_note(ax, metric)
+            no_value_note(ax, metric, look)
         ax.set_xticks(range(len(xs)), [str(x) for x in xs])
         ax.set_yticks(range(len(ys)), [str(y) for y in ys])
         ax.set_xlabel(axes[0].label)
-        ax.set_ylabel(axes[1].label)
+        if ax.get_subplotspec().is_first_col():  # type: ignore[union-attr]
+            ax.set_ylabel(axes[1].label)
         ax.set_title(name)
+    further = f"mean over {', '.join(a.label for a in axes[2:])}" if axes[2:] else ""
     if finite and image is not None:
-        bar = fig.colorbar(image, ax=list(panels), label=label)
+        bar_label = label if look.titles or not further else f"{label}, {further}"
+        bar = fig.colorbar(image, ax=panels, label=bar_label)
         bar.ax.set_gid(COLORBAR_GID)
     handles = [
-        Line2D([], [], linestyle="none", label=VIOLATION_LABEL, **VIOLATION_STYLE),
+        Line2D([], [], linestyle="none", label=VIOLATION_LABEL, **violation_style(look)),
         Patch(facecolor="white", edgecolor=NOT_OK_COLOUR, hatch=NOT_OK_HATCH, label=NOT_OK_LABEL),
-        Patch(facecolor=NOT_SETTLED_COLOUR, edgecolor="0.6", label=_nan_meaning(metric)),
+        Patch(facecolor=NOT_SETTLED_COLOUR, edgecolor="0.6", label=nan_meaning(metric)),
         Patch(facecolor="white", edgecolor="0.6", label=NO_RUN_LABEL),
     ]
+    screen_cols = 2 if len(names) == 1 else 4
     legend = fig.legend(
         handles=handles,
         loc="outside lower center",
-        ncols=2 if len(names) == 1 else 4,
-        fontsize=7,
+        ncols=screen_cols if look.width is None else (1 if look.column == "single" else 2),
+        fontsize=look.small,
         frameon=False,
         handlelength=1.6,
         columnspacing=1.2,
     )
     legend.set_gid(LEGEND_GID)
-    further = [a.label for a in axes[2:]]
-    fig.suptitle(label + (f" (mean over {', '.join(further)})" if further else ""))
+    if look.titles:
+        fig.suptitle(label + (f" ({further})" if further else ""))
     return fig
 
 
-def _mark_cells(ax: Axes, grid: list[list[Cell]], low: float, high: float, nan_text: str) -> None:
+def _mark_cells(
+    ax: Axes,
+    grid: list[list[Cell]],
+    scale: tuple[float, float],
+    no_value: str,
+    look: FigureStyle,
+) -> None:
     """Draw on ``ax`` the not settled / no run backgrounds, the not ok hatches, the
-    violation crosses and the printed values of ``grid``."""
+    violation crosses and the printed values of ``grid`` (``scale``: the colour scale's
+    ends; ``no_value``: the text of a not settled cell)."""
+    low, high = scale
     crosses: list[tuple[float, float]] = []
     for i, row in enumerate(grid):
         for j, cell in enumerate(row):
@@ -267,7 +304,7 @@ def _mark_cells(ax: Axes, grid: list[list[Cell]], low: float, high: float, nan_t
                 light = cell.not_ok or cell.value > low + 0.6 * (high - low)  # on a white box
                 colour = "k" if light else "w"
             else:
-                text = nan_text if cell.state == "not-settled" else "no run"
+                text = no_value if cell.state == "not-settled" else "no run"
                 colour = "k"
             ax.text(
                 j,
@@ -276,98 +313,12 @@ def _mark_cells(ax: Axes, grid: list[list[Cell]], low: float, high: float, nan_t
                 ha="center",
                 va="center",
                 color=colour,
-                fontsize=8,
+                fontsize=look.font_size,
                 zorder=4,
                 bbox={"facecolor": "white", "lw": 0, "pad": 1.5} if cell.not_ok else None,
             )
     if crosses:
         cx, cy = zip(*crosses, strict=True)
-        ax.plot(cx, cy, linestyle="none", gid=VIOLATION_GID, zorder=4, **VIOLATION_STYLE)
+        ax.plot(cx, cy, linestyle="none", gid=VIOLATION_GID, zorder=4, **violation_style(look))
     ax.set_xlim(-0.5, len(grid[0]) - 0.5)
     ax.set_ylim(-0.5, len(grid) - 0.5)
-
-
-def _lines(rows: Sequence[dict[str, Any]], axis: Axis, metric: str, label: str) -> Figure:
-    xs = axis_values(axis)
-    fig = Figure(figsize=(6, 4), layout="constrained")
-    ax = fig.subplots()
-    numeric = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in xs)
-    positions = [float(x) for x in xs] if numeric else [float(i) for i in range(len(xs))]
-    strip = blended_transform_factory(ax.transData, ax.transAxes)
-    beside = offset_copy(strip, fig=fig, x=7, units="points")  # a cross beside a ! or o
-    names = entry_names(rows)
-    any_value = in_strip = False
-    for k, name in enumerate(names):
-        cells = [point_cell(rows, metric, {"name": name, axis.keys[0]: x}) for x in xs]
-        values = [c.value for c in cells]
-        any_value = any_value or any(math.isfinite(v) for v in values)
-        (line,) = ax.plot(positions, values, marker="o", label=name)  # NaN: a gap
-        colour = line.get_color()
-        height = STRIP_BASE + STRIP_ROW * k  # this controller's row of the bottom strip
-        marks = {
-            NOT_SETTLED_GID: [
-                p for p, c in zip(positions, cells, strict=True) if c.state == "not-settled"
-            ],
-            NOT_OK_GID: [p for p, c in zip(positions, cells, strict=True) if c.not_ok],
-        }
-        styles: dict[str, dict[str, Any]] = {
-            NOT_SETTLED_GID: {"marker": "o", "color": colour, "mfc": "none", "mew": 1.5},
-            NOT_OK_GID: {"marker": NOT_OK_MARKER, "color": colour, "markersize": 12},
-        }
-        for gid, where in marks.items():
-            if where:
-                in_strip = True
-                ax.plot(
-                    where,
-                    [height] * len(where),
-                    transform=strip,
-                    linestyle="none",
-                    gid=gid,
-                    clip_on=False,
-                    zorder=3,
-                    **styles[gid],
-                )
-        violating = [(p, c) for p, c in zip(positions, cells, strict=True) if c.violation]
-        with_value = [(p, c.value) for p, c in violating if c.state == "value"]
-        without = [p for p, c in violating if c.state != "value"]
-        if with_value:
-            px, py = zip(*with_value, strict=True)
-            ax.plot(px, py, linestyle="none", gid=VIOLATION_GID, zorder=4, **VIOLATION_STYLE)
-        if without:
-            in_strip = True
-            ax.plot(
-                without,
-                [height] * len(without),
-                transform=beside,
-                linestyle="none",
-                gid=VIOLATION_GID,
-                zorder=4,
-                clip_on=False,
-                **VIOLATION_STYLE,
-            )
-    share = 2 * STRIP_BASE + STRIP_ROW * (len(names) - 1)
-    if in_strip:  # a grey band under the values, where the points without one are marked
-        ax.add_patch(
-            Rectangle((0, 0), 1, share, transform=ax.transAxes, facecolor="0.94", lw=0, zorder=0)
-        )
-    if any_value and in_strip:
-        low, high = ax.get_ylim()
-        ax.set_ylim(low - share * (high - low) / (1 - share), high)
-    if not any_value:
-        _no_value_note(ax, metric)
-        ax.set_yticks([])
-    if not numeric:
-        ax.set_xticks(positions, [str(x) for x in xs])
-    ax.set_xlabel(axis.label)
-    ax.set_ylabel(label)
-    ax.grid(alpha=0.3)
-    handles, _ = ax.get_legend_handles_labels()
-    handles += [
-        Line2D([], [], linestyle="none", label=VIOLATION_LABEL, **VIOLATION_STYLE),
-        Line2D([], [], linestyle="none", marker=NOT_OK_MARKER, color="0.3", label=NOT_OK_LABEL),
-        Line2D(
-            [], [], linestyle="none", marker="o", mfc="none", mec="0.3", label=_nan_meaning(metric)
-        ),
-    ]
-    ax.legend(handles=handles, fontsize=7).set_gid(LEGEND_GID)
-    return fig

@@ -1,0 +1,96 @@
+"""Fig. 3: the thrust increments against the band +-Delta u_max, a panel row per run.
+
+Each run has its own row of panels (one per thruster) with its own vertical scale, so that
+a run that keeps within the band (inmpc) is not squeezed by one that leaves it by far
+(nmpc's first steps), nor hidden under it, just where the increment constraint matters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from auvdp_cli.experiment.trajectory import Trajectory
+from auvdp_cli.viz.options import FigureStyle
+from auvdp_cli.viz.output import drawing
+from auvdp_cli.viz.styles import (
+    Style,
+    check_runs,
+    legend_below,
+    plot_run,
+    run_handles,
+    run_styles,
+)
+
+BAND_GID = "du_max"
+
+
+def _draw_band(ax: Axes, du_max: float, colour: str) -> None:
+    """The band +-du_max: shaded, between dashed lines (gid :data:`BAND_GID`)."""
+    ax.axhspan(-du_max, du_max, color=colour, alpha=0.12, lw=0, gid=BAND_GID)
+    for level in (du_max, -du_max):
+        ax.axhline(level, color=colour, ls="--", lw=0.9, gid=BAND_GID)
+
+
+def _band_handles(runs: Sequence[Trajectory], styles: list[Style]) -> list[Artist]:
+    """Legend entries of the bands: one in gray if all runs share du_max, else one per
+    limit in the colour of its first run."""
+    limits: dict[float, str] = {}
+    for traj, style in zip(runs, styles, strict=True):
+        limits.setdefault(traj.du_max, style["color"])
+    if len(limits) == 1:
+        limits = dict.fromkeys(limits, "gray")
+    return [
+        Line2D([], [], color=c, ls="--", lw=0.9, label=rf"$\pm\Delta u_{{max}}$ = {lim:g} N")
+        for lim, c in limits.items()
+    ]
+
+
+def increments_figure(runs: Sequence[Trajectory], style: str | FigureStyle = "default") -> Figure:
+    """Fig. 3: the thrust increments Delta u_i = u_k - u_{k-1} against time.
+
+    Parameters
+    ----------
+    runs : sequence of Trajectory
+        The runs to compare, in legend order (top row first).
+    style : str or FigureStyle
+        A look of :data:`auvdp_cli.viz.options.STYLES`.
+
+    Returns
+    -------
+    Figure
+        A row of axes per run and a column per thruster (``runs`` x ``m`` axes): run j's
+        ``du[:, i]`` against ``t[1:K]`` in its colour, over its band +-du_max (dashed, and
+        shaded). The axes of a row share their vertical scale, which each row sets from its
+        own data and band; all share the time axis. The legend (runs and band) is under the
+        axes, outside the data.
+    """
+    check_runs(runs)
+    m = max(int(np.asarray(r.u).shape[1]) for r in runs)
+    n = len(runs)
+    styles = run_styles(runs)
+    sizes = (2.4 * m + 1.4, 1.7 * n + 1.1), 0.95 * n + 0.9, 1.25 * n + 0.9
+    with drawing(style, *sizes) as (fig, look):
+        grid = fig.subplots(n, m, sharex=True, sharey="row", squeeze=False)
+        for row, traj, style_j in zip(grid, runs, styles, strict=True):
+            du, t = traj.du, traj.t[1 : len(traj.u)]
+            for i, ax in enumerate(row):
+                band = "gray" if len({r.du_max for r in runs}) == 1 else style_j["color"]
+                _draw_band(ax, traj.du_max, band)
+                if i < du.shape[1]:
+                    plot_run(ax, traj, style_j, t, du[:, i])
+                ax.grid(True, alpha=0.3)
+            row[0].set_ylabel(f"{traj.name}\n" + r"$\Delta u$ [N]")
+        for i, ax in enumerate(grid[0]):
+            ax.set_title(f"thruster {i + 1}")
+        for ax in grid[-1]:
+            ax.set_xlabel("t [s]")
+        legend_below(fig, [*run_handles(runs, styles), *_band_handles(runs, styles)], look)
+        if look.titles:
+            fig.suptitle(r"Thrust increments $\Delta u_i = u_k - u_{k-1}$")
+    return fig

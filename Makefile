@@ -37,8 +37,9 @@ lint: $(STAMP)      ## ruff, mypy and the import layers (import-linter)
 bench: $(STAMP)     ## solver backends side by side, horizon scaling, sweep parallel speed-up
 	$(BIN)/auvdp bench configs/paper.yaml --sweep
 
-docs: $(STAMP)      ## regenerate docs/configuration.md from the scenario schema
+docs: $(STAMP)      ## regenerate docs/configuration.md and the dataset table of docs/run-format.md
 	$(BIN)/python -m auvdp_cli.scenario.reference
+	$(BIN)/python -m auvdp_cli.store.reference
 
 plot: $(STAMP)      ## redraw every figure under results/
 	$(BIN)/auvdp plot results

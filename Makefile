@@ -62,6 +62,7 @@ smoothness: run    ## the evidence of docs/smoothness.md: runs, sweep, ablations
 	$(BIN)/python tools/smoothness_evidence.py compare
 	$(BIN)/python tools/smoothness_evidence.py replay
 	$(BIN)/python tools/smoothness_evidence.py ablations
+	$(BIN)/python tools/smoothness_evidence.py bluerov2
 	$(BIN)/python tools/smoothness_evidence.py figures
 
 clean:

@@ -4,6 +4,7 @@ rate weight R_delta does about it. Prints markdown tables and draws two figures.
     python tools/smoothness_evidence.py ablations      # closed loops with one cause removed
     python tools/smoothness_evidence.py replay         # the logged steps of results/paper
     python tools/smoothness_evidence.py compare        # results/smooth against results/paper
+    python tools/smoothness_evidence.py bluerov2       # the rate weight on the BlueROV2 Heavy
     python tools/smoothness_evidence.py figures        # docs/figures/smoothness_*.png
 
 ``replay``, ``compare`` and ``figures`` read the run folders of ``auvdp run configs/paper.yaml``,
@@ -195,6 +196,33 @@ def compare() -> None:
         )
 
 
+def bluerov2() -> None:
+    """The same rate weights on the second vehicle, configs/bluerov2.yaml (scaled by 1, 100
+    and 1000: its forces are some 10 times smaller, the cost's weights the same)."""
+    from auvdp_cli.experiment.run import run_controller
+
+    _header(
+        "NMPC",
+        "R_delta",
+        "settling [s]",
+        "power above f_N/2",
+        "sign flips",
+        "TV [N]",
+        "u, du, contraction violations; fallbacks",
+    )
+    config = ROOT / "configs" / "bluerov2.yaml"
+    for kind in ("nmpc", "inmpc"):
+        for weights in (None, [0.005, 0.005, 0.3], [0.5, 0.5, 30.0], [5.0, 5.0, 300.0]):
+            overrides = [] if weights is None else [f"controllers.{kind}.R_delta={weights}"]
+            m = run_controller(load_scenario(config, overrides), kind).metrics
+            violations = [m[k] for k in ("u_violations", "du_violations", "contraction_violations")]
+            print(
+                f"| {kind} | {weights or 'none (the paper)'} | {m['settling_time']:.1f} | "
+                f"{m['u_hf_share']:.1%} | {m['du_sign_flips']} | {m['u_total_variation']:.0f} | "
+                f"{', '.join(map(str, violations))}; {m['fallbacks']} |"
+            )
+
+
 def figures() -> None:
     """Beside the paper's Fig. 3: the thrust increments of both NMPCs, paper formulation
     against the rate weight; and the trade-off of the sweep over the rate weight."""
@@ -265,7 +293,13 @@ def figures() -> None:
 
 
 if __name__ == "__main__":
-    commands = {"ablations": ablations, "replay": replay, "compare": compare, "figures": figures}
+    commands = {
+        "ablations": ablations,
+        "replay": replay,
+        "compare": compare,
+        "bluerov2": bluerov2,
+        "figures": figures,
+    }
     if len(sys.argv) != 2 or sys.argv[1] not in commands:
         sys.exit(f"usage: python {sys.argv[0]} {{{','.join(commands)}}}")
     commands[sys.argv[1]]()

@@ -8,15 +8,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import time
+from collections.abc import Callable, MutableMapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from auvdp_cli.analysis.check import RunCheck, check_runs
 from auvdp_cli.analysis.conditions import check_scenario
-from auvdp_cli.analysis.minimum_time import minimum_time, with_time_bound
+from auvdp_cli.analysis.minimum_time import minimum_time
+from auvdp_cli.analysis.time_bound import with_time_bound
 from auvdp_cli.analysis.verdicts import CONSEQUENCE, FLAG_COLUMNS, condition_flags
-from auvdp_cli.analysis.verdicts import warnings as theory_warnings
 from auvdp_cli.atomic import output_folder
 from auvdp_cli.errors import AuvdpError
 from auvdp_cli.experiment.run import RunProgress
@@ -32,6 +33,7 @@ from auvdp_cli.study.executors import make_executor
 from auvdp_cli.study.folder import study_id
 from auvdp_cli.study.grid import Axis, Point, build_axes, expand
 from auvdp_cli.study.sweep import SweepProgress, load_sweep, point_conditions, run_sweep
+from auvdp_cli.timing import add, phase
 
 __all__ = [
     "load_scenario",
@@ -63,10 +65,13 @@ def run_scenario(
     force: bool = False,
     plots: bool = True,
     progress: RunProgress | None = None,
+    timings: MutableMapping[str, float] | None = None,
 ) -> list[Trajectory]:
     """Run every controller of a scenario; with ``out_dir``, write the run files
     ``<name>.h5``, ``summary.csv`` (:mod:`auvdp_cli.store.summary`) and (unless
-    ``plots=False``) the three figures (four under a disturbance).
+    ``plots=False``) the three figures (four under a disturbance). ``timings`` gets the
+    wall seconds of each phase (:func:`_timed_run`, the bound, the run files, the summary
+    with the conditions of each run, the figures).
 
     Raises
     ------
@@ -79,19 +84,60 @@ def run_scenario(
         refuse_foreign_results(scenario, Path(out_dir))
     runs = []
     for spec in scenario.controllers:
-        traj = run_controller(scenario, spec.name, progress=progress)
+        traj = _timed_run(scenario, spec.name, progress, timings)
+        with phase(timings, "minimum-time bound"):
+            traj = with_time_bound(traj, scenario)
         if out_dir is not None:
-            write_run(traj, Path(out_dir) / f"{traj.name}.h5")
+            with phase(timings, "run files"):
+                write_run(traj, Path(out_dir) / f"{traj.name}.h5")
         runs.append(traj)
     if out_dir is not None:  # the folder's table and figures show all of its runs
-        from auvdp_cli.viz.figures import plot_runs  # matplotlib: not in sweep workers
-
-        order = {c.name: i for i, c in enumerate(scenario.controllers)}
-        stored = sorted(read_runs(out_dir), key=lambda r: (order.get(r.name, len(order)), r.name))
-        write_summary(run_rows(stored, [run_conditions(r) for r in stored]), out_dir)
+        with phase(timings, "summary.csv"):
+            order = {c.name: i for i, c in enumerate(scenario.controllers)}
+            stored = sorted(
+                read_runs(out_dir), key=lambda r: (order.get(r.name, len(order)), r.name)
+            )
+            write_summary(summary_rows(stored), out_dir)
         if plots:
-            plot_runs(stored, Path(out_dir))
+            with phase(timings, "figures"):
+                from auvdp_cli.viz.figures import plot_runs  # matplotlib: only to draw
+
+                plot_runs(stored, Path(out_dir))
     return runs
+
+
+def _timed_run(
+    scenario: Scenario,
+    name: str,
+    progress: RunProgress | None,
+    timings: MutableMapping[str, float] | None,
+) -> Trajectory:
+    """:func:`run_controller` without the bound; ``timings`` gets ``build NAME``, the time
+    to the end of the first step (the solver's construction, mostly), and ``closed loop
+    NAME``, the other steps and the metrics."""
+    if timings is None:
+        return run_controller(scenario, name, progress=progress, bound=False)
+    start = time.perf_counter()
+    first: list[float] = []
+
+    def step(entry: str, k: int, total: int) -> None:
+        if not first:
+            first.append(time.perf_counter())
+        if progress is not None:
+            progress(entry, k, total)
+
+    traj = run_controller(scenario, name, progress=step, bound=False)
+    end = time.perf_counter()
+    built = first[0] if first else end
+    add(timings, f"build {name}", built - start)
+    add(timings, f"closed loop {name}", end - built)
+    return traj
+
+
+def summary_rows(runs: Sequence[Trajectory]) -> list[dict[str, Any]]:
+    """The rows of ``summary.csv`` for runs of a run folder (:func:`run_rows`), with the
+    conditions of each run's own scenario."""
+    return run_rows(runs, [run_conditions(r) for r in runs])
 
 
 def run_conditions(run: Trajectory) -> dict[str, int]:
@@ -184,14 +230,24 @@ def sweep_warnings(
 ) -> list[str]:
     """One line per condition of the paper that fails at some point of the study, e.g.
     ``"(21) fails at 18 of 18 runs (the increment bound of Theorem 2 is not guaranteed)"``."""
+    return [
+        f"{eq} fails at {failing} of {runs} runs ({CONSEQUENCE[eq]})"
+        for eq, failing, runs in sweep_failures(scenario, grids, zips)
+    ]
+
+
+def sweep_failures(
+    scenario: Scenario, grids: Sequence[str] = (), zips: Sequence[str] = ()
+) -> list[tuple[str, int, int]]:
+    """The conditions of the paper that fail at some run of the study: (equation, runs
+    where it fails, runs)."""
     _, points = plan_sweep(scenario, grids, zips)
     flags = [point_conditions(p) for p in points]
-    lines = []
-    for eq, column in FLAG_COLUMNS.items():
-        failing = sum(1 for f in flags if not f[column])
-        if failing:
-            lines.append(f"{eq} fails at {failing} of {len(flags)} runs ({CONSEQUENCE[eq]})")
-    return lines
+    failures = [
+        (eq, sum(1 for f in flags if not f[column]), len(flags))
+        for eq, column in FLAG_COLUMNS.items()
+    ]
+    return [f for f in failures if f[1]]
 
 
 def sweep_notes(
@@ -247,6 +303,7 @@ def check_folder(path: str | Path) -> list[RunCheck]:
     return check_runs(runs)
 
 
-def condition_warnings(scenario: Scenario) -> list[str]:
-    """One line per condition of the paper that the scenario violates."""
-    return theory_warnings(check_scenario(scenario))
+def failing_conditions(scenario: Scenario) -> list[str]:
+    """The equations of the paper's conditions that the scenario violates, e.g.
+    ``["(21)", "(32)"]``."""
+    return [c.eq for c in check_scenario(scenario).violated]

@@ -70,7 +70,8 @@ def test_check_table_and_bad_input() -> None:
 def test_check_of_a_run_folder_measures_the_runs(tmp_path: Path) -> None:
     ran = runner.invoke(app, ["run", SMOKE, "--out", str(tmp_path), "--no-plots"])
     assert ran.exit_code == 0, ran.output
-    assert "warning: (21) does not hold" in ran.output  # run warns before running
+    warnings = [line for line in ran.stderr.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "(21)" in warnings[0]  # run warns before running, once
     result = runner.invoke(app, ["check", str(tmp_path), "--json"])
     rows = {r["name"]: r for r in json.loads(result.stdout)}
     assert set(rows) == {"pd", "nmpc", "inmpc"}

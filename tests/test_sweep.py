@@ -448,7 +448,9 @@ def test_the_sweep_command_reports_plan_conditions_and_violations(tmp_path: Path
     args += ["--grid", "limits.du_max=50,100", "--out", str(tmp_path), "--no-plots"]
     first = runner.invoke(app, args)
     assert first.exit_code == 0, first.output
-    assert "(21) fails at 2 of 2 runs" in first.output and "2 to run" in first.output
+    (warning,) = [line for line in first.stderr.splitlines() if line.startswith("warning:")]
+    assert "(21) at 2 of 2 runs" in warning and "auvdp check" in warning  # one line
+    assert "2 to run" in first.output
     assert "Δu>max" in first.output and "status" in first.output
     again = runner.invoke(app, args)
     assert "2 of 2 runs already done, nothing to run" in again.output

@@ -39,7 +39,6 @@ configs/paper.yaml: 3.52 s without increments; 3.9 s (39 samples) with du_max = 
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -48,10 +47,9 @@ import casadi as ca
 import numpy as np
 
 from auvdp_cli.errors import SolverError
-from auvdp_cli.experiment.trajectory import Trajectory, error_state
+from auvdp_cli.experiment.trajectory import error_state
 from auvdp_cli.model.allocation import ThrustBox, allocate, scenario_box
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
-from auvdp_cli.model.plant import plant_vehicle
 from auvdp_cli.model.vehicle import NTAU, NX, Vehicle, vehicle_of
 from auvdp_cli.scenario.schema import Scenario
 
@@ -332,32 +330,3 @@ def _fewest_samples(problem: _Samples, free: MinimumTime) -> MinimumTime:
         trial = problem.solve(mid, best)
         lo, hi, best = (lo, mid, trial) if trial is not None else (mid, hi, best)
     return best
-
-
-def with_time_bound(traj: Trajectory, scenario: Scenario) -> Trajectory:
-    """The run with the metrics ``time_bound`` (:func:`time_bound`) and ``settling_ratio``
-    (settling time over it) added. A sweep's client adds them, once per distinct bound,
-    rather than every worker computing the same bound."""
-    metrics = dict(traj.metrics)
-    metrics["time_bound"] = time_bound(scenario)
-    metrics["settling_ratio"] = metrics["settling_time"] / metrics["time_bound"]
-    return Trajectory(**{**traj.__dict__, "metrics": metrics})
-
-
-_BOUNDS: dict[str, float] = {}
-
-
-def time_bound(scenario: Scenario) -> float:
-    """The minimum time (s) in which the plant's thrusters can bring the vehicle from x0 to
-    rest at the target (:func:`minimum_time`, u within the thrust box, no disturbance); NaN
-    if that problem fails. Cached per start, target, limits, vehicle and plant."""
-    mismatch = scenario.plant.mismatch.model_dump()
-    limits = [scenario.limits.u_max, scenario.limits.u_min]
-    vehicle = scenario.vehicle.model_dump(mode="json")
-    key = json.dumps([scenario.x0, scenario.target, limits, vehicle, mismatch])
-    if key not in _BOUNDS:
-        try:
-            _BOUNDS[key] = minimum_time(scenario, plant_vehicle(scenario))
-        except SolverError:
-            _BOUNDS[key] = float("nan")
-    return _BOUNDS[key]

@@ -6,13 +6,16 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich import box
+from rich.console import Group
 from rich.table import Table
+from rich.text import Text
 
-from auvdp_cli.analysis.check import RunCheck
-from auvdp_cli.experiment.trajectory import Trajectory
+if TYPE_CHECKING:  # the tables are drawn after the work: no need to import it sooner
+    from auvdp_cli.analysis.check import RunCheck
+    from auvdp_cli.experiment.trajectory import Trajectory
 
 
 def quantities_table(report: dict[str, Any]) -> Table:
@@ -88,7 +91,7 @@ def sweep_table(rows: Sequence[dict[str, Any]], limit: int = 40) -> Table:
         "solve_time_median": "solve ms",
     }
     title = f"{len(rows)} runs" + (f" (first {limit})" if len(rows) > limit else "")
-    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False)
+    table = _narrow(title)
     for header in ["run", "name", *(k.split(".")[-1] for k in swept), "status"]:
         table.add_column(header)
     for header in shown.values():
@@ -110,34 +113,58 @@ def _short(value: Any) -> str:
     return str(value)
 
 
-def summary_table(runs: Sequence[Trajectory], title: str = "") -> Table:
-    """The runs' main metrics as a rich table."""
-    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False)
-    columns = [
-        ("run", None),
-        ("kind", None),
-        ("status", None),
-        ("settle s", "settling_time"),
-        ("steady m", "steady_state_error"),
-        ("IAE m·s", "iae"),
-        ("max|u| N", "max_abs_u"),
-        ("max|Δu| N", "max_abs_du"),
-        ("fallback", "fallbacks"),
-        ("Δu>max", "du_violations"),
-        ("solve ms", "solve_time_median"),
-    ]
-    for header, key in columns:
-        table.add_column(header, justify="left" if key is None else "right")
+#: the metrics of a run folder's table: header, metric, legend (the units are in the
+#: legend, so that the table fits in 80 columns); summary.csv holds every metric
+SUMMARY_COLUMNS = (
+    ("settle", "settling_time", "settling time, s"),
+    ("steady", "steady_state_error", "steady-state position error, m"),
+    ("IAE", "iae", "integral of the position error, m·s"),
+    ("max|u|", "max_abs_u", "largest thrust, N"),
+    ("max|Δu|", "max_abs_du", "largest thrust increment, N"),
+    ("Δu>max", "du_violations", "increments above du_max"),
+    ("fb", "fallbacks", "steps that fell back to the PD law"),
+    ("solve", "solve_time_median", "median solve time of a step, ms"),
+)
+
+
+def summary_table(runs: Sequence[Trajectory], title: str = "") -> Group:
+    """The runs' main metrics (:data:`SUMMARY_COLUMNS`), a legend with the units below,
+    and the full status of any run that did not end ok. Within 80 columns for entry names
+    of up to 9 characters (the kind of each entry is in summary.csv)."""
+    table = _narrow("")
+    for header in ["run", "status"]:
+        table.add_column(header)
+    for header, _, _ in SUMMARY_COLUMNS:
+        table.add_column(header, justify="right")
     for r in runs:
-        cells = [r.name, r.controller, r.status]
-        for _, key in columns[3:]:
-            value = r.metrics.get(key, float("nan"))  # type: ignore[arg-type]
+        cells = [r.name, r.status.split(":")[0]]
+        for _, key, _ in SUMMARY_COLUMNS:
+            value = r.metrics.get(key, float("nan"))
             cells.append(_fmt(1e3 * value if key == "solve_time_median" else value))
         table.add_row(*cells)
-    return table
+    legend = "; ".join(f"{header}: {meaning}" for header, _, meaning in SUMMARY_COLUMNS)
+    ended = [Text(f"{r.name}: {r.status}") for r in runs if r.status != "ok"]
+    return Group(Text(title, overflow="fold"), table, Text(legend), *ended)
+
+
+def _narrow(title: str) -> Table:
+    """A table of metrics: two spaces between columns, a rule under the headers."""
+    return Table(
+        title=title, box=box.SIMPLE_HEAD, collapse_padding=True, show_edge=False, pad_edge=False
+    )
 
 
 def _fmt(value: float) -> str:
+    """A cell: 3 significant digits in at most 6 characters where they fit, else 2, else 1
+    and an exponent (0.00406 is 0.0041, 0.000406 is 4e-04); whole numbers from 1000."""
     if isinstance(value, int):
         return str(value)
-    return "-" if math.isnan(value) else f"{value:.3g}" if abs(value) < 1e4 else f"{value:.0f}"
+    if math.isnan(value):
+        return "-"
+    if abs(value) >= 999.5:  # 3 digits would round to 1e+03
+        return f"{value:.0f}"
+    for spec in (".3g", ".2g", ".0e"):
+        text = f"{value:{spec}}"
+        if len(text) <= 6:
+            break
+    return text

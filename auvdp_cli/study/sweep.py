@@ -16,7 +16,7 @@ from typing import Any
 
 import yaml
 
-from auvdp_cli.analysis.minimum_time import with_time_bound
+from auvdp_cli.analysis.time_bound import with_time_bound
 from auvdp_cli.analysis.verdicts import condition_flags
 from auvdp_cli.atomic import write_text
 from auvdp_cli.errors import AuvdpError

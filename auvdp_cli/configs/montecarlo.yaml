@@ -1,5 +1,6 @@
-# Monte Carlo study: 20 random initial poses in the region of attraction (17) around the
-# target, each with its own disturbance and noise seeds, under waves and measurement noise.
+# Monte Carlo: 20 random starts under waves and measurement noise.
+# 20 random initial poses in the region of attraction (17) around the target, each with
+# its own disturbance and noise seeds, under waves and measurement noise.
 #   auvdp sweep configs/montecarlo.yaml
 name: montecarlo
 duration: 60.0

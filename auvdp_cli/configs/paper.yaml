@@ -1,6 +1,6 @@
-# Section V of Shen & Shi, "NMPC Design for AUV Dynamic Positioning Control with
-# Incremental Input Constraints": the Falcon AUV brought from x(0) to the origin by the
-# PD law (5), the NMPC (4) and the NMPC with incremental input constraints (19).
+# Section V of the paper: the Falcon AUV under three controllers.
+# Shen & Shi, "NMPC Design for AUV Dynamic Positioning Control with Incremental Input
+# Constraints": from x(0) to the origin by the PD law (5), the NMPC (4) and the NMPC (19).
 name: paper
 duration: 60.0            # s
 dt: 0.1                   # sampling period delta, s

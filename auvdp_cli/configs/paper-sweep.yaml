@@ -1,5 +1,6 @@
+# The paper scenario swept over kp = kd and du_max, for both NMPCs.
 # How do the gains of the auxiliary law and the increment limit trade settling time
-# against actuation? The paper scenario (Section V) over kp = kd and du_max, for both NMPCs.
+# against actuation?
 #   auvdp sweep configs/paper-sweep.yaml              # -> results/paper-sweep/
 # tau_max and dtau_max are left out, so they follow u_max and du_max: (11) and (21).
 name: paper

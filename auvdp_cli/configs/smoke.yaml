@@ -1,4 +1,4 @@
-# A short run of the three controllers of the paper scenario, for CI.
+# A short run of the paper scenario's three controllers, for CI.
 name: smoke
 duration: 3.0
 dt: 0.1

@@ -1,5 +1,6 @@
-# Measurement noise on the state the controllers see (the log keeps the true state as x
-# and the measured one as x_meas): 2 cm, 0.3 deg, and small velocity noise.
+# Measurement noise on the state the controllers see.
+# The log keeps the true state as x and the measured one as x_meas: 2 cm, 0.3 deg, and
+# small velocity noise.
 name: noise
 duration: 60.0
 dt: 0.1

@@ -1,7 +1,7 @@
-# The current scenario (50 N in surge and sway, inertial frame) with the offset-free
-# options on: the PID-type auxiliary law (integral term with anti-windup) for pd, and an
-# estimate of the constant force fed to the prediction model and h(x) for the NMPCs.
-# Compare with configs/current.yaml, the same sea without them.
+# The current scenario with the offset-free options on.
+# 50 N in surge and sway, inertial frame, with the PID-type auxiliary law (integral term
+# with anti-windup) for pd, and an estimate of the constant force fed to the prediction
+# model and h(x) for the NMPCs. Compare with configs/current.yaml, the same sea without them.
 name: offset-free
 duration: 200.0
 dt: 0.1

@@ -1,5 +1,6 @@
-# The paper scenario under an ocean current load: a constant 50 N in surge and sway
-# (inertial frame), for the three controllers. How far from the target do they hold?
+# The paper scenario under a constant 50 N ocean current.
+# The current pushes in surge and sway (inertial frame) on the three controllers. How far
+# from the target do they hold?
 name: current
 duration: 80.0
 dt: 0.1

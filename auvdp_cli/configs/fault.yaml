@@ -1,3 +1,4 @@
+# Thruster faults: one stuck at zero, another at half capacity.
 # Thruster 2 fails (stuck at zero) 5 s into the manoeuvre; thruster 4 at half capacity
 # from 20 s. The controllers do not know: they still allocate over four thrusters.
 name: fault

@@ -1,5 +1,5 @@
-# Dynamic positioning of a BlueROV2 Heavy (von Benzon et al. 2022, Table A1; see
-# docs/vehicles/bluerov2-heavy.md): the three controllers of the paper on a second vehicle.
+# The three controllers of the paper on a BlueROV2 Heavy.
+# Its model: von Benzon et al. 2022, Table A1 (see docs/vehicles/bluerov2-heavy.md).
 # A 2.5 m offset with a 0.8 rad heading error, the T200 thrusters at 16 V (51.5 N forward,
 # 39.9 N reverse: asymmetric), and gains sized so that `auvdp check configs/bluerov2.yaml`
 # shows (11), (12), (17) and (31) holding for this start.

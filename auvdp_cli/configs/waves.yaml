@@ -1,4 +1,4 @@
-# A slowly varying, wave-like force (two sinusoids) with a little seeded noise.
+# A wave-like force (two sinusoids) with a little seeded noise.
 name: waves
 duration: 80.0
 dt: 0.1

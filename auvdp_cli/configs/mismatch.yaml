@@ -1,3 +1,4 @@
+# Model mismatch: the plant's coefficients 20% above the model.
 # The plant's hydrodynamic coefficients 20% above the controllers' model: inertia (with
 # added mass), linear and quadratic damping. Longer, since the PD law is slow to settle.
 name: mismatch

@@ -1,4 +1,5 @@
-# The paper scenario (configs/paper.yaml) with a remedy for the chattering of both NMPCs:
+# The paper scenario with a rate weight against chattering.
+# configs/paper.yaml with a remedy for the chattering of both NMPCs:
 # a rate weight R_delta on the force increments Delta tau_k = tau_k - tau_k-1 over the
 # horizon, Delta tau_0 from the force applied at the previous sample. It changes the cost
 # only: every constraint of (4) and (19), and with them Theorems 1-4, stay as they are.

@@ -3,6 +3,7 @@ compiled code is cached. No timing here: timing lives in ``auvdp bench``."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import casadi as ca
@@ -25,6 +26,7 @@ from auvdp_cli.model.vehicle import FALCON
 from tests.conftest import CONFIGS, STATES, TOL, tau_a_hand
 
 FAST = [b for b in BACKENDS if b != "ipopt"]
+CONVERGED = ["sqp"]  # iterate to convergence; rti's one QP a sample: tests/test_rti.py
 B = FALCON.B_matrix
 PAPER = str(CONFIGS / "paper.yaml")
 
@@ -73,7 +75,7 @@ def test_default_backend_is_a_fast_one() -> None:
     assert DEFAULT_BACKEND in FAST
 
 
-@pytest.mark.parametrize("backend", FAST)
+@pytest.mark.parametrize("backend", CONVERGED)
 @pytest.mark.parametrize("k", range(len(STATES)))
 def test_nmpc_step_holds_4c_4d_and_agrees_with_ipopt(
     backend: str, k: int, ipopt_steps: dict[str, list[np.ndarray]], fresh
@@ -91,7 +93,7 @@ def test_nmpc_step_holds_4c_4d_and_agrees_with_ipopt(
     assert np.allclose(u, least_norm_thrusts(FALCON, tau, scenario_box(s)), atol=1e-9)
 
 
-@pytest.mark.parametrize("backend", FAST)
+@pytest.mark.parametrize("backend", CONVERGED)
 @pytest.mark.parametrize("k", range(len(STATES)))
 def test_inmpc_step_holds_19c_to_19f_and_agrees_with_ipopt(
     backend: str, k: int, ipopt_steps: dict[str, list[np.ndarray]], fresh
@@ -153,7 +155,7 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
     """The first build compiles into the cache, the second (same problem, other limits,
     weights and gains: a sweep's next point) only loads: no new compilation, the library
     files untouched."""
-    if not backends.shutil.which(backends.COMPILER):
+    if not shutil.which(backends.COMPILER):
         pytest.skip("no C compiler")
     monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
     before = len(backends.compiled_libraries())

@@ -58,7 +58,7 @@ class IncrementalNMPC(NMPC):
         if k == 0:  # h(x) = tau_a(x) - w, the paper's tau_a for w = 0
             c.add(tau + w - self._tau_a(x), -self.dtau_max, self.dtau_max)  # (19e)
             self._contraction(x, tau, w, c)  # (19f)
-        c.add(self.vehicle.dynamics(x, tau, w), -self.H, self.H)  # (19d)
+        c.add(self.vehicle.dynamics(x, tau, w), -self.H, self.H, soft=k > 0)  # (19d)
 
     def _thrusts(self, z0: np.ndarray) -> np.ndarray:
         return allocate(self.vehicle, z0)  # (10)

@@ -39,8 +39,11 @@ import casadi as ca
 import numpy as np
 
 from auvdp_cli.control.base import StepInfo
-from auvdp_cli.control.nlp.backends import Problem, Solver, Stages, make_solver
+from auvdp_cli.control.nlp.backends import STAGEWISE, Problem, Solver, Stages, make_solver
+from auvdp_cli.control.nlp.iteration import StagewiseSolver
+from auvdp_cli.control.nlp.stagewise import StageOCP
 from auvdp_cli.control.observer import DisturbanceObserver, body_force
+from auvdp_cli.control.prediction import sampled_dynamics
 from auvdp_cli.model.allocation import (
     allocate,
     attainable_set,
@@ -62,13 +65,17 @@ class _Constraints:
     g: list[Symbolic] = field(default_factory=list)
     lb: list[float] = field(default_factory=list)
     ub: list[float] = field(default_factory=list)
+    soft: list[bool] = field(default_factory=list)
 
-    def add(self, expr: Symbolic, lb: Any, ub: Any) -> None:
-        """Rows ``lb <= expr <= ub``; a bound is a number or one per row."""
+    def add(self, expr: Symbolic, lb: Any, ub: Any, soft: bool = False) -> None:
+        """Rows ``lb <= expr <= ub``; a bound is a number or one per row. ``soft`` rows
+        may be softened by an exact penalty (the stage-wise backends; not the first
+        stage's)."""
         n = expr.numel()
         self.g.append(expr)
         self.lb += list(np.broadcast_to(np.asarray(lb, dtype=float), (n,)))
         self.ub += list(np.broadcast_to(np.asarray(ub, dtype=float), (n,)))
+        self.soft += [soft] * n
 
 
 class NMPC:
@@ -105,8 +112,12 @@ class NMPC:
         self.rated = spec.R_delta is not None  # the rate term, see :meth:`_transcribe`
         self._tau_prev = np.zeros(NTAU)
         self._problem = self._transcribe()
-        self.solver: Solver = make_solver(
-            self.backend, f"{self.kind}_{self.name}", self._problem, spec.solver_options
+        stages = self._stage_ocp() if self.backend in STAGEWISE else None
+        options = dict(spec.solver_options)
+        if self.backend == "rti":
+            options.setdefault("max_iter", spec.iterations)
+        self.solver: Solver | StagewiseSolver = make_solver(
+            self.backend, f"{self.kind}_{self.name}", self._problem, options, stages
         )
         self.reset()
 
@@ -268,6 +279,67 @@ class NMPC:
         stages = Stages(nx=(0, *[NX + n_p] * N), nu=(*[self.nz] * N, 0), ng=(*ng, 0))
         lbx_, ubx_, lbg, ubg = (np.array(a, dtype=float) for a in (lbx, ubx, c.lb, c.ub))
         return Problem(nlp, lbx_, ubx_, lbg, ubg, stages, values, np.array(scale))
+
+    def _stage_ocp(self) -> StageOCP:
+        """The scaled NLP of :meth:`_transcribe` as one generic stage, a first stage and
+        the terminal cost, for the stage-wise backends (:mod:`.nlp.stagewise`).
+
+        The stage functions take x_k = [x; p] (p = tau_k-1 in input units, when the cost
+        has the rate term), z_k, and the parameters [w_hat, theta, dt]: dt and every
+        weight, gain and scale are parameters, so that the compiled code depends on
+        neither the horizon nor the sampling period. The cost is the least-squares sum
+        f_scale dt (|x|_Q^2 + |tau + w|_R^2 + |tau - tau_prev|_R_delta^2) + f_scale |x_N|_P^2;
+        the first stage carries (4d) or (19e)-(19f), and (19d) beyond it is soft.
+        """
+        values = self._theta()
+        n_p = NTAU if self.rated else 0
+        x, z = ca.SX.sym("x", NX + n_p), ca.SX.sym("z", self.nz)
+        par = ca.SX.sym("par", NTAU + values.size + 1)
+        w_hat, theta, dt = par[:NTAU], par[NTAU:-1], par[-1]
+        Q, R, P, *rate = self._symbolic_weights(theta)
+        self._gains = (theta[-6:-3], theta[-3:])
+        f_scale, z_scale = theta[0], theta[1]
+        prediction = self.spec.prediction
+        F = sampled_dynamics(self.vehicle, prediction.substeps, prediction.method)
+        xk, pk = x[:NX], x[NX:]
+        tau = self._to_tau(z_scale * z)
+        w = body_force(w_hat, xk[2])
+        x_next = ca.vertcat(F(xk, tau, w, dt), tau / z_scale if self.rated else ca.SX(0, 1))
+        residual, weights = [xk, tau + w], [Q, R]
+        if self.rated:
+            residual.append(tau - z_scale * pk)
+            weights.append(rate[0])
+        r, W = ca.vertcat(*residual), f_scale * dt * ca.diagcat(*weights)
+        functions, bounds = [], []
+        for k in (0, 1):
+            c = _Constraints()
+            self._stage_constraints(k, xk, tau, w, c)
+            g = ca.vertcat(*c.g) if c.g else ca.SX(0, 1)
+            functions.append(ca.Function(f"stage{k}", [x, z, par], [x_next, r, W, g]))
+            bounds.append((np.array(c.lb), np.array(c.ub), np.array(c.soft, dtype=bool)))
+        terminal = ca.Function("terminal", [x, par], [xk, f_scale * P])
+        lo, hi = (b / values[1] for b in self._input_bound())
+        p = ca.SX.sym("p", NX + NTAU + n_p)
+        constants = ca.SX.sym("constants", values.size + 1)
+        x0 = ca.vertcat(p[:NX], p[NX + NTAU :] / constants[1])
+        initial = ca.Function(
+            "initial", [p, constants], [x0, ca.vertcat(p[NX : NX + NTAU], constants)]
+        )
+        return StageOCP(
+            name=f"{self.kind}{'_rated' if self.rated else ''}",
+            first=functions[0],
+            stage=functions[1],
+            terminal=terminal,
+            lbz=lo,
+            ubz=hi,
+            lbg0=bounds[0][0],
+            ubg0=bounds[0][1],
+            lbg=bounds[1][0],
+            ubg=bounds[1][1],
+            soft=bounds[1][2],
+            initial=initial,
+            theta=np.concatenate([values, [self.dt]]),
+        )
 
     # --- stepping --------------------------------------------------------------------
 

@@ -86,14 +86,25 @@ class NMPCSpec(ControllerSpec):
         "cost",
     )
     prediction: Prediction = Field(Prediction(), description="the NMPC's own discretization of (3)")
-    solver: Literal["sqp", "ipopt"] = Field(
+    solver: Literal["sqp", "rti", "ipopt"] = Field(
         "sqp",
         description="NLP backend: `sqp` (SQP with HPIPM on the scaled NLP, compiled, IPOPT "
-        "rescue) or `ipopt` (the NLP as written); see auvdp_cli/control/nlp/backends.py",
+        "rescue), `rti` (real-time iteration: `iterations` Gauss-Newton QPs a sample with HPIPM "
+        "from the shifted previous solution, compiled stage code whatever the horizon, the "
+        "first stage's constraints checked exactly, fallback to h(x), no rescue) or `ipopt` "
+        "(the NLP as written); see auvdp_cli/control/nlp/backends.py",
+    )
+    iterations: int = Field(
+        1,
+        ge=1,
+        description="`rti` only: SQP steps (QPs) per sample, K; 1 is the real-time iteration",
     )
     solver_options: dict[str, Union[bool, int, float, str]] = Field(
         default_factory=dict,
-        description="options of the backend's solver, e.g. for `ipopt` `{max_iter: 50, tol: 1e-6}`",
+        description="options of the backend's solver, e.g. for `ipopt` `{max_iter: 50, tol: "
+        "1e-6}`; for `rti` `penalty` (the exact L1 weight of the softened rows, such as (19d) "
+        "beyond the first stage), `tol_stage0`, `hessian` (`gauss-newton` or `exact`) "
+        "(auvdp_cli/control/nlp/iteration.py)",
     )
     disturbance_estimate: DisturbanceEstimate | None = Field(
         None,

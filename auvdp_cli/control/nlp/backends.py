@@ -1,4 +1,5 @@
-"""NLP backends of the NMPCs: SQP with HPIPM (the default), and IPOPT (the reference).
+"""NLP backends of the NMPCs: SQP with HPIPM (the default), the real-time iteration, and
+IPOPT (the reference).
 
 A controller transcribes its NLP once into a :class:`Problem` (variables and constraints
 ordered stage by stage) and asks :func:`make_solver` for a :class:`Solver`. Backends:
@@ -10,23 +11,25 @@ ordered stage by stage) and asks :func:`make_solver` for a :class:`Solver`. Back
     Hessian can be indefinite (then a QP may have no minimizer HPIPM finds): a step the SQP
     does not finish within ``max_iter`` iterations is solved again by IPOPT on the same
     scaled NLP, from the same start, before the controller falls back to the auxiliary law.
+``rti``
+    The real-time iteration of :mod:`.iteration`: one Gauss-Newton QP a sample (or
+    ``iterations`` of them) from the shifted previous solution, solved by HPIPM, built
+    from the stage-wise description of the scaled NLP (:mod:`.stagewise`), whose compiled
+    code depends on neither the horizon nor dt. The first stage's constraints are checked
+    exactly before a step is applied; a failed QP falls back to h(x), with no rescue.
 ``ipopt``
     IPOPT on the NLP as written (the first implementation's formulation).
 
 ``sqp`` evaluates the NLP's functions as C code compiled with the system compiler once
 per problem and cached on disk (:func:`cache_dir`), keyed by a hash of the generated
 source: a second build of the same problem, in this process or another, loads the cached
-library. Without a working C compiler it runs in CasADi's virtual machine.
+library (:mod:`.cache`); that code is the whole horizon unrolled, so it grows with N.
+Without a working C compiler it runs in CasADi's virtual machine.
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
-import platform
-import shutil
-import subprocess
-import tempfile
+import shutil  # noqa: F401  (tests probe backends.shutil.which for a compiler)
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -36,15 +39,16 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from auvdp_cli.atomic import atomic_path
+from auvdp_cli.control.nlp import cache
+from auvdp_cli.control.nlp.cache import COMPILER, cache_dir, compiled_libraries
+from auvdp_cli.control.nlp.iteration import StagewiseSolver
+from auvdp_cli.control.nlp.solution import Solution
+from auvdp_cli.control.nlp.stagewise import StageOCP, compile_stages
 from auvdp_cli.errors import SolverError
 
-BACKENDS = ("sqp", "ipopt")
+BACKENDS = ("sqp", "rti", "ipopt")
+STAGEWISE = ("rti",)  # the backends on the stage-wise engine (.stagewise)
 DEFAULT_BACKEND = "sqp"
-
-#: Compiler and flags; the hash of the cached libraries includes them.
-COMPILER = os.environ.get("CC", "gcc")
-CFLAGS = ("-O2", "-fPIC", "-shared")
 
 _IPOPT: dict[str, object] = {
     "print_level": 0,
@@ -53,6 +57,7 @@ _IPOPT: dict[str, object] = {
     "bound_relax_factor": 0.0,  # bounds (4c)/(19c) held exactly, not within 1e-8
     "warm_start_init_point": "yes",
 }
+
 _SQP: dict[str, object] = {
     "max_iter": 6,  # warm-started, it converges in 1 to 3; beyond, IPOPT takes over
     "tol_pr": 1e-6,  # the scaled NLP: objective of order 1 to 100, inputs within [-1, 1]
@@ -71,8 +76,6 @@ _HPIPM: dict[str, object] = {
     "res_d_max": 1e-8,
     "res_m_max": 1e-8,
 }
-
-_compiled: list[Path] = []  # libraries this process compiled, in order
 
 
 @dataclass(frozen=True)
@@ -124,23 +127,6 @@ class Problem:
     stages: Stages
     theta: np.ndarray
     scale: np.ndarray
-
-
-@dataclass(frozen=True)
-class Solution:
-    """What one solve returns: the primal solution and how the solver ended.
-
-    ``x`` is the decision vector in the problem's (scaled) units, NaN after a failure.
-    ``solver`` names the solver of the chain that found it (``""`` after a failure), and
-    ``rescue`` tells whether that was a later one than the first.
-    """
-
-    x: np.ndarray
-    success: bool
-    iterations: int
-    status: str
-    solver: str = ""
-    rescue: bool = False
 
 
 class Solver:
@@ -256,19 +242,28 @@ def _outcome(stats: Mapping[str, Any]) -> tuple[bool, int, str]:
 # --- building ------------------------------------------------------------------------
 
 
-def make_solver(backend: str, name: str, problem: Problem, options: Mapping[str, object]) -> Solver:
+def make_solver(
+    backend: str,
+    name: str,
+    problem: Problem,
+    options: Mapping[str, object],
+    stages: StageOCP | None = None,
+) -> Solver | StagewiseSolver:
     """The backend's solver of ``problem``.
 
     Parameters
     ----------
-    backend : {"sqp", "ipopt"}
+    backend : {"sqp", "rti", "ipopt"}
     name : str
         Name of the CasADi functions.
     problem : Problem
-        A stage-wise NLP; ``sqp`` needs ``problem.stages`` to be exact.
+        A stage-wise NLP (IPOPT's, and the rescue's of ``sqp``).
     options : mapping
-        Options of the backend's own solver: ``sqpmethod`` options, or IPOPT options.
-        ``max_iter`` also bounds the rescue of ``sqp``.
+        Options of the backend's own solver: ``sqpmethod`` options, IPOPT options, or
+        those of :mod:`.iteration` for ``rti``; ``max_iter`` also bounds the rescue of
+        ``sqp``.
+    stages : StageOCP, optional
+        The same NLP stage by stage, which ``rti`` needs.
 
     Raises
     ------
@@ -288,7 +283,12 @@ def make_solver(backend: str, name: str, problem: Problem, options: Mapping[str,
             rescue_opts = {"print_time": False, "ipopt": {**_IPOPT, **cap}}
             rescue = _nlpsol(f"{name}_rescue", "ipopt", problem, rescue_opts)
             return Solver(backend, problem, [("sqp", sqp), ("ipopt", rescue)])
-    except RuntimeError as exc:
+        if backend == "rti":
+            if stages is None:
+                raise SolverError(f"controller {name!r}: the rti backend needs the stages")
+            code = compile_stages(stages)
+            return StagewiseSolver(stages, code, problem.stages.N, options)
+    except (RuntimeError, ValueError) as exc:
         raise SolverError(
             f"controller {name!r}: cannot build the {backend} solver: {exc}"
         ) from None
@@ -301,16 +301,6 @@ def _sqp_options(problem: Problem, options: Mapping[str, object]) -> dict[str, A
 
 
 # --- compiled functions, cached ------------------------------------------------------
-
-
-def cache_dir() -> Path:
-    """Folder of the compiled libraries: ``$AUVDP_CACHE_DIR``, else ``~/.cache/auvdp``."""
-    return Path(os.environ.get("AUVDP_CACHE_DIR") or Path.home() / ".cache" / "auvdp")
-
-
-def compiled_libraries() -> tuple[Path, ...]:
-    """The libraries this process has compiled so far (not those loaded from the cache)."""
-    return tuple(_compiled)
 
 
 def _nlpsol(name: str, plugin: str, problem: Problem, opts: dict[str, Any]) -> ca.Function:
@@ -332,38 +322,22 @@ def _source(solver: ca.Function) -> str:
 def _library(solver: ca.Function, plugin: str) -> Path | None:
     """The compiled library of the solver's NLP functions, from the cache or compiled now;
     None (with a warning) when there is no working compiler."""
-    source = _source(solver)
-    tag = "\n".join([source, COMPILER, *CFLAGS, ca.CasadiMeta.version(), platform.machine()])
-    library = cache_dir() / f"{plugin}-{hashlib.sha256(tag.encode()).hexdigest()[:20]}.so"
-    if library.exists():
-        return library
-    problem = (
-        f"no C compiler {COMPILER!r}"
-        if shutil.which(COMPILER) is None
-        else _compile(source, library)
-    )
-    if problem:
+    library, problem = cache.library(_source(solver), plugin)
+    if library is None:
         warnings.warn(f"{problem}: the {plugin} solver runs uncompiled (slower)", stacklevel=4)
-        return None
     return library
 
 
-class _CompileError(Exception):
-    """gcc refused the generated source (the message is gcc's)."""
-
-
-def _compile(source: str, library: Path) -> str:
-    """Compile into the cache under a temporary name, then rename, so that concurrent
-    builds of the same problem are safe; the error message, or "" on success."""
-    try:
-        with tempfile.TemporaryDirectory() as tmp, atomic_path(library) as partial:
-            code = Path(tmp, "auvdp_nlp.c")
-            code.write_text(source)
-            command = [COMPILER, *CFLAGS, str(code), "-o", str(partial), "-lm"]
-            done = subprocess.run(command, capture_output=True, text=True, check=False)
-            if done.returncode != 0:
-                raise _CompileError(done.stderr.strip()[:300])
-    except _CompileError as exc:
-        return f"compiling the NLP functions failed: {exc}"
-    _compiled.append(library)
-    return ""
+__all__ = [
+    "BACKENDS",
+    "COMPILER",
+    "DEFAULT_BACKEND",
+    "STAGEWISE",
+    "Problem",
+    "Solution",
+    "Solver",
+    "Stages",
+    "cache_dir",
+    "compiled_libraries",
+    "make_solver",
+]

@@ -1,0 +1,153 @@
+"""The real-time iteration (the ``rti`` backend) on the stage-wise QPs of :mod:`.stagewise`.
+
+From the previous solution shifted by one stage, K full SQP steps a sample (``max_iter``,
+the entry's ``iterations``, default 1: one QP per sample), each one QP that HPIPM solves.
+The step is applied when its first-stage decision satisfies the first stage's bounds and
+rows exactly, evaluated again at the new point rather than taken from the QP: at the
+measured state those constraints are linear in z_0 (docs/theory.md, "Real-time
+iteration"), so any iterate that satisfies its QP's stage-0 rows satisfies them, whether
+the iteration has converged or not. Otherwise the step fails, and the controller falls
+back to h(x); there is no rescue. A QP that HPIPM did not finish (its iteration limit)
+still gives an applicable first stage, but the rest of its iterate is no warm start: the
+next sample starts again from the candidate rolled out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from auvdp_cli.control.nlp.solution import Solution
+from auvdp_cli.control.nlp.stagewise import Horizon, StageCode, StageOCP
+
+#: The options (``solver_options`` of a scenario entry) and their defaults: ``max_iter``
+#: QPs a sample, ``penalty`` rho of the L1 penalty of the softened rows (in the scaled
+#: objective's units; an exact penalty above the rows' multipliers), ``tol_stage0`` the
+#: tolerance of the first-stage check (in the rows' own units), and ``hessian``.
+OPTIONS: dict[str, float | str] = {
+    "max_iter": 1,
+    "penalty": 1e3,
+    "tol_stage0": 1e-7,
+    "hessian": "gauss-newton",
+}
+#: ``gauss-newton``: the least-squares cost's Hessian, positive semidefinite by
+#: construction; ``exact``: the stage Lagrangians' Hessians with the previous QP's
+#: multipliers, each block made positive definite (see ``stagewise.convexified``).
+HESSIANS = ("gauss-newton", "exact")
+
+
+class StagewiseSolver:
+    """The ``rti`` backend of one controller, with the interface of
+    :class:`.backends.Solver` (:meth:`solve`, :attr:`warm`, :meth:`reset`,
+    :attr:`rescues`).
+
+    Parameters
+    ----------
+    ocp : StageOCP
+    code : StageCode
+        Its compiled stage functions.
+    N : int
+        The horizon.
+    options : mapping
+        See :data:`OPTIONS`.
+
+    Raises
+    ------
+    ValueError
+        For an unknown option or Hessian.
+    """
+
+    backend = "rti"
+
+    def __init__(
+        self, ocp: StageOCP, code: StageCode, N: int, options: Mapping[str, object]
+    ) -> None:
+        unknown = sorted(set(options) - set(OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown rti options {unknown}; known: {', '.join(OPTIONS)}")
+        opts = {**OPTIONS, **options}
+        self.hessian = str(opts.pop("hessian"))
+        if self.hessian not in HESSIANS:
+            raise ValueError(f"hessian {self.hessian!r}: use one of {', '.join(HESSIANS)}")
+        self.opts = {k: float(v) for k, v in opts.items()}  # type: ignore[arg-type]
+        self.max_iter = int(self.opts["max_iter"])
+        self.ocp = ocp
+        self.horizon = Horizon(ocp, code, N, self.opts["penalty"])
+        self.rescues = 0  # no rescue solver: always 0
+        self._theta = ca.DM(ocp.theta)
+        x, z, par = (ca.SX.sym(n, ocp.first.size1_in(i)) for i, n in enumerate("xzp"))
+        self._rows0 = ca.Function("rows0", [x, z, par], [ocp.first(x, z, par)[3]])
+        self._w: np.ndarray | None = None
+        self._lam = np.zeros(self.horizon.rows)
+
+    @property
+    def warm(self) -> bool:
+        """Whether the next solve starts from the previous solution."""
+        return self._w is not None
+
+    def reset(self) -> None:
+        """Forget the warm start and the multipliers."""
+        self._w = None
+        self._lam = np.zeros(self.horizon.rows)
+
+    def solve(self, p: np.ndarray, guess: np.ndarray | None = None) -> Solution:
+        """One sample at the step's parameters p, from the warm start or else from
+        ``guess`` (both in the transcription's order, see :class:`.backends.Problem`)."""
+        if self._w is None:
+            if guess is None:
+                raise ValueError("no warm start: an initial guess is needed")
+            w = self.horizon.from_problem(np.asarray(guess, dtype=float))
+        else:
+            w = self._w
+        x0, par = self.ocp.initial(p, self._theta)
+        status = "no QP"
+        for its in range(1, self.max_iter + 1):
+            dw, status = self._qp(w, x0, par)
+            if dw is None:
+                self.reset()
+                return self._failure(its, f"QP failed: {status}")
+            w = w + dw
+        if self.max_iter < 1:
+            self.reset()
+            return self._failure(0, "no QP (max_iter 0)")
+        if not self.stage0_holds(w[: self.ocp.nz], x0, par):
+            self.reset()
+            return self._failure(self.max_iter, f"HPIPM {status}: the first stage's rows fail")
+        if status == "0":
+            self._w = self.horizon.shift(w)
+            self._lam = self.horizon.shift_multipliers(self._lam)
+        else:  # an unfinished QP: its first stage is exact, the rest no warm start
+            self.reset()
+        return Solution(w[self.horizon.keep], True, self.max_iter, f"HPIPM {status}", "rti")
+
+    def stage0_holds(self, z0: np.ndarray, x0: Any, par: Any) -> bool:
+        """Whether z_0 satisfies the first stage's bounds and rows within ``tol_stage0``,
+        evaluated at z_0 itself (x0 and par as ``StageOCP.initial`` gives them)."""
+        ocp, tol = self.ocp, self.opts["tol_stage0"]
+        if not np.all(np.isfinite(z0)):
+            return False
+        if np.any(z0 < ocp.lbz - tol) or np.any(z0 > ocp.ubz + tol):
+            return False
+        g0 = self._rows0(x0, z0, par).full().ravel()
+        return bool(np.all(g0 >= ocp.lbg0 - tol) and np.all(g0 <= ocp.ubg0 + tol))
+
+    def _qp(self, w: np.ndarray, x0: Any, par: Any) -> tuple[np.ndarray | None, str]:
+        """The QP step at w: (dw, HPIPM's status), dw None when it is not finite; keeps
+        the QP's multipliers for the next exact Hessian."""
+        lam = self._lam if self.hessian == "exact" else np.zeros(self.horizon.rows)
+        data = self.horizon.assemble(w, lam, x0, par)
+        keys = ("h", "g", "a", "lba", "uba", "lbx", "ubx")
+        result = self.horizon.qp.call(dict(zip(keys, data[:7], strict=True)))
+        dw = result["x"].full().ravel()
+        status = str(self.horizon.qp.stats().get("return_status", ""))
+        multipliers = result["lam_a"].full().ravel()
+        if not (np.all(np.isfinite(dw)) and np.all(np.isfinite(multipliers))):
+            return None, status or "not finite"
+        self._lam = multipliers
+        return dw, status
+
+    def _failure(self, iterations: int, status: str) -> Solution:
+        return Solution(np.full(int(self.horizon.keep.sum()), np.nan), False, iterations, status)

@@ -10,7 +10,14 @@ from typer.testing import CliRunner
 
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.bench import sweep as bench_sweep
-from auvdp_cli.bench.solvers import closed_loop_cost, format_bench, residuals, run_bench
+from auvdp_cli.bench.solvers import (
+    closed_loop_cost,
+    format_bench,
+    residuals,
+    run_bench,
+    run_summary,
+    stage0_held,
+)
 from auvdp_cli.cli.app import app
 from tests.conftest import CONFIGS
 
@@ -22,14 +29,16 @@ def test_report_of_every_backend_and_horizon() -> None:
     result = run_bench(SMOKE, None, (2, 5))  # NLPs the other tests compile too
     assert set(result.runs) == {"nmpc", "inmpc"}
     for kind, runs in result.runs.items():
-        assert set(runs) == {"sqp", "ipopt"}
+        assert set(runs) == {"sqp", "rti", "ipopt"}
         for r in runs.values():
-            assert r.status == "ok" and r.fallbacks == 0
+            assert r.status == "ok" and r.fallbacks == 0 and r.stage0_share == 1.0
+            assert r.build_s > 0 and r.max_du > 0
             assert all(v <= 1e-6 for v in r.residuals.values()), (kind, r.residuals)
         assert runs["ipopt"].speedup == pytest.approx(1.0)
         assert runs["ipopt"].rescues == 0  # a chain of one solver has nothing to rescue with
         scaling = result.scaling[kind]["sqp"]
         assert scaling.horizons == [2, 5] and len(scaling.median_ms) == 2
+        assert len(scaling.build_s) == 2
         assert np.isfinite(scaling.exponent)
     text = format_bench(result)
     assert "solve time per step" in text and "exponent" in text
@@ -78,3 +87,19 @@ def test_sweep_benchmark_runs_its_eight_points() -> None:
     }
     text = bench_sweep.format_speedup(result)
     assert "run phase" in text and "ratio 0.55" in text and "ratio 0.62" in text
+
+
+def test_stage0_share_checks_each_constraint() -> None:
+    """The bench's exact first-stage check: every step of a short rti run holds; a force
+    moved beyond (19e), a thrust beyond the box, or a contraction gap fails that step."""
+    s = load_scenario(SMOKE, ["duration=0.5", "controllers.inmpc.solver=rti"])
+    traj = run_controller(s, "inmpc")
+    (spec,) = s.only(["inmpc"]).controllers
+    held = stage0_held(traj, s, spec)
+    assert held.shape == (len(traj.u),) and held.all()
+    bad = traj.tau.copy()
+    bad[2] = traj.h[2] + 40.0  # beyond dtau_max = 31.8
+    object.__setattr__(traj, "tau", bad)
+    assert stage0_held(traj, s, spec).tolist() == [k != 2 for k in range(len(traj.u))]
+    r = run_summary(s.only(["inmpc"]), "inmpc")
+    assert r.stage0_share == 1.0 and r.build_s > 0 and r.fallbacks == 0

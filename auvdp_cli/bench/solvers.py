@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import os
 import platform
+import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -79,6 +81,13 @@ class BenchRun:
     speedup, speedup_mean, cost_change : float or None
         Median and mean step time of the reference over this one's, and the relative change
         of the cost against the reference (None without a reference run).
+    build_s : float
+        Seconds to build the controller (its solver; compiling its code unless cached).
+    stage0_share : float
+        Share of the steps whose applied input satisfied the exact first-stage constraints
+        at the measured state (:func:`stage0_held`).
+    max_du : float
+        Largest |Delta u_i| between consecutive commands, N.
     """
 
     solve_ms: StepTimes
@@ -94,6 +103,9 @@ class BenchRun:
     speedup: float | None = None
     speedup_mean: float | None = None
     cost_change: float | None = None
+    build_s: float = 0.0
+    stage0_share: float = 1.0
+    max_du: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -105,6 +117,7 @@ class HorizonScaling:
     fallbacks: list[int]
     rescues: list[int]
     exponent: float | None
+    build_s: list[float] = field(default_factory=list)
 
 
 @dataclass
@@ -134,6 +147,7 @@ def run_bench(
     config_path: str = "configs/paper.yaml",
     backends: Sequence[str] | None = None,
     horizons: Sequence[int] = (5, 10, 20, 40),
+    cold_cache: bool = False,
 ) -> BenchResult:
     """Run every NMPC of the scenario with every backend.
 
@@ -145,6 +159,9 @@ def run_bench(
         Default: all, the reference ``ipopt`` included (speed-ups are against it).
     horizons : sequence of int
         Horizons N of the scaling table (full runs of the scenario each).
+    cold_cache : bool
+        Build every controller on an empty compiled-code cache of its own, so that
+        ``build_s`` is the cold build time (compiling ``sqp`` at N = 40 takes minutes).
     """
     chosen = list(backends or BACKENDS)
     scenario = load_scenario(config_path)
@@ -154,10 +171,12 @@ def run_bench(
         backends=chosen,
     )
     for kind, name in _controller_names(scenario).items():
-        runs = {b: run_summary(_with(scenario, name, b), name) for b in chosen}
+        runs = {b: run_summary(_with(scenario, name, b), name, cold_cache) for b in chosen}
         _add_speedups(runs)
         result.runs[kind] = runs
-        result.scaling[kind] = {b: horizon_scaling(scenario, name, b, horizons) for b in chosen}
+        result.scaling[kind] = {
+            b: horizon_scaling(scenario, name, b, horizons, cold_cache) for b in chosen
+        }
     result.machine["load_average_end"] = _load_average()
     return result
 
@@ -174,10 +193,14 @@ def machine() -> dict[str, Any]:
     }
 
 
-def run_summary(scenario: Scenario, name: str) -> BenchRun:
-    """One closed loop of the named controller: times, iterations, cost, residuals."""
+def run_summary(scenario: Scenario, name: str, cold_cache: bool = False) -> BenchRun:
+    """One closed loop of the named controller: build time, step times, iterations, cost,
+    residuals (``cold_cache``: built on an empty compiled-code cache of its own)."""
     (spec,) = scenario.only([name]).controllers
-    controller = make_controller(spec, scenario, vehicle_of(scenario))
+    start = time.perf_counter()
+    with _cache(cold_cache):
+        controller = make_controller(spec, scenario, vehicle_of(scenario))
+    build = time.perf_counter() - start
     start = time.perf_counter()
     traj = simulate(scenario, controller, vehicle_of(scenario))
     wall = time.perf_counter() - start
@@ -202,7 +225,51 @@ def run_summary(scenario: Scenario, name: str) -> BenchRun:
         controller_real_time_factor=float(scenario.duration / traj.solve_time.sum()),
         residuals=residuals(traj, scenario, spec),
         status=traj.status,
+        build_s=build,
+        stage0_share=float(stage0_held(traj, scenario, spec).mean()),
+        max_du=float(np.abs(traj.du).max(initial=0.0)),
     )
+
+
+def stage0_held(traj: Trajectory, scenario: Scenario, spec: Any, tol: float = 1e-6) -> np.ndarray:
+    """Per step, whether the applied input satisfied the exact first-stage constraints at
+    the measured state (within ``tol`` in each constraint's units): the thrust box (4c)
+    and the contraction (4d)/(19f) against the h(x) the step reported, and for ``inmpc``
+    (19c), (19d) at stage 0 and (19e). Shape (K,)."""
+    box = scenario_box(scenario)
+    ok = np.all((traj.u <= box.hi + tol) & (traj.u >= box.lo - tol), axis=1)
+    ok &= traj.lyapunov_rate - traj.lyapunov_rate_aux <= tol
+    if spec.kind == "inmpc":
+        vehicle = vehicle_of(scenario)
+        tau_max, dtau_max = derived_limits(spec, scenario, vehicle)
+        xdot = np.array(
+            [
+                vehicle.dynamics(e, t, np.zeros(3)).full().ravel()
+                for e, t in zip(traj.x_meas, traj.tau, strict=True)
+            ]
+        )
+        ok &= np.max(np.abs(traj.tau), axis=1) <= tau_max + tol
+        ok &= np.max(np.abs(xdot), axis=1) <= spec.H + tol
+        ok &= np.max(np.abs(traj.tau - traj.h), axis=1) <= dtau_max + tol
+    return ok
+
+
+@contextmanager
+def _cache(cold: bool) -> Iterator[None]:
+    """An empty compiled-code cache of its own while building, when ``cold``."""
+    if not cold:
+        yield
+        return
+    previous = os.environ.get("AUVDP_CACHE_DIR")
+    with tempfile.TemporaryDirectory(prefix="auvdp-bench-cache-") as folder:
+        os.environ["AUVDP_CACHE_DIR"] = folder
+        try:
+            yield
+        finally:
+            if previous is None:
+                del os.environ["AUVDP_CACHE_DIR"]
+            else:
+                os.environ["AUVDP_CACHE_DIR"] = previous
 
 
 def closed_loop_cost(traj: Trajectory, spec: Any) -> float:
@@ -240,11 +307,17 @@ def residuals(traj: Trajectory, scenario: Scenario, spec: Any) -> dict[str, floa
 
 
 def horizon_scaling(
-    scenario: Scenario, name: str, backend: str, horizons: Sequence[int]
+    scenario: Scenario,
+    name: str,
+    backend: str,
+    horizons: Sequence[int],
+    cold_cache: bool = False,
 ) -> HorizonScaling:
-    """Median step time at each horizon, and the exponent p of median ~ N^p (least squares
-    in log-log)."""
-    runs = [run_summary(_with(scenario, name, backend, horizon=N), name) for N in horizons]
+    """Median step time and build time at each horizon, and the exponent p of median ~ N^p
+    (least squares in log-log)."""
+    runs = [
+        run_summary(_with(scenario, name, backend, horizon=N), name, cold_cache) for N in horizons
+    ]
     medians = [r.solve_ms.median for r in runs]
     fit = np.polyfit(np.log(horizons), np.log(medians), 1) if len(horizons) > 1 else None
     return HorizonScaling(
@@ -253,6 +326,7 @@ def horizon_scaling(
         fallbacks=[r.fallbacks for r in runs],
         rescues=[r.rescues for r in runs],
         exponent=None if fit is None else float(fit[0]),
+        build_s=[r.build_s for r in runs],
     )
 
 
@@ -274,7 +348,7 @@ def _time_lines(result: BenchResult) -> list[str]:
         "solve time per step [ms] (first step apart), closed loop",
         f"{'ctrl':6} {'backend':7} {'median':>7} {'p95':>7} {'p99':>7} {'max':>7} {'first':>7}"
         f" {'speedup':>8} {'iter':>5} {'fb':>3} {'resc':>4} {'cost J':>13} {'dJ/J_ref':>9}"
-        f" {'RTF':>6}",
+        f" {'RTF':>6} {'stage0':>7} {'max|du|':>8} {'settle':>7} {'build':>7}",
     ]
     for kind, runs in result.runs.items():
         for backend, r in runs.items():
@@ -284,7 +358,8 @@ def _time_lines(result: BenchResult) -> list[str]:
                 f" {t.max:7.2f} {t.first:7.2f} {_fmt(r.speedup, '8.1f', 'x')}"
                 f" {r.iterations_mean:5.2f} {r.fallbacks:3d} {r.rescues:4d}"
                 f" {r.closed_loop_cost:13.1f} {_fmt(r.cost_change, '+9.2e')}"
-                f" {r.real_time_factor:6.0f}"
+                f" {r.real_time_factor:6.0f} {100 * r.stage0_share:6.1f}% {r.max_du:8.1f}"
+                f" {_fmt(r.settling_time_s, '7.1f')} {r.build_s:6.2f}s"
             )
     return lines
 
@@ -299,7 +374,7 @@ def _residual_lines(result: BenchResult) -> list[str]:
 
 
 def _scaling_lines(result: BenchResult) -> list[str]:
-    lines = ["median solve time [ms] against the horizon N, and the fitted exponent"]
+    lines = ["median solve time [ms] against the horizon N, the fitted exponent, build times"]
     for kind, table in result.scaling.items():
         for backend, s in table.items():
             cells = " ".join(
@@ -307,6 +382,7 @@ def _scaling_lines(result: BenchResult) -> list[str]:
             )
             counts = {"fallbacks": s.fallbacks, "rescues": s.rescues}
             notes = [f"{k} {v}" for k, v in counts.items() if any(v)]
+            notes.append("build [s] " + ", ".join(f"{b:.2f}" for b in s.build_s))
             tail = f"  ({'; '.join(notes)})" if notes else ""
             lines.append(f"{kind:6} {backend:7} {cells}  exponent {_fmt(s.exponent, '.2f')}{tail}")
     return lines

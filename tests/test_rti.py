@@ -97,7 +97,7 @@ def test_converged_iterations_find_ipopts_solution(name: str, k: int) -> None:
     """rti with many QPs a sample converges (Gauss-Newton: linearly) to the NLP's solution,
     IPOPT's first force within 0.1 N."""
     ipopt, _ = load_and_build(name, "ipopt")
-    rti, _ = build(name, f"controllers.{name}.iterations=80")
+    rti, _ = build(name, f"controllers.{name}.solver_options.max_iter=80")
     e = STATES[k]
     tau_ref = B @ ipopt.step(e)[0]
     u, info = rti.step(e)

@@ -113,11 +113,8 @@ class NMPC:
         self._tau_prev = np.zeros(NTAU)
         self._problem = self._transcribe()
         stages = self._stage_ocp() if self.backend in STAGEWISE else None
-        options = dict(spec.solver_options)
-        if self.backend == "rti":
-            options.setdefault("max_iter", spec.iterations)
         self.solver: Solver | StagewiseSolver = make_solver(
-            self.backend, f"{self.kind}_{self.name}", self._problem, options, stages
+            self.backend, f"{self.kind}_{self.name}", self._problem, spec.solver_options, stages
         )
         self.reset()
 

@@ -89,20 +89,16 @@ class NMPCSpec(ControllerSpec):
     solver: Literal["sqp", "rti", "ipopt"] = Field(
         "sqp",
         description="NLP backend: `sqp` (SQP with HPIPM on the scaled NLP, compiled, IPOPT "
-        "rescue), `rti` (real-time iteration: `iterations` Gauss-Newton QPs a sample with HPIPM "
+        "rescue), `rti` (real-time iteration: one Gauss-Newton QP a sample with HPIPM "
         "from the shifted previous solution, compiled stage code whatever the horizon, the "
         "first stage's constraints checked exactly, fallback to h(x), no rescue) or `ipopt` "
         "(the NLP as written); see auvdp_cli/control/nlp/backends.py",
     )
-    iterations: int = Field(
-        1,
-        ge=1,
-        description="`rti` only: SQP steps (QPs) per sample, K; 1 is the real-time iteration",
-    )
     solver_options: dict[str, Union[bool, int, float, str]] = Field(
         default_factory=dict,
         description="options of the backend's solver, e.g. for `ipopt` `{max_iter: 50, tol: "
-        "1e-6}`; for `rti` `penalty` (the exact L1 weight of the softened rows, such as (19d) "
+        "1e-6}`; for `rti` `max_iter` (K, the QPs a sample, default 1), `penalty` (the exact "
+        "L1 weight of the softened rows, such as (19d) "
         "beyond the first stage), `tol_stage0`, `hessian` (`gauss-newton` or `exact`) "
         "(auvdp_cli/control/nlp/iteration.py)",
     )

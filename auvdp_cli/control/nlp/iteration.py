@@ -1,7 +1,7 @@
 """The real-time iteration (the ``rti`` backend) on the stage-wise QPs of :mod:`.stagewise`.
 
-From the previous solution shifted by one stage, K full SQP steps a sample (``max_iter``,
-the entry's ``iterations``, default 1: one QP per sample), each one QP that HPIPM solves.
+From the previous solution shifted by one stage, K full SQP steps a sample (the option
+``max_iter``, default 1: one QP per sample), each one QP that HPIPM solves.
 The step is applied when its first-stage decision satisfies the first stage's bounds and
 rows exactly, evaluated again at the new point rather than taken from the QP: at the
 measured state those constraints are linear in z_0 (docs/theory.md, "Real-time

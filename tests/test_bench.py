@@ -74,6 +74,23 @@ def test_bench_cli_json_and_bad_input() -> None:
 
 
 @pytest.mark.slow
+def test_bench_cold_cache_compiles_afresh() -> None:
+    """--cold-cache builds on an empty cache: the stage code of rti is compiled again even
+    though the cache of this process already holds it."""
+    from auvdp_cli.control.nlp import backends
+
+    if not backends.shutil.which(backends.COMPILER):
+        pytest.skip("no C compiler")
+    runner = CliRunner()
+    args = ["bench", SMOKE, "--backend", "rti", "--horizons", "2", "--json"]
+    assert runner.invoke(app, args).exit_code == 0  # warm: whatever the cache holds
+    before = len(backends.compiled_libraries())
+    done = runner.invoke(app, [*args, "--cold-cache"])
+    assert done.exit_code == 0, done.output
+    assert len(backends.compiled_libraries()) > before
+
+
+@pytest.mark.slow
 def test_sweep_benchmark_runs_its_eight_points() -> None:
     seconds = bench_sweep.time_runs(str(CONFIGS / "paper-sweep.yaml"), 0.3, 1)
     assert seconds > 0

@@ -106,3 +106,21 @@ def test_summary_from_files_matches_summary_from_runs(
     direct = run_rows(sorted(runs, key=lambda r: r.name))
     from_files = run_rows(read_runs(tmp_path / "runs"))
     assert json.dumps(direct) == json.dumps(from_files)
+
+
+def test_ids_and_names_that_read_as_numbers_stay_text(
+    runs: list[Trajectory], tmp_path: Path
+) -> None:
+    """A run id is 12 hex digits: all digits (774345678749) or with an 'e' (12e456789012, a
+    float overflow) it must still come back as the text it is, and so must a name like 1."""
+    rows = [
+        summary_row(runs[0], run_id=rid, name=name, kind="pd")
+        for rid, name in (("774345678749", "1"), ("12e456789012", "pd"))
+    ]
+    (csv_path,) = write_summary(rows, tmp_path)
+    back = read_summary_csv(csv_path)
+    assert [(r["run_id"], r["name"], r["kind"]) for r in back] == [
+        ("774345678749", "1", "pd"),
+        ("12e456789012", "pd", "pd"),
+    ]
+    assert isinstance(back[0]["iae"], float)

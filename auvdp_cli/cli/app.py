@@ -316,6 +316,14 @@ def bench(
         str,
         typer.Option("--horizons", metavar="N,N,...", help="Horizons N of the scaling table."),
     ] = "5,10,20,40",
+    cold_cache: Annotated[
+        bool,
+        typer.Option(
+            "--cold-cache",
+            help="Build every controller on an empty compiled-code cache of its own, so that "
+            "the build column is the cold build time (sqp at N = 40 takes minutes).",
+        ),
+    ] = False,
 ) -> None:
     """Per-step solve times of each NMPC backend on a scenario, side by side, and the
     horizon scaling (timing lives here, never in the tests)."""
@@ -336,7 +344,7 @@ def bench(
         unknown = [b for b in backends or [] if b not in BACKENDS]
         if unknown:
             raise AuvdpError(f"--backend: unknown {', '.join(unknown)}; use {', '.join(BACKENDS)}")
-        result = run_bench(str(path), backends, ns)
+        result = run_bench(str(path), backends, ns, cold_cache=cold_cache)
         if sweep:
             result.sweep = parallel_speedup(str(resolve("paper-sweep")))
         if as_json:

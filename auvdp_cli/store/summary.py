@@ -125,10 +125,18 @@ def write_summary(
     return [csv_path, h5_path]
 
 
+#: columns that are text even when they read as a number (a run id of hex digits such as
+#: ``774345678749`` or ``12e456789012``, an entry named ``1``)
+TEXT = (*KEYS, "status")
+
+
 def read_summary_csv(path: str | Path) -> list[dict[str, Any]]:
-    """Rows of a summary.csv, numbers as floats."""
+    """Rows of a summary.csv: the columns of :data:`TEXT` as text, numbers as floats."""
     with Path(path).open(newline="", encoding="utf-8") as f:
-        return [{k: _from_cell(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        return [
+            {k: v if k in TEXT else _from_cell(v) for k, v in row.items()}
+            for row in csv.DictReader(f)
+        ]
 
 
 def _columns(rows: Sequence[dict[str, Any]]) -> list[str]:

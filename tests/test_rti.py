@@ -15,7 +15,6 @@ import pytest
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.control import make_controller
 from auvdp_cli.control.nlp import backends
-from auvdp_cli.control.prediction import sampled_dynamics
 from auvdp_cli.model.allocation import scenario_box
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import FALCON
@@ -34,7 +33,7 @@ def build(name: str, *overrides: str):
 @pytest.mark.parametrize("method", ["rk4", "euler"])
 @pytest.mark.parametrize("substeps", [1, 3])
 def test_prediction_with_dt_as_input_is_the_vehicles(method: str, substeps: int) -> None:
-    F = sampled_dynamics(FALCON, substeps, method)
+    F = FALCON.sampled(substeps, method)
     rng = np.random.default_rng(1)
     for dt in (0.05, 0.1, 0.3):
         reference = FALCON.discretize(dt, substeps, method)

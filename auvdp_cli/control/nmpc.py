@@ -43,7 +43,6 @@ from auvdp_cli.control.nlp.backends import STAGEWISE, Problem, Solver, Stages, m
 from auvdp_cli.control.nlp.iteration import StagewiseSolver
 from auvdp_cli.control.nlp.stagewise import StageOCP
 from auvdp_cli.control.observer import DisturbanceObserver, body_force
-from auvdp_cli.control.prediction import sampled_dynamics
 from auvdp_cli.model.allocation import (
     allocate,
     attainable_set,
@@ -297,7 +296,7 @@ class NMPC:
         self._gains = (theta[-6:-3], theta[-3:])
         f_scale, z_scale = theta[0], theta[1]
         prediction = self.spec.prediction
-        F = sampled_dynamics(self.vehicle, prediction.substeps, prediction.method)
+        F = self.vehicle.sampled(prediction.substeps, prediction.method)
         xk, pk = x[:NX], x[NX:]
         tau = self._to_tau(z_scale * z)
         w = body_force(w_hat, xk[2])

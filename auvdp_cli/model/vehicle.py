@@ -156,24 +156,36 @@ class Vehicle:
         method : {"rk4", "euler"}
             Explicit Runge-Kutta of order 4, or explicit Euler.
         """
-        f = self.dynamics
         x = ca.MX.sym("x", NX)
         tau = ca.MX.sym("tau", NTAU)
         w = ca.MX.sym("w", NTAU)
-        h = dt / substeps
-        xk = x
-        for _ in range(substeps):
-            if method == "rk4":
-                k1 = f(xk, tau, w)
-                k2 = f(xk + h / 2 * k1, tau, w)
-                k3 = f(xk + h / 2 * k2, tau, w)
-                k4 = f(xk + h * k3, tau, w)
-                xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            elif method == "euler":
-                xk = xk + h * f(xk, tau, w)
-            else:
-                raise ValueError(f"unknown integration method {method!r}")
+        xk = _integrate(self.dynamics, x, tau, w, dt / substeps, substeps, method)
         return ca.Function("F", [x, tau, w], [xk], ["x", "tau", "w"], ["x_next"]).expand()
+
+    def sampled(self, substeps: int = 1, method: str = "rk4") -> ca.Function:
+        """The same period with the period as an input, F(x, tau, w, dt) -> x_next (SX), so
+        that compiled stage code serves every dt."""
+        x, tau, w = ca.SX.sym("x", NX), ca.SX.sym("tau", NTAU), ca.SX.sym("w", NTAU)
+        dt = ca.SX.sym("dt")
+        xk = _integrate(self.dynamics, x, tau, w, dt / substeps, substeps, method)
+        return ca.Function("F", [x, tau, w, dt], [xk], ["x", "tau", "w", "dt"], ["x_next"])
+
+
+def _integrate(f: ca.Function, x: Any, tau: Any, w: Any, h: Any, substeps: int, method: str) -> Any:
+    """``substeps`` explicit steps of length h of x' = f(x, tau, w): RK4 or Euler."""
+    xk = x
+    for _ in range(substeps):
+        if method == "rk4":
+            k1 = f(xk, tau, w)
+            k2 = f(xk + h / 2 * k1, tau, w)
+            k3 = f(xk + h / 2 * k2, tau, w)
+            k4 = f(xk + h * k3, tau, w)
+            xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        elif method == "euler":
+            xk = xk + h * f(xk, tau, w)
+        else:
+            raise ValueError(f"unknown integration method {method!r}")
+    return xk
 
 
 def rotation(psi):

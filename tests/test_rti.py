@@ -117,9 +117,9 @@ def test_every_applied_input_satisfies_the_exact_stage0_constraints(
 ) -> None:
     """The claim of docs/theory.md (real-time iteration): one QP a sample, and every input
     rti applies satisfies (4c)-(4d) or (19c)-(19f) at the measured state, checked here
-    against the model and the law written out by hand. At N = 5 no step falls back; at
-    longer horizons some QPs of the transient fail (an open point, docs/results.md) and
-    those steps apply h(x)."""
+    against the model and the law written out by hand, and no step falls back: where an
+    unfinished QP of the transient misses the first stage's rows (at N = 20), the step
+    applies the nearest point that holds them (StagewiseSolver.nearest_stage0)."""
     s = load_scenario(
         PAPER,
         ["duration=15", f"controllers.{name}.solver=rti", f"controllers.{name}.horizon={horizon}"],
@@ -127,9 +127,7 @@ def test_every_applied_input_satisfies_the_exact_stage0_constraints(
     traj = run_controller(s, name)
     applied = ~traj.fallback
     assert (traj.iterations[applied] == 1).all() and set(traj.backend[applied]) == {"rti"}
-    if horizon == 5:
-        assert applied.all()
-    assert applied.mean() > 0.9
+    assert applied.all()
     law = AuxiliaryLaw(FALCON, s.auxiliary)
     box = scenario_box(s)
     for e, u in zip(traj.x_meas[applied], traj.u[applied], strict=True):
@@ -218,3 +216,25 @@ def test_rated_cost_and_options() -> None:
         build("inmpc", "controllers.inmpc.solver_options.hessian=newton")
     ctrl, _ = build("nmpc", "controllers.nmpc.solver_options.hessian=exact")
     assert ctrl.step(STATES[1])[1].success
+
+
+def test_nearest_stage0_point_holds_the_rows_and_keeps_a_feasible_one() -> None:
+    """The projection onto the first stage's constraints: a point far outside comes back
+    inside, (19c)-(19f) checked by hand; a point inside stays where it is."""
+    ctrl, s = build("inmpc")
+    solver = ctrl.solver
+    e = STATES[1]
+    x0, par = solver.ocp.initial(np.concatenate([e, np.zeros(3)]), solver._theta)
+    unit = ctrl._problem.scale[:3]
+    outside = np.array([3.0, -3.0, 2.0])  # 3 tau_max and more: outside (19c) and (19e)
+    assert not solver.stage0_holds(outside, x0, par)
+    z0 = solver.nearest_stage0(outside, x0, par)
+    assert z0 is not None
+    tau = z0 * unit
+    law = AuxiliaryLaw(FALCON, s.auxiliary)
+    assert np.max(np.abs(tau)) <= 500 / FALCON.b_plus + TOL  # (19c)
+    assert np.max(np.abs(tau - tau_a_hand(e))) <= 100 / (2 * FALCON.b_plus) + TOL  # (19e)
+    assert law.lyapunov_rate(e, tau) <= law.lyapunov_rate(e, tau_a_hand(e)) + TOL  # (19f)
+    inside = tau_a_hand(e) / unit  # h(x) holds them all at this state
+    assert solver.stage0_holds(inside, x0, par)
+    np.testing.assert_allclose(solver.nearest_stage0(inside, x0, par), inside, atol=1e-9)

@@ -6,10 +6,12 @@ The step is applied when its first-stage decision satisfies the first stage's bo
 rows exactly, evaluated again at the new point rather than taken from the QP: at the
 measured state those constraints are linear in z_0 (docs/theory.md, "Real-time
 iteration"), so any iterate that satisfies its QP's stage-0 rows satisfies them, whether
-the iteration has converged or not. Otherwise the step fails, and the controller falls
-back to h(x); there is no rescue. A QP that HPIPM did not finish (its iteration limit)
-still gives an applicable first stage, but the rest of its iterate is no warm start: the
-next sample starts again from the candidate rolled out.
+the iteration has converged or not. Otherwise (a QP that HPIPM did not finish can miss
+them) the nearest point that holds them is applied: a QP in z_0 alone, exact by that
+linearity (:meth:`StagewiseSolver.nearest_stage0`), checked again; only if none is found
+does the step fail and the controller fall back to h(x). There is no rescue. A QP that
+HPIPM did not finish gives no warm start: the next sample starts again from the candidate
+rolled out.
 """
 
 from __future__ import annotations
@@ -79,7 +81,10 @@ class StagewiseSolver:
         self.rescues = 0  # no rescue solver: always 0
         self._theta = ca.DM(ocp.theta)
         x, z, par = (ca.SX.sym(n, ocp.first.size1_in(i)) for i, n in enumerate("xzp"))
-        self._rows0 = ca.Function("rows0", [x, z, par], [ocp.first(x, z, par)[3]])
+        rows = ocp.first(x, z, par)[3]
+        self._rows0 = ca.Function("rows0", [x, z, par], [rows])
+        self._jac0 = ca.Function("jac0", [x, z, par], [rows, ca.jacobian(rows, z)])
+        self._nearest = _nearest_qp(ocp.nz, rows.numel())
         self._w: np.ndarray | None = None
         self._lam = np.zeros(self.horizon.rows)
 
@@ -115,7 +120,13 @@ class StagewiseSolver:
             return self._failure(0, "no QP (max_iter 0)")
         if not self.stage0_holds(w[: self.ocp.nz], x0, par):
             self.reset()
-            return self._failure(self.max_iter, f"HPIPM {status}: the first stage's rows fail")
+            z0 = self.nearest_stage0(w[: self.ocp.nz], x0, par)
+            if z0 is None:
+                return self._failure(self.max_iter, f"HPIPM {status}: the first stage's rows fail")
+            w[: self.ocp.nz] = z0
+            return Solution(
+                w[self.horizon.keep], True, self.max_iter, f"HPIPM {status}, projected", "rti"
+            )
         if status == "0":
             self._w = self.horizon.shift(w)
             self._lam = self.horizon.shift_multipliers(self._lam)
@@ -134,6 +145,30 @@ class StagewiseSolver:
         g0 = self._rows0(x0, z0, par).full().ravel()
         return bool(np.all(g0 >= ocp.lbg0 - tol) and np.all(g0 <= ocp.ubg0 + tol))
 
+    def nearest_stage0(self, z_qp: np.ndarray, x0: Any, par: Any) -> np.ndarray | None:
+        """The point nearest z_qp that satisfies the first stage's bounds and rows, checked
+        again with :meth:`stage0_holds`; None if there is none (or it is not found).
+
+        At the measured state those rows are linear in z_0 (docs/theory.md), so they are
+        r(z) = r(z_qp) + J (z - z_qp) exactly, and the point is the solution of a QP in the
+        nz entries of z_0: min |dz|^2 s.t. lbg0 <= r + J dz <= ubg0, lbz <= z_qp + dz <= ubz.
+        """
+        if not np.all(np.isfinite(z_qp)):
+            return None
+        ocp = self.ocp
+        r, J = (m.full() for m in self._jac0(x0, z_qp, par))
+        r = r.ravel()
+        result = self._nearest(
+            h=ca.DM.eye(ocp.nz),
+            a=J,
+            lba=ocp.lbg0 - r,
+            uba=ocp.ubg0 - r,
+            lbx=ocp.lbz - z_qp,
+            ubx=ocp.ubz - z_qp,
+        )
+        z0 = z_qp + result["x"].full().ravel()
+        return z0 if self.stage0_holds(z0, x0, par) else None
+
     def _qp(self, w: np.ndarray, x0: Any, par: Any) -> tuple[np.ndarray | None, str]:
         """The QP step at w: (dw, HPIPM's status), dw None when it is not finite; keeps
         the QP's multipliers for the next exact Hessian."""
@@ -151,3 +186,11 @@ class StagewiseSolver:
 
     def _failure(self, iterations: int, status: str) -> Solution:
         return Solution(np.full(int(self.horizon.keep.sum()), np.nan), False, iterations, status)
+
+
+def _nearest_qp(nz: int, rows: int) -> ca.Function:
+    """CasADi's own active-set QP solver (``qrqp``) for the dense nz-variable projection of
+    :meth:`StagewiseSolver.nearest_stage0`."""
+    structure = {"h": ca.Sparsity.dense(nz, nz), "a": ca.Sparsity.dense(rows, nz)}
+    options = {"print_iter": False, "print_header": False, "print_info": False}
+    return ca.conic("nearest_stage0", "qrqp", structure, {"error_on_fail": False, **options})

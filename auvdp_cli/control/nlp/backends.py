@@ -13,10 +13,11 @@ ordered stage by stage) and asks :func:`make_solver` for a :class:`Solver`. Back
     scaled NLP, from the same start, before the controller falls back to the auxiliary law.
 ``rti``
     The real-time iteration of :mod:`.iteration`: one Gauss-Newton QP a sample (or
-    ``iterations`` of them) from the shifted previous solution, solved by HPIPM, built
-    from the stage-wise description of the scaled NLP (:mod:`.stagewise`), whose compiled
-    code depends on neither the horizon nor dt. The first stage's constraints are checked
-    exactly before a step is applied; a failed QP falls back to h(x), with no rescue.
+    ``max_iter`` of them) from the shifted previous solution, solved by HPIPM, built from
+    the stage-wise description of the scaled NLP (:mod:`.stagewise`), whose compiled code
+    depends on neither the horizon nor dt. The first stage's constraints are checked
+    exactly before a step is applied (a first stage that misses them is projected onto
+    them); a QP that fails outright falls back to h(x), with no rescue.
 ``ipopt``
     IPOPT on the NLP as written (the first implementation's formulation).
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -79,7 +80,7 @@ def test_bench_cold_cache_compiles_afresh() -> None:
     though the cache of this process already holds it."""
     from auvdp_cli.control.nlp import backends
 
-    if not backends.shutil.which(backends.COMPILER):
+    if not shutil.which(backends.COMPILER):
         pytest.skip("no C compiler")
     runner = CliRunner()
     args = ["bench", SMOKE, "--backend", "rti", "--horizons", "2", "--json"]

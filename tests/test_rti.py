@@ -238,3 +238,16 @@ def test_nearest_stage0_point_holds_the_rows_and_keeps_a_feasible_one() -> None:
     inside = tau_a_hand(e) / unit  # h(x) holds them all at this state
     assert solver.stage0_holds(inside, x0, par)
     np.testing.assert_allclose(solver.nearest_stage0(inside, x0, par), inside, atol=1e-9)
+
+
+def test_convexified_keeps_a_definite_block_and_mends_an_indefinite_one() -> None:
+    """The per-stage convexification of the exact-Hessian option: H itself when its
+    pivots are positive, a positive definite block when H is indefinite."""
+    from auvdp_cli.control.nlp.stagewise import convexified
+
+    definite = np.array([[4.0, 1.0], [1.0, 3.0]])
+    np.testing.assert_allclose(np.array(ca.evalf(convexified(ca.SX(definite)))), definite)
+    indefinite = np.array([[1.0, 2.0], [2.0, -1.0]])  # eigenvalues +-sqrt(5)
+    mended = np.array(ca.evalf(convexified(ca.SX(indefinite))))
+    np.testing.assert_allclose(mended, mended.T)
+    assert np.linalg.eigvalsh(mended).min() > 0

@@ -5,6 +5,8 @@ constraint of (4)/(19) held with it on."""
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 from hypothesis import assume, given
@@ -174,7 +176,7 @@ def test_a_larger_rate_weight_moves_the_first_force_towards_the_previous() -> No
 
 
 def test_a_sweep_over_the_rate_weight_compiles_nothing_new(tmp_path, monkeypatch) -> None:
-    if not backends.shutil.which(backends.COMPILER):
+    if not shutil.which(backends.COMPILER):
         pytest.skip("no C compiler")
     monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
     build_controller("inmpc", "controllers.inmpc.horizon=1", "controllers.inmpc.R_delta=[0, 0, 0]")

@@ -30,7 +30,6 @@ Without a working C compiler it runs in CasADi's virtual machine.
 
 from __future__ import annotations
 
-import shutil  # noqa: F401  (tests probe backends.shutil.which for a compiler)
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass

@@ -6,14 +6,13 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 import pytest
 
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.control import make_controller
 from auvdp_cli.control.nlp import backends
-from auvdp_cli.control.nlp.backends import BACKENDS, DEFAULT_BACKEND, Problem, Solver, Stages
+from auvdp_cli.control.nlp.backends import BACKENDS, DEFAULT_BACKEND
 from auvdp_cli.model.allocation import (
     ThrustBox,
     attainable_set,
@@ -152,22 +151,23 @@ def test_fast_backends_are_deterministic_after_reset(backend: str, name: str) ->
 
 
 def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None:
-    """The first build compiles into the cache, the second (same problem, other limits,
-    weights and gains: a sweep's next point) only loads: no new compilation, the library
-    files untouched."""
+    """The first build compiles into the cache, the second (another horizon and sampling
+    period, other limits, weights and gains: a sweep's next point) only loads: no new
+    compilation, the library files untouched."""
     if not shutil.which(backends.COMPILER):
         pytest.skip("no C compiler")
     monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
     before = len(backends.compiled_libraries())
     build("inmpc", "sqp", "controllers.inmpc.horizon=1")
     built = backends.compiled_libraries()[before:]
-    assert len(built) == 2  # the SQP's functions and its IPOPT rescue's
+    assert len(built) == 1  # the stage code, whatever the horizon
     assert sorted(tmp_path.glob("*.so")) == sorted(built)
     stamps = {p: p.stat().st_mtime_ns for p in built}
     ctrl, _ = build(
         "inmpc",
         "sqp",
-        "controllers.inmpc.horizon=1",
+        "controllers.inmpc.horizon=7",
+        "dt=0.05",
         "limits.u_max=400",
         "limits.du_max=50",
         "controllers.inmpc.Q=[1, 1, 1, 1, 1, 1]",
@@ -201,46 +201,3 @@ def test_attainable_rows_describe_the_thrust_box() -> None:
         assert np.allclose(B @ least_norm_thrusts(FALCON, t, box), t)
     for t in tau[~inside]:  # outside: no thrusts in the box produce it
         assert not np.allclose(B @ least_norm_thrusts(FALCON, t, box), t, atol=1e-6)
-
-
-class _FakeSolver:
-    """Stands for a CasADi nlpsol: succeeds or fails as told, counts its calls."""
-
-    def __init__(self, succeed: list[bool]) -> None:
-        self.succeed, self.calls = succeed, 0
-
-    def call(self, args: dict) -> dict:
-        self.calls += 1
-        n = args["lbx"].numel()
-        return {"x": ca.DM.ones(n), "lam_x": ca.DM.zeros(n), "lam_g": ca.DM.zeros(0)}
-
-    def stats(self) -> dict:
-        ok = self.succeed[min(self.calls, len(self.succeed)) - 1]
-        return {"success": ok, "iter_count": 1, "return_status": "x" if ok else "failed"}
-
-
-def test_solver_backs_off_from_a_failing_first_solver() -> None:
-    """After the SQP fails twice in a row, 1, 2, 4, ... solves go straight to the rescue;
-    a single failure skips nothing; a success of the SQP resets the back-off."""
-    problem = Problem(
-        nlp={},
-        lbx=np.zeros(3),
-        ubx=np.ones(3),
-        lbg=np.zeros(0),
-        ubg=np.zeros(0),
-        stages=Stages(nx=(0, 2), nu=(1, 0), ng=(0, 0)),
-        theta=np.zeros(0),
-        scale=np.ones(3),
-    )
-    first, rescue = _FakeSolver([False] * 3 + [True] * 10), _FakeSolver([True] * 20)
-    solver = Solver("sqp", problem, [("sqp", first), ("ipopt", rescue)])  # type: ignore[list-item]
-    tried = []
-    for _ in range(14):
-        before = first.calls
-        sol = solver.solve(np.zeros(6), np.zeros(3))
-        assert sol.success
-        tried.append(first.calls > before)
-    # fails at solves 1, 2, 4 (skipping 0, 1, 2 solves after them), succeeds from 7 on
-    assert tried == [True, True, False, True, False, False] + [True] * 8
-    assert solver.rescues == 6
-    assert first.calls == 11 and rescue.calls == 6

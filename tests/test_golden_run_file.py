@@ -129,8 +129,10 @@ def test_values_read_with_h5py_are_what_read_run_returns(golden: tuple[str, Traj
 
 @pytest.mark.parametrize("name", NAMES)
 def test_a_fresh_run_of_the_smoke_scenario_reproduces_the_file(name: str) -> None:
-    """A golden short run, with a tolerance for another platform or solver build."""
+    """A golden short run, with a tolerance for another platform or solver build: the
+    NLP is solved to 1e-6 in its scaled inputs, about 5e-4 N of thrust (u_max = 500 N),
+    so thrusts agree to 1e-3 N and the states they drive to 1e-6."""
     run = read_run(path_of(name))
     fresh = run_controller(load_scenario(str(CONFIGS / "smoke.yaml")), name)
     np.testing.assert_allclose(fresh.x, run.x, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(fresh.u, run.u, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(fresh.u, run.u, rtol=0, atol=1e-3)

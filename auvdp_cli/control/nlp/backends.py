@@ -2,52 +2,51 @@
 IPOPT (the reference).
 
 A controller transcribes its NLP once into a :class:`Problem` (variables and constraints
-ordered stage by stage) and asks :func:`make_solver` for a :class:`Solver`. Backends:
+ordered stage by stage, for IPOPT) and describes it stage by stage (a
+:class:`.stagewise.StageOCP`, for the other two), and asks :func:`make_solver` for a
+solver. Backends:
 
 ``sqp``
     CasADi's ``sqpmethod`` with the exact Hessian of the Lagrangian and HPIPM, a
     Riccati-based interior-point QP solver (linear in the horizon), for the subproblems,
-    on the scaled NLP. Warm-started, it converges in one to three iterations. The exact
-    Hessian can be indefinite (then a QP may have no minimizer HPIPM finds): a step the SQP
-    does not finish within ``max_iter`` iterations is solved again by IPOPT on the same
-    scaled NLP, from the same start, before the controller falls back to the auxiliary law.
+    on the scaled NLP assembled around compiled stage code (:mod:`.sqp`). Warm-started, it
+    converges in one to three iterations; a step it does not finish within ``max_iter`` is
+    applied when its first stage holds the first stage's constraints exactly (or projected
+    onto them), with no rescue solver.
 ``rti``
     The real-time iteration of :mod:`.iteration`: one Gauss-Newton QP a sample (or
-    ``max_iter`` of them) from the shifted previous solution, solved by HPIPM, built from
-    the stage-wise description of the scaled NLP (:mod:`.stagewise`), whose compiled code
-    depends on neither the horizon nor dt. The first stage's constraints are checked
-    exactly before a step is applied (a first stage that misses them is projected onto
-    them); a QP that fails outright falls back to h(x), with no rescue.
+    ``max_iter`` of them) from the shifted previous solution, solved by HPIPM, on the same
+    stage-wise NLP with the rows that a linearization can make infeasible softened. The
+    first stage's constraints are checked exactly before a step is applied (a first stage
+    that misses them is projected onto them); a QP that fails outright falls back to h(x).
 ``ipopt``
     IPOPT on the NLP as written (the first implementation's formulation).
 
-``sqp`` evaluates the NLP's functions as C code compiled with the system compiler once
-per problem and cached on disk (:func:`cache_dir`), keyed by a hash of the generated
-source: a second build of the same problem, in this process or another, loads the cached
-library (:mod:`.cache`); that code is the whole horizon unrolled, so it grows with N.
-Without a working C compiler it runs in CasADi's virtual machine.
+``sqp`` and ``rti`` evaluate C code compiled with the system compiler: the stage
+functions and their derivatives, once per controller kind and cached on disk
+(:func:`cache_dir`), keyed by a hash of the generated source, which depends on neither
+the horizon nor dt (:mod:`.stagewise`); a second horizon, sampling period or sweep point
+compiles nothing. Without a working C compiler they run in CasADi's virtual machine.
 """
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from auvdp_cli.control.nlp import cache
 from auvdp_cli.control.nlp.cache import COMPILER, cache_dir, compiled_libraries
 from auvdp_cli.control.nlp.iteration import StagewiseSolver
 from auvdp_cli.control.nlp.solution import Solution
+from auvdp_cli.control.nlp.sqp import SQPSolver
 from auvdp_cli.control.nlp.stagewise import StageOCP, compile_stages
 from auvdp_cli.errors import SolverError
 
 BACKENDS = ("sqp", "rti", "ipopt")
-STAGEWISE = ("rti",)  # the backends on the stage-wise engine (.stagewise)
+STAGEWISE = ("sqp", "rti")  # the backends on the stage-wise engine (.stagewise)
 DEFAULT_BACKEND = "sqp"
 
 _IPOPT: dict[str, object] = {
@@ -56,25 +55,6 @@ _IPOPT: dict[str, object] = {
     "max_iter": 200,
     "bound_relax_factor": 0.0,  # bounds (4c)/(19c) held exactly, not within 1e-8
     "warm_start_init_point": "yes",
-}
-
-_SQP: dict[str, object] = {
-    "max_iter": 6,  # warm-started, it converges in 1 to 3; beyond, IPOPT takes over
-    "tol_pr": 1e-6,  # the scaled NLP: objective of order 1 to 100, inputs within [-1, 1]
-    "tol_du": 1e-6,
-    "print_header": False,
-    "print_iteration": False,
-    "print_status": False,
-}
-# HPIPM aims at residuals 1e-8, below the SQP tolerances (its defaults are too loose for
-# the multipliers); the SQP iteration checks the NLP's own optimality either way.
-_HPIPM: dict[str, object] = {
-    "mode": "speed",
-    "iter_max": 30,
-    "res_g_max": 1e-8,
-    "res_b_max": 1e-8,
-    "res_d_max": 1e-8,
-    "res_m_max": 1e-8,
 }
 
 
@@ -130,34 +110,26 @@ class Problem:
 
 
 class Solver:
-    """A chain of CasADi NLP solvers for one :class:`Problem`; the first success wins.
+    """A CasADi NLP solver for one :class:`Problem` (the ``ipopt`` backend).
 
     The solver keeps its warm start: after a success, the primal-dual solution shifted by
     one stage (the last stage repeated); after a failure or :meth:`reset`, none, and the
     next solve needs an initial guess. The warm start stays in CasADi's matrices between
     steps, since every numpy conversion costs about as much as a small solve's iteration.
 
-    When the first solver fails twice in a row, the next solves skip it (1, then 2, 4, ...
-    up to :attr:`MAX_SKIP` of them while it keeps failing): a hard stretch, such as the
-    first seconds of a long horizon, then costs the second solver only. A single failure
-    skips nothing, since the warm start the rescue leaves usually lets the first solver
-    succeed on the next step.
-
     Attributes
     ----------
     backend : str
         The backend name.
-    chain : list of (str, casadi.Function)
-        The solvers tried in order, with their names.
+    function : casadi.Function
+        The nlpsol.
     rescues : int
-        Solves that a later solver of the chain completed.
+        Always 0: there is no rescue solver.
     """
 
-    MAX_SKIP = 32
-
-    def __init__(self, backend: str, problem: Problem, chain: list[tuple[str, ca.Function]]):
+    def __init__(self, backend: str, problem: Problem, function: ca.Function):
         self.backend = backend
-        self.chain = chain
+        self.function = function
         self.rescues = 0
         self._theta = np.asarray(problem.theta, dtype=float)
         self._bounds = {
@@ -172,8 +144,6 @@ class Solver:
         shifted = [ca.vertcat(v[stage:], v[-stage:]) for v in (z, lam)]
         self._shift = ca.Function("shift", [z, lam], shifted)
         self._start: dict[str, ca.DM] = {}
-        self._skip = 0  # solves left that start at the second solver
-        self._backoff = 0  # the next skip length after a failure of the first
 
     @property
     def warm(self) -> bool:
@@ -181,7 +151,7 @@ class Solver:
         return bool(self._start)
 
     def reset(self) -> None:
-        """Forget the warm start (the back-off from the first solver stays)."""
+        """Forget the warm start."""
         self._start = {}
 
     def solve(self, p: np.ndarray, guess: np.ndarray | None = None) -> Solution:
@@ -193,45 +163,20 @@ class Solver:
             self._start = {"x0": ca.DM(guess)}
         args: dict[str, Any] = {**self._start, **self._bounds}
         args["p"] = np.concatenate([p, self._theta])
-        first = 1 if self._skip > 0 else 0
-        self._skip = max(0, self._skip - 1)
-        statuses, iterations = [], 0
-        for i, (name, function) in enumerate(self.chain[first:], start=first):
-            result = function.call(args)
-            success, its, status = _outcome(function.stats())
-            x = np.array(result["x"].nonzeros())
-            success = success and bool(np.all(np.isfinite(x)))
-            iterations += its
-            statuses.append(f"{name}: {status}" if len(self.chain) > 1 else status)
-            if i == 0:
-                self._after_first(success)
-            if success:
-                self.rescues += i > 0
-                z, lam_x = self._shift(result["x"], result["lam_x"])
-                self._start = {"x0": z, "lam_x0": lam_x, "lam_g0": result["lam_g"]}
-                return Solution(x, True, iterations, "; ".join(statuses), name, i > 0)
+        result = self.function.call(args)
+        success, iterations, status = _outcome(self.function.stats())
+        x = np.array(result["x"].nonzeros())
+        if success and np.all(np.isfinite(x)):
+            z, lam_x = self._shift(result["x"], result["lam_x"])
+            self._start = {"x0": z, "lam_x0": lam_x, "lam_g0": result["lam_g"]}
+            return Solution(x, True, iterations, status, self.backend)
         self.reset()
-        return Solution(np.full(x.size, np.nan), False, iterations, "; ".join(statuses))
-
-    def _after_first(self, success: bool) -> None:
-        """Back off from the first solver after two failures in a row, doubling while it
-        keeps failing."""
-        if len(self.chain) == 1:
-            return
-        if success:
-            self._backoff = 0
-        else:
-            self._skip = self._backoff
-            self._backoff = min(max(1, 2 * self._backoff), self.MAX_SKIP)
+        return Solution(np.full(x.size, np.nan), False, iterations, status)
 
 
 def _outcome(stats: Mapping[str, Any]) -> tuple[bool, int, str]:
-    """(success, iterations, status) from a CasADi solver's stats.
-
-    ``success`` is the flag to trust: when its QP fails, ``sqpmethod`` reports
-    ``success=False`` but leaves ``return_status`` at the previous solve's value, so the
-    unified status is shown instead in that case.
-    """
+    """(success, iterations, status) from a CasADi solver's stats (the unified status when
+    the solver's own is empty or claims success on a failure)."""
     success = bool(stats.get("success", False))
     status = str(stats.get("return_status", ""))
     if not success and status in ("", "Solve_Succeeded"):
@@ -257,13 +202,12 @@ def make_solver(
     name : str
         Name of the CasADi functions.
     problem : Problem
-        A stage-wise NLP (IPOPT's, and the rescue's of ``sqp``).
+        The NLP as transcribed (IPOPT's).
     options : mapping
-        Options of the backend's own solver: ``sqpmethod`` options, IPOPT options, or
-        those of :mod:`.iteration` for ``rti``; ``max_iter`` also bounds the rescue of
-        ``sqp``.
+        Options of the backend's own solver: IPOPT options, or those of :mod:`.sqp` and
+        :mod:`.iteration`.
     stages : StageOCP, optional
-        The same NLP stage by stage, which ``rti`` needs.
+        The same NLP stage by stage, which ``sqp`` and ``rti`` need.
 
     Raises
     ------
@@ -274,58 +218,18 @@ def make_solver(
     try:
         if backend == "ipopt":
             opts: dict[str, Any] = {"print_time": False, "ipopt": {**_IPOPT, **options}}
-            return Solver(
-                backend, problem, [("ipopt", ca.nlpsol(name, "ipopt", problem.nlp, opts))]
-            )
-        if backend == "sqp":
-            sqp = _nlpsol(name, "sqpmethod", problem, _sqp_options(problem, options))
-            cap = {"max_iter": options["max_iter"]} if "max_iter" in options else {}
-            rescue_opts = {"print_time": False, "ipopt": {**_IPOPT, **cap}}
-            rescue = _nlpsol(f"{name}_rescue", "ipopt", problem, rescue_opts)
-            return Solver(backend, problem, [("sqp", sqp), ("ipopt", rescue)])
-        if backend == "rti":
+            return Solver(backend, problem, ca.nlpsol(name, "ipopt", problem.nlp, opts))
+        if backend in STAGEWISE:
             if stages is None:
-                raise SolverError(f"controller {name!r}: the rti backend needs the stages")
+                raise SolverError(f"controller {name!r}: the {backend} backend needs the stages")
             code = compile_stages(stages)
-            return StagewiseSolver(stages, code, problem.stages.N, options)
+            kind = SQPSolver if backend == "sqp" else StagewiseSolver
+            return kind(stages, code, problem.stages.N, options)
     except (RuntimeError, ValueError) as exc:
         raise SolverError(
             f"controller {name!r}: cannot build the {backend} solver: {exc}"
         ) from None
     raise SolverError(f"unknown NLP backend {backend!r}; known: {', '.join(BACKENDS)}")
-
-
-def _sqp_options(problem: Problem, options: Mapping[str, object]) -> dict[str, Any]:
-    hpipm = {"error_on_fail": False, **problem.stages.options(), "hpipm": dict(_HPIPM)}
-    return {"print_time": False, "qpsol": "hpipm", "qpsol_options": hpipm, **_SQP, **options}
-
-
-# --- compiled functions, cached ------------------------------------------------------
-
-
-def _nlpsol(name: str, plugin: str, problem: Problem, opts: dict[str, Any]) -> ca.Function:
-    """``nlpsol`` whose NLP functions are compiled C, built once per problem and cached."""
-    solver = ca.nlpsol(name, plugin, problem.nlp, opts)
-    library = _library(solver, plugin)
-    return solver if library is None else ca.nlpsol(name, plugin, str(library), opts)
-
-
-def _source(solver: ca.Function) -> str:
-    """C source of the solver's NLP functions (what ``generate_dependencies`` writes)."""
-    generator = ca.CodeGenerator("auvdp_nlp", {"with_header": False})
-    generator.add(solver.oracle())
-    for function in solver.get_function():
-        generator.add(solver.get_function(function))
-    return str(generator.dump())
-
-
-def _library(solver: ca.Function, plugin: str) -> Path | None:
-    """The compiled library of the solver's NLP functions, from the cache or compiled now;
-    None (with a warning) when there is no working compiler."""
-    library, problem = cache.library(_source(solver), plugin)
-    if library is None:
-        warnings.warn(f"{problem}: the {plugin} solver runs uncompiled (slower)", stacklevel=4)
-    return library
 
 
 __all__ = [

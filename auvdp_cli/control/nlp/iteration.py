@@ -63,21 +63,27 @@ class StagewiseSolver:
     """
 
     backend = "rti"
+    defaults = OPTIONS
+    hessians: tuple[str, ...] = HESSIANS
+    soften = True  # the rows that StageOCP.soft marks are softened
 
     def __init__(
         self, ocp: StageOCP, code: StageCode, N: int, options: Mapping[str, object]
     ) -> None:
-        unknown = sorted(set(options) - set(OPTIONS))
+        unknown = sorted(set(options) - set(self.defaults))
         if unknown:
-            raise ValueError(f"unknown rti options {unknown}; known: {', '.join(OPTIONS)}")
-        opts = {**OPTIONS, **options}
+            known = ", ".join(self.defaults)
+            raise ValueError(f"unknown {self.backend} options {unknown}; known: {known}")
+        opts = {**self.defaults, **options}
         self.hessian = str(opts.pop("hessian"))
-        if self.hessian not in HESSIANS:
-            raise ValueError(f"hessian {self.hessian!r}: use one of {', '.join(HESSIANS)}")
+        if self.hessian not in self.hessians:
+            known = ", ".join(self.hessians)
+            raise ValueError(f"hessian {self.hessian!r}: use one of {known}")
         self.opts = {k: float(v) for k, v in opts.items()}  # type: ignore[arg-type]
         self.max_iter = int(self.opts["max_iter"])
         self.ocp = ocp
-        self.horizon = Horizon(ocp, code, N, self.opts["penalty"])
+        penalty = self.opts.get("penalty", 0.0)  # only softened rows have one
+        self.horizon = Horizon(ocp, code, N, penalty, self.soften)
         self.rescues = 0  # no rescue solver: always 0
         self._theta = ca.DM(ocp.theta)
         x, z, par = (ca.SX.sym(n, ocp.first.size1_in(i)) for i, n in enumerate("xzp"))
@@ -108,31 +114,40 @@ class StagewiseSolver:
         else:
             w = self._w
         x0, par = self.ocp.initial(p, self._theta)
-        status = "no QP"
-        for its in range(1, self.max_iter + 1):
-            dw, status = self._qp(w, x0, par)
-            if dw is None:
-                self.reset()
-                return self._failure(its, f"QP failed: {status}")
-            w = w + dw
-        if self.max_iter < 1:
+        iterate, its, status, finished = self._iterate(w, x0, par)
+        if iterate is None:
             self.reset()
-            return self._failure(0, "no QP (max_iter 0)")
+            return self._failure(its, status)
+        w = iterate
         if not self.stage0_holds(w[: self.ocp.nz], x0, par):
             self.reset()
             z0 = self.nearest_stage0(w[: self.ocp.nz], x0, par)
             if z0 is None:
-                return self._failure(self.max_iter, f"HPIPM {status}: the first stage's rows fail")
+                return self._failure(its, f"{status}: the first stage's rows fail")
             w[: self.ocp.nz] = z0
-            return Solution(
-                w[self.horizon.keep], True, self.max_iter, f"HPIPM {status}, projected", "rti"
-            )
-        if status == "0":
+            return Solution(w[self.horizon.keep], True, its, f"{status}, projected", self.backend)
+        if finished:
             self._w = self.horizon.shift(w)
             self._lam = self.horizon.shift_multipliers(self._lam)
-        else:  # an unfinished QP: its first stage is exact, the rest no warm start
+        else:  # unfinished: its first stage is exact, the rest no warm start
             self.reset()
-        return Solution(w[self.horizon.keep], True, self.max_iter, f"HPIPM {status}", "rti")
+        return Solution(w[self.horizon.keep], True, its, status, self.backend)
+
+    def _iterate(
+        self, w: np.ndarray, x0: Any, par: Any
+    ) -> tuple[np.ndarray | None, int, str, bool]:
+        """``max_iter`` full QP steps from w: (the iterate, None on a failed QP; the
+        QPs solved; the status; whether the last QP finished, so the iterate may warm-start
+        the next sample)."""
+        if self.max_iter < 1:
+            return None, 0, "no QP (max_iter 0)", False
+        status = "no QP"
+        for its in range(1, self.max_iter + 1):
+            dw, status = self._qp(w, x0, par)
+            if dw is None:
+                return None, its, f"QP failed: {status}", False
+            w = w + dw
+        return w, self.max_iter, f"HPIPM {status}", status == "0"
 
     def stage0_holds(self, z0: np.ndarray, x0: Any, par: Any) -> bool:
         """Whether z_0 satisfies the first stage's bounds and rows within ``tol_stage0``,

@@ -98,62 +98,93 @@ class StageOCP:
 
 @dataclass(frozen=True)
 class StageCode:
-    """The derivative functions of a :class:`StageOCP`, compiled or in the VM.
+    """The stage functions of a :class:`StageOCP` and their derivatives, compiled or in
+    the VM, for the first stage, a generic stage and the terminal cost.
 
-    ``first``: (x, z, par, lam_x, lam_g) -> (x_next, B, g, D, H, q, cost) over z;
-    ``stage``: (x, z, par, lam_x, lam_g) -> (x_next, A, B, g, C, D, H, q, cost) over
-    [x; z]; ``terminal``: (x, par) -> (H, q, cost). cost = r^T W r, q its gradient, H the
-    Hessian of the stage's Lagrangian cost + lam_x^T x_next + lam_g^T g (with zero
-    multipliers, the cost's Hessian: Gauss-Newton, W being constant).
+    Derivatives, over z for the first stage and over [x; z] for a generic one:
+    ``first``: (x, z, par) -> (x_next, B, g, D, q, cost); ``stage``: (x, z, par) ->
+    (x_next, A, B, g, C, D, q, cost); ``terminal``: (x, par) -> (q, cost). cost = r^T W r
+    and q its gradient.
+
+    Hessians of the stage's Lagrangian cost + lam_x^T x_next + lam_g^T g (with zero
+    multipliers, the cost's: Gauss-Newton, W being constant), made positive definite by
+    :func:`convexified` and exact: ``first_hessian`` and ``stage_hessian``: (x, z, par,
+    lam_x, lam_g) -> (H, H_exact); ``terminal_hessian``: (x, par) -> (H, H_exact).
+
+    Values only: ``first_values`` and ``stage_values``: (x, z, par) -> (x_next, g, cost);
+    ``terminal_values``: (x, par) -> cost.
+
     ``library`` is the compiled file, None when they run uncompiled.
     """
 
     first: ca.Function
     stage: ca.Function
     terminal: ca.Function
+    first_hessian: ca.Function
+    stage_hessian: ca.Function
+    terminal_hessian: ca.Function
+    first_values: ca.Function
+    stage_values: ca.Function
+    terminal_values: ca.Function
     library: Any
 
 
+#: The fields of :class:`StageCode` that are functions, in the order of
+#: :func:`derivative_functions`.
+CODE_FIELDS = (
+    "first",
+    "stage",
+    "terminal",
+    "first_hessian",
+    "stage_hessian",
+    "terminal_hessian",
+    "first_values",
+    "stage_values",
+    "terminal_values",
+)
+
+
 def derivative_functions(ocp: StageOCP) -> list[ca.Function]:
-    """The first-stage, stage and terminal derivative functions, as SX (see
-    :class:`StageCode`)."""
+    """The functions of :class:`StageCode`, as SX, in the order of :data:`CODE_FIELDS`."""
     x = ca.SX.sym("x", ocp.nx)
     z = ca.SX.sym("z", ocp.nz)
     par = ca.SX.sym("par", ocp.first.size1_in(2))
     lam_x = ca.SX.sym("lam_x", ocp.nx)
     name = ocp.name
 
-    def quadratic(cost: Any, v: Any, lagrangian: Any) -> list[Any]:
-        H = convexified(ca.hessian(lagrangian, v)[0])
-        return [H, ca.densify(ca.gradient(cost, v)), cost]
+    def hessians(lagrangian: Any, v: Any) -> list[Any]:
+        exact = ca.hessian(lagrangian, v)[0]
+        return [convexified(exact), ca.densify(exact)]
 
-    def cost_of(r: Any, W: Any) -> Any:
-        return ca.bilin(W, r, r)
+    def gradient(cost: Any, v: Any) -> Any:
+        return ca.densify(ca.gradient(cost, v))
 
-    xn, r, W, g = ocp.first(x, z, par)
-    lam_g = ca.SX.sym("lam_g", g.numel())
-    jac = [ca.densify(ca.jacobian(e, z)) for e in (xn, g)]
-    cost = cost_of(r, W)
-    lagrangian = cost + ca.dot(lam_x, xn) + ca.dot(lam_g, g)
-    first = ca.Function(
-        f"{name}_first",
-        [x, z, par, lam_x, lam_g],
-        [xn, jac[0], g, jac[1], *quadratic(cost, z, lagrangian)],
-    )
-    xn, r, W, g = ocp.stage(x, z, par)
-    lam_g = ca.SX.sym("lam_g", g.numel())
-    parts = [ca.densify(ca.jacobian(e, v)) for e in (xn, g) for v in (x, z)]
-    cost = cost_of(r, W)
-    lagrangian = cost + ca.dot(lam_x, xn) + ca.dot(lam_g, g)
-    stage = ca.Function(
-        f"{name}_stage",
-        [x, z, par, lam_x, lam_g],
-        [xn, *parts[:2], g, *parts[2:], *quadratic(cost, ca.vertcat(x, z), lagrangian)],
-    )
+    functions: dict[str, ca.Function] = {}
+    for kind, stage in (("first", ocp.first), ("stage", ocp.stage)):
+        xn, r, W, g = stage(x, z, par)
+        lam_g = ca.SX.sym("lam_g", g.numel())
+        v = z if kind == "first" else ca.vertcat(x, z)
+        cost = ca.bilin(W, r, r)
+        lagrangian = cost + ca.dot(lam_x, xn) + ca.dot(lam_g, g)
+        wrt = (z,) if kind == "first" else (x, z)
+        jac = [ca.densify(ca.jacobian(e, u)) for e in (xn, g) for u in wrt]
+        half = len(wrt)
+        outputs = [xn, *jac[:half], g, *jac[half:], gradient(cost, v), cost]
+        functions[kind] = ca.Function(f"{name}_{kind}", [x, z, par], outputs)
+        functions[f"{kind}_hessian"] = ca.Function(
+            f"{name}_{kind}_hessian", [x, z, par, lam_x, lam_g], hessians(lagrangian, v)
+        )
+        functions[f"{kind}_values"] = ca.Function(
+            f"{name}_{kind}_values", [x, z, par], [xn, g, cost]
+        )
     r, W = ocp.terminal(x, par)
-    cost = cost_of(r, W)
-    terminal = ca.Function(f"{name}_terminal", [x, par], quadratic(cost, x, cost))
-    return [first, stage, terminal]
+    cost = ca.bilin(W, r, r)
+    functions["terminal"] = ca.Function(f"{name}_terminal", [x, par], [gradient(cost, x), cost])
+    functions["terminal_hessian"] = ca.Function(
+        f"{name}_terminal_hessian", [x, par], hessians(cost, x)
+    )
+    functions["terminal_values"] = ca.Function(f"{name}_terminal_values", [x, par], [cost])
+    return [functions[f] for f in CODE_FIELDS]
 
 
 def convexified(H: Any) -> Any:
@@ -182,9 +213,9 @@ def compile_stages(ocp: StageOCP) -> StageCode:
     path, problem = cache.library(cache.source_of(functions), f"stages-{ocp.name}")
     if path is None:
         warnings.warn(f"{problem}: the stage functions run uncompiled (slower)", stacklevel=3)
-        return StageCode(functions[0], functions[1], functions[2], library=None)
-    first, stage, terminal = (ca.external(f.name(), str(path)) for f in functions)
-    return StageCode(first, stage, terminal, library=path)
+        return StageCode(**dict(zip(CODE_FIELDS, functions, strict=True)), library=None)
+    loaded = [ca.external(f.name(), str(path)) for f in functions]
+    return StageCode(**dict(zip(CODE_FIELDS, loaded, strict=True)), library=path)
 
 
 class Horizon:
@@ -197,9 +228,13 @@ class Horizon:
     constraint violation at w.
     """
 
-    def __init__(self, ocp: StageOCP, code: StageCode, N: int, penalty: float) -> None:
+    def __init__(
+        self, ocp: StageOCP, code: StageCode, N: int, penalty: float, soften: bool = True
+    ) -> None:
         self.ocp, self.N = ocp, N
-        nx, nz, ns = ocp.nx, ocp.nz, ocp.ns
+        self.soft = ocp.soft if soften else np.zeros_like(ocp.soft)  # the rows softened
+        nx, nz, ns = ocp.nx, ocp.nz, int(np.count_nonzero(self.soft))
+        self.ns = ns
         self.block = nx + nz + ns  # a generic stage's [x_k, z_k, s_k]
         self.size = nz + (N - 1) * self.block + nx
         self.ng0, self.ng = ocp.lbg0.size, ocp.lbg.size + ns
@@ -221,6 +256,7 @@ class Horizon:
         out = self.assemble.sparsity_out
         sparsity = {"h": out(0), "a": out(2)}
         options: dict[str, Any] = {"error_on_fail": False, "inf": HPIPM_INF, **stages, **_HPIPM}
+        self.qp_options = options  # HPIPM's, with the stage structure
         self.qp = ca.conic(f"{ocp.name}_qp", "hpipm", sparsity, options)
         keep = np.ones(self.size, dtype=bool)
         for k in range(1, N):
@@ -230,94 +266,115 @@ class Horizon:
 
     def _assemble(self, code: StageCode, penalty: float) -> ca.Function:
         ocp, N = self.ocp, self.N
-        nx, nz, ns = ocp.nx, ocp.nz, ocp.ns
+        nx, nz, ns = ocp.nx, ocp.nz, self.ns
+        ng0, ng = self.ng0, ocp.lbg.size
         w = ca.MX.sym("w", self.size)
         lam = ca.MX.sym("lam", self.rows)
         x0 = ca.MX.sym("x0", nx)
         par = ca.MX.sym("par", ocp.first.size1_in(2))
         z0, xN = w[:nz], w[self.size - nx :]
-        first = code.first(x0, z0, par, lam[:nx], lam[nx : self.rows0])
-        soft = [int(i) for i in np.flatnonzero(ocp.soft)]
-        hard = [int(i) for i in np.flatnonzero(~ocp.soft)]
-        lbg, ubg = ca.DM(ocp.lbg), ca.DM(ocp.ubg)
-        lbh, ubh, lbs, ubs = lbg[hard], ubg[hard], lbg[soft], ubg[soft]
+        soft = [int(i) for i in np.flatnonzero(self.soft)]
+        hard = [int(i) for i in np.flatnonzero(~self.soft)]
+        nh = len(hard)
+        first = code.first(x0, z0, par)
+        first_h = code.first_hessian(x0, z0, par, lam[:nx], lam[nx : self.rows0])
+        first_v = code.first_values(x0, z0, par)
+        A, H, H_exact = _Assembly(), _Assembly(), _Assembly()
+        # the first stage: rows [x_1 - F_0 (dynamics), g_0], columns [z_0, x_1]
+        A.block(A.source(first[1]), nx, nz, 0, 0)
+        A.constant(-1.0, range(nx), range(nz, nz + nx))
+        A.block(A.source(first[3]), ng0, nz, nx, 0)
+        H.block(H.source(first_h[0]), nz, nz, 0, 0)
+        H_exact.block(H_exact.source(first_h[1]), nz, nz, 0, 0)
+        x1 = w[nz : nz + nx]
+        values = [first[0] - x1, first[2]]
+        values_only = [first_v[0] - x1, first_v[1]]
+        lower = [np.zeros(nx), ocp.lbg0]
+        upper = [np.zeros(nx), ocp.ubg0]
+        gradients = [first[4]]
+        cost, cost_only = first[5], first_v[2]
         if N > 1:
             mid = ca.reshape(w[nz : self.size - nx], self.block, N - 1)
             X, Z, S = mid[:nx, :], mid[nx : nx + nz, :], mid[nx + nz :, :]
             L = ca.reshape(lam[self.rows0 :], self.rows_k, N - 1)
-            nh = len(hard)
             # the multipliers of g in its own order: a soft row's two rows both hold g
-            upper, lower = L[nx + nh : nx + nh + ns, :], L[nx + nh + ns :, :]
-            ordered = ca.vertcat(L[nx : nx + nh, :], upper + lower)
-            perm = np.zeros((ocp.lbg.size, ocp.lbg.size))
-            perm[hard + soft, np.arange(ocp.lbg.size)] = 1.0
+            rows_up, rows_low = L[nx + nh : nx + nh + ns, :], L[nx + nh + ns :, :]
+            ordered = ca.vertcat(L[nx : nx + nh, :], rows_up + rows_low)
+            perm = np.zeros((ng, ng))
+            perm[hard + soft, np.arange(ng)] = 1.0
             lam_g = ca.mtimes(ca.DM(ca.sparsify(ca.DM(perm))), ordered)
-            stage = list(code.stage.map(N - 1)(X, Z, par, L[:nx, :], lam_g))
-            x_next = ca.horzcat(first[0], stage[0])
-            states = ca.horzcat(X, xN)
-        else:
-            stage = []
-            x_next, states = first[0], xN
-        defect = states - x_next  # x_{k+1} - F(x_k, z_k), nx x N
+            stage = code.stage.map(N - 1)(X, Z, par)
+            stage_h = code.stage_hessian.map(N - 1)(X, Z, par, L[:nx, :], lam_g)
+            stage_v = code.stage_values.map(N - 1)(X, Z, par)
+            following = ca.horzcat(X[:, 1:], xN)  # x_{k+1} of stages 1 .. N-1
+
+            def rows_of(x_next: Any, G: Any) -> Any:
+                gs = G[soft, :]
+                return ca.vec(ca.vertcat(x_next - following, G[hard, :], gs - S, gs + S))
+
+            values.append(rows_of(stage[0], stage[3]))
+            values_only.append(rows_of(stage_v[0], stage_v[1]))
+            no = np.full(ns, np.inf)
+            lower += [np.zeros(nx), ocp.lbg[hard], -no, ocp.lbg[soft]] * (N - 1)
+            upper += [np.zeros(nx), ocp.ubg[hard], ocp.ubg[soft], no] * (N - 1)
+            slack_gradient = penalty * ca.MX.ones(ns, N - 1)
+            gradients.append(ca.vec(ca.vertcat(stage[6], slack_gradient)))
+            slack_cost = penalty * ca.sum1(ca.vec(S))
+            cost += ca.sum2(stage[7]) + slack_cost
+            cost_only += ca.sum2(stage_v[2]) + slack_cost
+            sources = [A.source(stage[i]) for i in (1, 2, 4, 5)]
+            h_sources = (H.source(stage_h[0]), H_exact.source(stage_h[1]))
+            for k in range(1, N):
+                col_x = nz + (k - 1) * self.block  # x_k; z_k and s_k follow
+                col_z, col_s = col_x + nx, col_x + nx + nz
+                row = self.rows0 + (k - 1) * self.rows_k
+                j = k - 1  # the stage's index among the mapped ones
+                A.block(sources[0], nx, nx, row, col_x, index=j)
+                A.block(sources[1], nx, nz, row, col_z, index=j)
+                after = col_x + self.block  # x_{k+1}
+                A.constant(-1.0, range(row, row + nx), range(after, after + nx))
+                for offset, rows in ((nx, hard), (nx + nh, soft), (nx + nh + ns, soft)):
+                    A.block(sources[2], ng, nx, row + offset, col_x, index=j, rows=rows)
+                    A.block(sources[3], ng, nz, row + offset, col_z, index=j, rows=rows)
+                up = row + nx + nh
+                A.constant(-1.0, range(up, up + ns), range(col_s, col_s + ns))
+                A.constant(1.0, range(up + ns, up + 2 * ns), range(col_s, col_s + ns))
+                slacks = range(col_s, col_s + ns)
+                for M, source in zip((H, H_exact), h_sources, strict=True):
+                    M.block(source, nx + nz, nx + nz, col_x, col_x, index=j)
+                    M.constant(SLACK_REGULARIZATION, slacks, slacks)
         terminal = code.terminal(xN, par)
-        rows: list[Any] = []  # A's row blocks, each spanning every column
-        lba: list[Any] = []
-        uba: list[Any] = []
-
-        def place(block: Any, col: int) -> Any:
-            left, right = ca.MX(block.size1(), col), self.size - col - block.size2()
-            return ca.horzcat(left, block, ca.MX(block.size1(), right))
-
-        eye = ca.MX(ca.DM.eye(nx))
-        # the first stage: columns [z_0, x_1]
-        rows.append(place(ca.horzcat(first[1], -eye), 0))
-        g0 = first[2]
-        rows.append(place(ca.horzcat(first[3], ca.MX(self.ng0, nx)), 0))
-        lba += [defect[:, 0], ca.DM(ocp.lbg0) - g0]
-        uba += [defect[:, 0], ca.DM(ocp.ubg0) - g0]
-        violation = [_excess(g0, ca.DM(ocp.lbg0), ca.DM(ocp.ubg0))]
-        gradients = [first[5]]
-        hessians = [first[4]]
-        cost = first[6] + terminal[2]
-        if N > 1:
-            sizes = (nx, nz, 1, nx, nz)
-            A, B, G, C, D = (ca.horzsplit(e, n) for e, n in zip(stage[1:6], sizes, strict=True))
-            qs = ca.horzsplit(stage[7], 1)
-            Hs = ca.horzsplit(stage[6], nx + nz)
-            reg = ca.MX(SLACK_REGULARIZATION * ca.DM.eye(ns))
-            eye_s = ca.MX(ca.DM.eye(ns))
-            up, down = -np.inf * ca.DM.ones(ns), np.inf * ca.DM.ones(ns)
-            for k in range(N - 1):
-                col = nz + k * self.block
-                s = S[:, k]
-                rows.append(place(ca.horzcat(A[k], B[k], ca.MX(nx, ns), -eye), col))
-                gh, gs = G[k][hard], G[k][soft]
-                Ch, Dh, Cs, Ds = C[k][hard, :], D[k][hard, :], C[k][soft, :], D[k][soft, :]
-                rows.append(place(ca.horzcat(Ch, Dh, ca.MX(len(hard), ns)), col))
-                rows.append(place(ca.horzcat(Cs, Ds, -eye_s), col))
-                rows.append(place(ca.horzcat(Cs, Ds, eye_s), col))
-                lba += [defect[:, k + 1], lbh - gh, up, lbs - gs - s]
-                uba += [defect[:, k + 1], ubh - gh, ubs - gs + s, down]
-                violation += [_excess(gh, lbh, ubh), _excess(gs - s, up, ubs)]
-                violation.append(_excess(gs + s, lbs, down))
-                gradients += [qs[k], penalty * ca.MX.ones(ns)]
-                hessians.append(ca.diagcat(Hs[k], reg))
-            cost += ca.sum2(stage[8]) + penalty * ca.sum1(ca.vec(S))
-        gradients.append(terminal[1])
-        hessians.append(terminal[0])
-        violation.append(ca.sum1(ca.sum2(ca.fabs(defect))))
+        terminal_h = code.terminal_hessian(xN, par)
+        end = self.size - nx
+        H.block(H.source(terminal_h[0]), nx, nx, end, end)
+        H_exact.block(H_exact.source(terminal_h[1]), nx, nx, end, end)
+        gradients.append(terminal[0])
+        cost += terminal[1]
+        cost_only += code.terminal_values(xN, par)
+        g = ca.vertcat(*values)
+        self.lbg, self.ubg = np.concatenate(lower), np.concatenate(upper)
+        lbg, ubg = ca.DM(self.lbg), ca.DM(self.ubg)
+        shape = (self.size, self.size)
+        H_qp, q, A_qp = H.matrix(shape), ca.vertcat(*gradients), A.matrix((self.rows, self.size))
+        inputs = [w, lam, x0, par]
+        name = ocp.name
+        self.values = ca.Function(
+            f"{name}_values", [w, x0, par], [cost_only, ca.vertcat(*values_only)]
+        )
+        self.derivatives = ca.Function(f"{name}_derivatives", [w, x0, par], [cost, q, g, A_qp])
+        self.hessians = ca.Function(f"{name}_hessians", inputs, [H_qp, H_exact.matrix(shape)])
         outputs = [
-            ca.diagcat(*hessians),
-            ca.vertcat(*gradients),
-            ca.vertcat(*rows),
-            ca.vertcat(*lba),
-            ca.vertcat(*uba),
+            H_qp,
+            q,
+            A_qp,
+            lbg - g,
+            ubg - g,
             ca.DM(self.lbw) - w,
             ca.DM(self.ubw) - w,
             cost,
-            sum(violation[1:], violation[0]),
+            _excess(g, lbg, ubg),
         ]
-        return ca.Function(f"{ocp.name}_qp_data", [w, lam, x0, par], outputs)
+        return ca.Function(f"{name}_qp_data", inputs, outputs)
 
     # --- the layout -----------------------------------------------------------------
 
@@ -346,6 +403,70 @@ class Horizon:
         mid = lam[self.rows0 :].reshape(self.N - 1, self.rows_k)
         first = np.concatenate([mid[0, :nx], lam[nx : self.rows0]])
         return np.concatenate([first, mid[1:].ravel(), mid[-1]])
+
+
+class _Assembly:
+    """A sparse MX matrix whose nonzeros are entries of the stage functions' outputs (and
+    constants), gathered in one step: the assembled horizon is a handful of MX nodes
+    whatever N, not a block per stage.
+
+    :meth:`source` registers an output (a dense matrix, or the ``Function.map`` of N - 1
+    of them side by side), :meth:`block` places a block of it, :meth:`constant` places a
+    constant on a diagonal, and :meth:`matrix` builds the matrix.
+    """
+
+    def __init__(self) -> None:
+        self.parts: list[Any] = []
+        self.length = 0
+        self.rows: list[np.ndarray] = []
+        self.cols: list[np.ndarray] = []
+        self.entries: list[np.ndarray] = []
+        self.constants: list[float] = []
+
+    def source(self, output: Any) -> int:
+        """Register an output; its offset in the gathered vector (column-major)."""
+        self.parts.append(ca.vec(output))
+        offset, self.length = self.length, self.length + output.numel()
+        return offset
+
+    def block(
+        self,
+        offset: int,
+        nrow: int,
+        ncol: int,
+        row: int,
+        col: int,
+        index: int = 0,
+        rows: list[int] | None = None,
+    ) -> None:
+        """Place the ``index``-th nrow x ncol block of the output at ``offset`` (only its
+        ``rows``, in that order, when given) with its top-left corner at (row, col)."""
+        taken = np.arange(nrow) if rows is None else np.asarray(rows, dtype=int)
+        i, j = np.meshgrid(np.arange(taken.size), np.arange(ncol), indexing="ij")
+        self.rows.append((row + i).ravel())
+        self.cols.append((col + j).ravel())
+        self.entries.append((offset + index * nrow * ncol + j * nrow + taken[i]).ravel())
+
+    def constant(self, value: float, rows: range, cols: range) -> None:
+        """The same value at each (rows[p], cols[p])."""
+        n = len(rows)
+        start = len(self.constants)
+        self.constants += [value] * n
+        self.rows.append(np.asarray(rows, dtype=int))
+        self.cols.append(np.asarray(cols, dtype=int))
+        self.entries.append(-1 - np.arange(start, start + n))  # < 0: a constant
+
+    def matrix(self, shape: tuple[int, int]) -> Any:
+        """The sparse matrix: nonzeros in CasADi's column-major order."""
+        rows, cols = np.concatenate(self.rows), np.concatenate(self.cols)
+        entries = np.concatenate(self.entries)
+        entries = np.where(entries < 0, self.length - 1 - entries, entries)
+        order = np.lexsort((rows, cols))
+        sparsity = ca.Sparsity.triplet(
+            shape[0], shape[1], rows[order].tolist(), cols[order].tolist()
+        )
+        gathered = ca.vertcat(*self.parts, ca.DM(self.constants))
+        return ca.MX(sparsity, gathered[entries[order].tolist()])
 
 
 #: The smallest pivot of a stage's Hessian block in the QP, relative to 1 + |H_jj|.

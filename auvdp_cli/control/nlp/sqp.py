@@ -1,0 +1,205 @@
+"""The ``sqp`` backend: SQP on the stage-wise NLP of :mod:`.stagewise`.
+
+The same NLP as the real-time iteration (:mod:`.iteration`) with its rows hard (the
+paper's NLP as written), built from the same compiled stage code, which depends on
+neither the horizon nor dt: nothing of the horizon is compiled. CasADi's ``sqpmethod``
+iterates from the shifted previous solution until the scaled NLP's KKT conditions hold
+(``tol``) or for ``max_iter`` iterations, its QPs solved by HPIPM. It evaluates the NLP
+through functions assembled around the stage code (``jac_fg``: the cost, its gradient,
+the rows and their Jacobian; ``hess_lag``: the Hessian of the Lagrangian, block by block
+from the stage code; the values alone for its line search), so no derivative is taken
+through the horizon at run time.
+
+The Hessian is exact by default: warm-started, the iteration converges in one to three
+iterations (quadratically). It can be indefinite on the null space of the dynamics, at
+long horizons in the first seconds of the paper scenario; HPIPM's Riccati recursion then
+stalls, the QP stops at its iteration limit, and the step is inexact. ``hessian:
+convexified`` makes every stage block positive definite instead (the construction the
+``rti`` backend uses); docs/results.md has what each costs.
+
+A step that ends unconverged is still applied when its first stage satisfies the first
+stage's constraints exactly (docs/theory.md, "Real-time iteration": at the measured state
+they are linear in z_0, so any iterate that satisfies them gives the guarantees), else
+projected onto them as in the real-time iteration; only if that fails does the
+controller fall back to h(x). There is no rescue by another solver. Converged or not, the
+iterate warm-starts the next sample, which goes on from it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from auvdp_cli.control.nlp.iteration import StagewiseSolver
+from auvdp_cli.control.nlp.solution import Solution
+from auvdp_cli.control.nlp.stagewise import Horizon, StageCode, StageOCP
+
+#: The options (``solver_options`` of a scenario entry) and their defaults: ``max_iter``
+#: SQP iterations a sample, ``tol`` the tolerance on the scaled NLP's primal
+#: infeasibility and Lagrangian gradient (inf-norms), ``tol_stage0`` that of the
+#: first-stage check (in the rows' own units), and ``hessian`` (:data:`HESSIANS`).
+OPTIONS: dict[str, float | str] = {
+    "max_iter": 4,
+    "tol": 1e-6,
+    "tol_stage0": 1e-7,
+    "hessian": "exact",
+}
+#: ``exact``: the Hessian of the Lagrangian as it is; ``convexified``: each stage block
+#: made positive definite (``stagewise.convexified``); ``gauss-newton``: the cost's.
+HESSIANS = ("exact", "convexified", "gauss-newton")
+#: HPIPM's options in the SQP: its QPs are warm-started steps, solved in 10 to 15
+#: iterations; a QP it has not solved in 20 (an indefinite one) gives an inexact step,
+#: which the next iteration corrects, rather than a slow one.
+HPIPM: dict[str, object] = {
+    "mode": "speed",
+    "iter_max": 20,
+    "res_g_max": 1e-8,
+    "res_b_max": 1e-8,
+    "res_d_max": 1e-8,
+    "res_m_max": 1e-8,
+}
+
+
+class SQPSolver(StagewiseSolver):
+    """The ``sqp`` backend of one controller (see the module docstring), with the
+    interface of :class:`.iteration.StagewiseSolver`, whose first-stage projection it
+    shares. Its rows are not softened: converged, it solves the paper's NLP as written.
+
+    The warm start, the bounds and the parameters stay in CasADi's matrices between
+    steps, and the first-stage check is one function call: every numpy conversion costs
+    about as much as a small QP's iteration.
+
+    Raises
+    ------
+    ValueError
+        For an unknown option or Hessian.
+    """
+
+    backend = "sqp"
+    defaults = OPTIONS
+    hessians = HESSIANS
+    soften = False
+
+    def __init__(
+        self, ocp: StageOCP, code: StageCode, N: int, options: Mapping[str, object]
+    ) -> None:
+        super().__init__(ocp, code, N, options)
+        h = self.horizon
+        self.sqp = _sqpmethod(self)
+        self._bounds = {
+            "lbx": ca.DM(h.lbw),
+            "ubx": ca.DM(h.ubw),
+            "lbg": ca.DM(h.lbg),
+            "ubg": ca.DM(h.ubg),
+        }
+        self._shift = _shift_function(h)
+        self._excess0 = _stage0_excess(ocp, h.size)
+        self._start: dict[str, ca.DM] = {}
+
+    @property
+    def warm(self) -> bool:
+        """Whether the next solve starts from the previous solution."""
+        return bool(self._start)
+
+    def reset(self) -> None:
+        """Forget the warm start and the multipliers."""
+        super().reset()
+        self._start = {}
+
+    def solve(self, p: np.ndarray, guess: np.ndarray | None = None) -> Solution:
+        """One sample at the step's parameters p, from the warm start or else from
+        ``guess`` (both in the transcription's order, see :class:`.backends.Problem`)."""
+        if not self._start:
+            if guess is None:
+                raise ValueError("no warm start: an initial guess is needed")
+            self._start = {"x0": ca.DM(self.horizon.from_problem(np.asarray(guess, float)))}
+        params = ca.DM(np.concatenate([p, self.ocp.theta]))
+        result = self.sqp.call({**self._start, **self._bounds, "p": params})
+        stats = self.sqp.stats()
+        its, status = int(stats.get("iter_count", 0)), str(stats.get("return_status", ""))
+        if not np.all(np.isfinite(result["x"].nonzeros())):
+            self.reset()
+            return self._failure(its, f"{status}: not finite")
+        if its == 0 and not stats.get("success", False):  # nothing solved (max_iter 0)
+            self.reset()
+            return self._failure(0, f"{status} (no iteration)")
+        w = np.array(result["x"].nonzeros())
+        if not float(self._excess0(params, result["x"])) <= self.opts["tol_stage0"]:
+            self.reset()
+            x0, par = self.ocp.initial(p, self._theta)
+            z0 = self.nearest_stage0(w[: self.ocp.nz], x0, par)
+            if z0 is None:
+                return self._failure(its, f"{status}: the first stage's rows fail")
+            w[: self.ocp.nz] = z0
+            return Solution(w[self.horizon.keep], True, its, f"{status}, projected", "sqp")
+        # converged or not, the iterate warm-starts the next sample: unconverged, it is
+        # still nearer the solution than a roll-out, and the next sample goes on from it
+        shifted = self._shift(result["x"], result["lam_x"], result["lam_g"])
+        self._start = dict(zip(("x0", "lam_x0", "lam_g0"), shifted, strict=True))
+        return Solution(w[self.horizon.keep], True, its, status, "sqp")
+
+
+def _shift_function(h: Horizon) -> ca.Function:
+    """(w, lam_x, lam_g) -> the same one stage later (:meth:`.Horizon.shift` and
+    :meth:`.Horizon.shift_multipliers` as index maps, in CasADi's matrices)."""
+    w_index = h.shift(np.arange(h.size, dtype=float)).astype(int).tolist()
+    g_index = h.shift_multipliers(np.arange(h.rows, dtype=float)).astype(int).tolist()
+    w, lam_x, lam_g = ca.SX.sym("w", h.size), ca.SX.sym("lam_x", h.size), ca.SX.sym("g", h.rows)
+    return ca.Function("shift", [w, lam_x, lam_g], [w[w_index], lam_x[w_index], lam_g[g_index]])
+
+
+def _stage0_excess(ocp: StageOCP, size: int) -> ca.Function:
+    """(params, w) -> the largest excess of z_0 (w's first entries) over the first
+    stage's bounds and rows at the measured state: <= 0 when they hold, NaN when z_0 is
+    not finite."""
+    n_p = int(ocp.initial.size1_in(0))
+    params = ca.SX.sym("p", n_p + ocp.theta.size)
+    w = ca.SX.sym("w", size)
+    z0 = w[: ocp.nz]
+    x0, par = ocp.initial(params[:n_p], params[n_p:])
+    rows = ocp.first(x0, z0, par)[3]
+    excess = ca.vertcat(
+        ca.DM(ocp.lbz) - z0, z0 - ca.DM(ocp.ubz), ca.DM(ocp.lbg0) - rows, rows - ca.DM(ocp.ubg0)
+    )
+    return ca.Function("stage0_excess", [params, w], [ca.mmax(excess) + 0 * ca.sum1(z0)])
+
+
+def _sqpmethod(solver: SQPSolver) -> ca.Function:
+    """``sqpmethod`` on the horizon's NLP, its functions assembled around the stage
+    code."""
+    ocp, h, hessian = solver.ocp, solver.horizon, solver.hessian
+    n_p = int(ocp.initial.size1_in(0))
+    w = ca.MX.sym("w", h.size)
+    p = ca.MX.sym("p", n_p + ocp.theta.size)
+    lam_f = ca.MX.sym("lam_f")  # sqpmethod's objective multiplier: always 1
+    lam_g = ca.MX.sym("lam_g", h.rows)
+    x0, par = ocp.initial(p[:n_p], p[n_p:])
+    cost, q, g, A = h.derivatives(w, x0, par)
+    multipliers = ca.MX(h.rows, 1) if hessian == "gauss-newton" else lam_g
+    convexified, exact = h.hessians(w, multipliers, x0, par)
+    H = exact if hessian == "exact" else convexified
+    f_only, g_only = h.values(w, x0, par)
+    options: dict[str, Any] = {
+        "qpsol": "hpipm",
+        "qpsol_options": {**h.qp_options, "hpipm": HPIPM},
+        "hessian_approximation": "exact",
+        "jac_fg": ca.Function("jac_fg", [w, p], [cost, q, g, A]),
+        "hess_lag": ca.Function("hess_lag", [w, p, lam_f, lam_g], [H]),
+        "max_iter": solver.max_iter,
+        "tol_pr": solver.opts["tol"],
+        "tol_du": solver.opts["tol"],
+        "no_nlp_grad": True,  # no derivative of the NLP taken through the horizon
+        "calc_lam_p": False,
+        "print_header": False,
+        "print_iteration": False,
+        "print_status": False,
+        "print_time": False,
+    }
+    nlp = {"x": w, "p": p, "f": f_only, "g": g_only}  # for the line search
+    return ca.nlpsol(f"{ocp.name}_sqp", "sqpmethod", nlp, options)
+
+
+__all__ = ["HESSIANS", "OPTIONS", "SQPSolver"]

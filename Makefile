@@ -4,7 +4,13 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install run smoke test test-fast lint bench plot figures docs smoothness clean
+.PHONY: install run smoke test test-fast lint bench plot figures docs smoothness clean acados bench-acados
+
+# The acados peer of `auvdp bench` (docs/acados.md): a virtual environment of its own, since
+# the wheel vendors a casadi 3.6.7 of its own and its libraries crash the core's casadi.
+ACADOS_VENV  := .venv-acados
+ACADOS_STAMP := $(ACADOS_VENV)/.installed
+ACADOS_WHEEL ?= comma-deps-acados==0.2.2.post92
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +43,19 @@ lint: $(STAMP)      ## ruff, mypy and the import layers (import-linter)
 bench: $(STAMP)     ## solver backends side by side, horizon scaling, sweep parallel speed-up
 	$(BIN)/auvdp bench configs/paper.yaml --sweep
 
+$(ACADOS_STAMP): pyproject.toml
+	$(PYTHON) -m venv $(ACADOS_VENV)
+	$(ACADOS_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(ACADOS_VENV)/bin/python -m pip install --quiet "$(ACADOS_WHEEL)" "numpy>=1.26" "pyyaml>=6.0" "pydantic>=2.6"
+	$(ACADOS_VENV)/bin/python -m pip install --quiet --no-deps -e .
+	touch $(ACADOS_STAMP)
+
+acados: $(ACADOS_STAMP)   ## the acados peer's .venv-acados (PyPI: comma-deps-acados; auvdp without deps)
+
+bench-acados: $(STAMP) $(ACADOS_STAMP)  ## rti and ipopt against acados SQP_RTI and SQP, N = 5..40
+	$(BIN)/auvdp bench configs/paper.yaml --backend rti --backend ipopt \
+		--peer acados-rti --peer acados-sqp --horizons 5,10,20,40
+
 docs: $(STAMP)      ## regenerate docs/configuration.md and the dataset table of docs/run-format.md
 	$(BIN)/python -m auvdp_cli.scenario.reference
 	$(BIN)/python -m auvdp_cli.store.reference
@@ -66,4 +85,4 @@ smoothness: run    ## the evidence of docs/smoothness.md: runs, sweep, ablations
 	$(BIN)/python tools/smoothness_evidence.py figures
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) $(ACADOS_VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -88,6 +88,10 @@ class BenchRun:
         at the measured state (:func:`stage0_held`).
     max_du : float
         Largest |Delta u_i| between consecutive commands, N.
+    peer : dict
+        What a peer (:mod:`auvdp_cli.bench.peer`) reported besides its closed loop: its
+        solver statuses, its own time measurement, its first-stage misses (empty for
+        auvdp's backends).
     """
 
     solve_ms: StepTimes
@@ -106,11 +110,14 @@ class BenchRun:
     build_s: float = 0.0
     stage0_share: float = 1.0
     max_du: float = 0.0
+    peer: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
 class HorizonScaling:
-    """Median step time at each horizon N, ms, and the exponent p of median ~ N^p."""
+    """Median step time at each horizon N, ms, and the exponent p of median ~ N^p;
+    ``runs``: the whole bench row at each N (speed-up and cost change against the
+    reference at the same N)."""
 
     horizons: list[int]
     median_ms: list[float]
@@ -118,6 +125,7 @@ class HorizonScaling:
     rescues: list[int]
     exponent: float | None
     build_s: list[float] = field(default_factory=list)
+    runs: list[BenchRun] = field(default_factory=list)
 
 
 @dataclass
@@ -170,14 +178,14 @@ def run_bench(
         scenario={"config": config_path, "duration_s": scenario.duration, "dt_s": scenario.dt},
         backends=chosen,
     )
-    for kind, name in _controller_names(scenario).items():
-        runs = {b: run_summary(_with(scenario, name, b), name, cold_cache) for b in chosen}
-        _add_speedups(runs)
+    for kind, name in controller_names(scenario).items():
+        runs = {b: run_summary(with_backend(scenario, name, b), name, cold_cache) for b in chosen}
         result.runs[kind] = runs
         result.scaling[kind] = {
             b: horizon_scaling(scenario, name, b, horizons, cold_cache) for b in chosen
         }
-    result.machine["load_average_end"] = _load_average()
+    compare_to_reference(result)
+    result.machine["load_average_end"] = load_average()
     return result
 
 
@@ -189,7 +197,7 @@ def machine() -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "python": platform.python_version(),
         "casadi": ca.CasadiMeta.version(),
-        "load_average_start": _load_average(),
+        "load_average_start": load_average(),
     }
 
 
@@ -204,6 +212,25 @@ def run_summary(scenario: Scenario, name: str, cold_cache: bool = False) -> Benc
     start = time.perf_counter()
     traj = simulate(scenario, controller, vehicle_of(scenario))
     wall = time.perf_counter() - start
+    return summarize(traj, scenario, spec, build_s=build, wall_s=wall)
+
+
+def summarize(
+    traj: Trajectory, scenario: Scenario, spec: Any, build_s: float, wall_s: float
+) -> BenchRun:
+    """The bench row of one closed loop, whichever process ran it (a peer's too, see
+    :mod:`auvdp_cli.bench.peer`): step times, iterations, fallbacks and rescues as the
+    steps reported them, and the cost, settling, residuals, stage-0 share and max |du|
+    computed from the logged states and inputs.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    scenario : Scenario
+        The run's scenario (its one controller entry ``spec``).
+    build_s, wall_s : float
+        Seconds to build the controller, and of the whole closed loop.
+    """
     metrics = compute_metrics(traj)
     times = 1e3 * traj.solve_time
     rest = times[1:] if times.size > 1 else times
@@ -221,11 +248,11 @@ def run_summary(scenario: Scenario, name: str, cold_cache: bool = False) -> Benc
         rescues=int(traj.rescue.sum()),
         closed_loop_cost=closed_loop_cost(traj, spec),
         settling_time_s=_number(metrics["settling_time"]),
-        real_time_factor=float(scenario.duration / wall),
+        real_time_factor=float(scenario.duration / wall_s),
         controller_real_time_factor=float(scenario.duration / traj.solve_time.sum()),
         residuals=residuals(traj, scenario, spec),
         status=traj.status,
-        build_s=build,
+        build_s=build_s,
         stage0_share=float(stage0_held(traj, scenario, spec).mean()),
         max_du=float(np.abs(traj.du).max(initial=0.0)),
     )
@@ -316,8 +343,14 @@ def horizon_scaling(
     """Median step time and build time at each horizon, and the exponent p of median ~ N^p
     (least squares in log-log)."""
     runs = [
-        run_summary(_with(scenario, name, backend, horizon=N), name, cold_cache) for N in horizons
+        run_summary(with_backend(scenario, name, backend, horizon=N), name, cold_cache)
+        for N in horizons
     ]
+    return scaling_of(horizons, runs)
+
+
+def scaling_of(horizons: Sequence[int], runs: Sequence[BenchRun]) -> HorizonScaling:
+    """The :class:`HorizonScaling` of one run per horizon."""
     medians = [r.solve_ms.median for r in runs]
     fit = np.polyfit(np.log(horizons), np.log(medians), 1) if len(horizons) > 1 else None
     return HorizonScaling(
@@ -327,7 +360,23 @@ def horizon_scaling(
         rescues=[r.rescues for r in runs],
         exponent=None if fit is None else float(fit[0]),
         build_s=[r.build_s for r in runs],
+        runs=list(runs),
     )
+
+
+def compare_to_reference(result: BenchResult) -> None:
+    """Speed-ups and cost changes against the reference backend: in ``runs`` and, at each
+    horizon, in ``scaling``."""
+    for kind, runs in result.runs.items():
+        _add_speedups(runs)
+        table = result.scaling.get(kind, {})
+        ref = table.get(REFERENCE)
+        if ref is None:
+            continue
+        for s in table.values():
+            for n, r in zip(s.horizons, s.runs, strict=True):
+                if n in ref.horizons:
+                    _add_speedups({REFERENCE: ref.runs[ref.horizons.index(n)], "run": r})
 
 
 def format_bench(result: BenchResult) -> str:
@@ -339,14 +388,22 @@ def format_bench(result: BenchResult) -> str:
         f"{_fmt_load(m.get('load_average_end'))}",
         f"scenario: {result.scenario['config']} ({result.scenario['duration_s']:g} s)",
     ]
-    blocks = [_time_lines(result), _residual_lines(result), _scaling_lines(result)]
+    blocks = [
+        _time_lines(result),
+        _residual_lines(result),
+        _scaling_lines(result),
+        _horizon_lines(result),
+    ]
+    peers = _peer_lines(result)
+    if len(peers) > 1:
+        blocks.append(peers)
     return "\n\n".join("\n".join(b) for b in [header, *blocks])
 
 
 def _time_lines(result: BenchResult) -> list[str]:
     lines = [
         "solve time per step [ms] (first step apart), closed loop",
-        f"{'ctrl':6} {'backend':7} {'median':>7} {'p95':>7} {'p99':>7} {'max':>7} {'first':>7}"
+        f"{'ctrl':6} {'backend':10} {'median':>7} {'p95':>7} {'p99':>7} {'max':>7} {'first':>7}"
         f" {'speedup':>8} {'iter':>5} {'fb':>3} {'resc':>4} {'cost J':>13} {'dJ/J_ref':>9}"
         f" {'RTF':>6} {'stage0':>7} {'max|du|':>8} {'settle':>7} {'build':>7}",
     ]
@@ -354,7 +411,7 @@ def _time_lines(result: BenchResult) -> list[str]:
         for backend, r in runs.items():
             t = r.solve_ms
             lines.append(
-                f"{kind:6} {backend:7} {t.median:7.3f} {t.p95:7.3f} {t.p99:7.3f}"
+                f"{kind:6} {backend:10} {t.median:7.3f} {t.p95:7.3f} {t.p99:7.3f}"
                 f" {t.max:7.2f} {t.first:7.2f} {_fmt(r.speedup, '8.1f', 'x')}"
                 f" {r.iterations_mean:5.2f} {r.fallbacks:3d} {r.rescues:4d}"
                 f" {r.closed_loop_cost:13.1f} {_fmt(r.cost_change, '+9.2e')}"
@@ -369,7 +426,7 @@ def _residual_lines(result: BenchResult) -> list[str]:
     for kind, runs in result.runs.items():
         for backend, r in runs.items():
             cells = "  ".join(f"{k} {v:+.3g}" for k, v in r.residuals.items())
-            lines.append(f"{kind:6} {backend:7} {cells}")
+            lines.append(f"{kind:6} {backend:10} {cells}")
     return lines
 
 
@@ -384,14 +441,50 @@ def _scaling_lines(result: BenchResult) -> list[str]:
             notes = [f"{k} {v}" for k, v in counts.items() if any(v)]
             notes.append("build [s] " + ", ".join(f"{b:.2f}" for b in s.build_s))
             tail = f"  ({'; '.join(notes)})" if notes else ""
-            lines.append(f"{kind:6} {backend:7} {cells}  exponent {_fmt(s.exponent, '.2f')}{tail}")
+            lines.append(f"{kind:6} {backend:10} {cells}  exponent {_fmt(s.exponent, '.2f')}{tail}")
+    return lines
+
+
+def _horizon_lines(result: BenchResult) -> list[str]:
+    lines = [
+        "per horizon: step time [ms], exact stage 0, cost against the reference at the same N",
+        f"{'ctrl':6} {'backend':10} {'N':>3} {'median':>7} {'p99':>7} {'stage0':>7}"
+        f" {'dJ/J_ref':>9} {'settle':>7} {'max|du|':>8} {'fb':>3} {'resc':>4} {'iter':>5}",
+    ]
+    for kind, table in result.scaling.items():
+        for backend, s in table.items():
+            for n, r in zip(s.horizons, s.runs, strict=True):
+                lines.append(
+                    f"{kind:6} {backend:10} {n:3d} {r.solve_ms.median:7.3f} {r.solve_ms.p99:7.3f}"
+                    f" {100 * r.stage0_share:6.1f}% {_fmt(r.cost_change, '+9.2%')}"
+                    f" {_fmt(r.settling_time_s, '7.1f')} {r.max_du:8.1f} {r.fallbacks:3d}"
+                    f" {r.rescues:4d} {r.iterations_mean:5.2f}"
+                )
+    return lines
+
+
+def _peer_lines(result: BenchResult) -> list[str]:
+    """What the peers reported besides their closed loops, at each horizon."""
+    lines = ["peers: solver statuses (count), own time per step [ms], first-stage misses"]
+    for kind, table in result.scaling.items():
+        for backend, s in table.items():
+            for n, r in zip(s.horizons, s.runs, strict=True):
+                if not r.peer:
+                    continue
+                own = r.peer.get("acados_time_tot_ms", {})
+                statuses = " ".join(f"{k}:{v}" for k, v in r.peer.get("statuses", {}).items())
+                lines.append(
+                    f"{kind:6} {backend:10} {n:3d}  status {statuses}  time_tot median"
+                    f" {own.get('median', float('nan')):.3f} p99 {own.get('p99', float('nan')):.3f}"
+                    f"  misses {r.peer.get('stage0_misses', 0)}"
+                )
     return lines
 
 
 # --- helpers -------------------------------------------------------------------------
 
 
-def _controller_names(scenario: Scenario) -> dict[str, str]:
+def controller_names(scenario: Scenario) -> dict[str, str]:
     """The entry name of the first nmpc and inmpc entries, by kind."""
     names: dict[str, str] = {}
     for spec in scenario.controllers:
@@ -400,7 +493,9 @@ def _controller_names(scenario: Scenario) -> dict[str, str]:
     return {k: names[k] for k in CONTROLLERS if k in names}
 
 
-def _with(scenario: Scenario, name: str, backend: str, horizon: int | None = None) -> Scenario:
+def with_backend(
+    scenario: Scenario, name: str, backend: str, horizon: int | None = None
+) -> Scenario:
     """The scenario with only the named controller, on the given backend (and horizon)."""
     (spec,) = scenario.only([name]).controllers
     update: dict[str, Any] = {"solver": backend}
@@ -431,7 +526,7 @@ def _cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
-def _load_average() -> list[float] | None:
+def load_average() -> list[float] | None:
     try:
         return [round(v, 2) for v in os.getloadavg()]
     except OSError:

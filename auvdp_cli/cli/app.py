@@ -316,6 +316,16 @@ def bench(
         str,
         typer.Option("--horizons", metavar="N,N,...", help="Horizons N of the scaling table."),
     ] = "5,10,20,40",
+    peers: Annotated[
+        Optional[list[str]],
+        typer.Option(
+            "--peer",
+            metavar="NAME",
+            help="Also acados as a peer: acados-rti or acados-sqp (repeatable; needs "
+            "`make acados`). --backend takes these names too.",
+            show_default=False,
+        ),
+    ] = None,
     cold_cache: Annotated[
         bool,
         typer.Option(
@@ -328,6 +338,7 @@ def bench(
     """Per-step solve times of each NMPC backend on a scenario, side by side, and the
     horizon scaling (timing lives here, never in the tests)."""
     with session(as_json=as_json) as (output, _):
+        from auvdp_cli.bench.peer import PEERS, add_peers, peer_python
         from auvdp_cli.bench.solvers import format_bench, run_bench
         from auvdp_cli.bench.sweep import format_speedup, parallel_speedup
         from auvdp_cli.control.nlp.backends import BACKENDS
@@ -341,10 +352,21 @@ def bench(
             raise AuvdpError(
                 f"--horizons: expected whole numbers like 5,10,20, got {horizons!r}"
             ) from None
-        unknown = [b for b in backends or [] if b not in BACKENDS]
+        unknown = [b for b in backends or [] if b not in (*BACKENDS, *PEERS)]
         if unknown:
-            raise AuvdpError(f"--backend: unknown {', '.join(unknown)}; use {', '.join(BACKENDS)}")
-        result = run_bench(str(path), backends, ns, cold_cache=cold_cache)
+            known = ", ".join((*BACKENDS, *PEERS))
+            raise AuvdpError(f"--backend: unknown {', '.join(unknown)}; use {known}")
+        unknown = [p for p in peers or [] if p not in PEERS]
+        if unknown:
+            raise AuvdpError(f"--peer: unknown {', '.join(unknown)}; use {', '.join(PEERS)}")
+        chosen = [b for b in backends or [] if b in PEERS] + list(peers or [])
+        asked = list(dict.fromkeys(chosen))
+        own = [b for b in backends or [] if b in BACKENDS]
+        if asked:
+            peer_python()  # before any run: the peer's environment must be there
+        result = None if backends and not own else run_bench(str(path), own or None, ns, cold_cache)
+        if asked or result is None:
+            result = add_peers(result, str(path), asked, ns)
         if sweep:
             result.sweep = parallel_speedup(str(resolve("paper-sweep")))
         if as_json:

@@ -1,0 +1,110 @@
+"""The peer process: ``python -m auvdp_cli.bench.acados --request R.json --out O.json``.
+
+Runs in ``.venv-acados`` with acados' environment (:func:`auvdp_cli.bench.peer.environment`).
+The request names the scenario file, the jobs (controller entry, peer, horizon) and the
+peer's options; for each job this process builds the controller of the scenario entry with
+an acados solver in place of its backend's (:func:`build`), runs auvdp's own closed loop
+(:func:`auvdp_cli.experiment.simulate.simulate`, the plant and the model of auvdp) and logs
+what the loop applied and measured (:func:`auvdp_cli.bench.peer.closed_loop_record`). The
+bench's figures (stage-0 share, cost, settling, residuals) are computed from that log by
+the core's process, not here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+from unittest import mock
+
+from auvdp_cli.bench.acados.ocp import MODES, AcadosSolver
+from auvdp_cli.bench.peer import PROTOCOL, closed_loop_record
+from auvdp_cli.bench.solvers import with_backend
+from auvdp_cli.control import make_controller, nmpc
+from auvdp_cli.control.base import Controller
+from auvdp_cli.experiment.simulate import simulate
+from auvdp_cli.model.vehicle import vehicle_of
+from auvdp_cli.scenario.load import load_scenario
+from auvdp_cli.scenario.schema import Scenario
+
+
+def build(
+    scenario: Scenario, name: str, mode: str, folder: Path, options: dict[str, Any]
+) -> tuple[Controller, AcadosSolver]:
+    """The scenario's controller ``name`` with an acados solver of ``mode``.
+
+    The controller is auvdp's own (its candidate, its fallback, its allocation of the
+    thrusts, its time budget); it is built for the ``rti`` backend, whose stage-wise OCP
+    (:meth:`~auvdp_cli.control.nmpc.NMPC._stage_ocp`) becomes the acados OCP, and the solver
+    factory is replaced for the build, so that no auvdp solver is compiled.
+    """
+    made: dict[str, AcadosSolver] = {}
+
+    def factory(backend: str, label: str, problem: Any, opts: Any, stages: Any = None) -> Any:
+        made["solver"] = AcadosSolver(stages, problem.stages.N, mode, folder, options)
+        return made["solver"]
+
+    (spec,) = scenario.controllers
+    with mock.patch.object(nmpc, "make_solver", factory):
+        controller = make_controller(spec, scenario, vehicle_of(scenario))
+    return controller, made["solver"]
+
+
+def run_job(scenario: Scenario, job: dict[str, Any], root: Path, options: dict[str, Any]) -> dict:
+    """One closed loop of one job, as the record the core reads."""
+    name, mode, N = job["name"], job["peer"], int(job["horizon"])
+    if mode not in MODES:
+        raise ValueError(f"unknown peer {mode!r}; known: {', '.join(MODES)}")
+    case = with_backend(scenario, name, "rti", horizon=N)
+    start = time.perf_counter()
+    controller, solver = build(case, name, mode, root / f"{name}_{mode}_N{N}", options)
+    build_s = time.perf_counter() - start
+    start = time.perf_counter()
+    traj = simulate(case, controller, vehicle_of(case))
+    wall = time.perf_counter() - start
+    record = closed_loop_record(traj, job, build_s=build_s, wall_s=wall)
+    record["peer_stats"] = solver.stats()
+    return record
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m auvdp_cli.bench.acados")
+    parser.add_argument("--request", required=True, type=Path)
+    parser.add_argument("--out", required=True, type=Path)
+    args = parser.parse_args(argv)
+    request = json.loads(args.request.read_text(encoding="utf-8"))
+    if request.get("protocol") != PROTOCOL:
+        print(f"peer: protocol {request.get('protocol')!r}, expected {PROTOCOL!r}", file=sys.stderr)
+        return 2
+    scenario = load_scenario(request["config"], request.get("overrides") or None)
+    options = dict(request.get("options") or {})
+    with tempfile.TemporaryDirectory(prefix="auvdp-acados-") as folder:
+        records = [run_job(scenario, job, Path(folder), options) for job in request["jobs"]]
+    payload = {"protocol": PROTOCOL, "peer": _versions(), "runs": records}
+    args.out.write_text(json.dumps(payload), encoding="utf-8")
+    return 0
+
+
+def _versions() -> dict[str, str]:
+    import casadi
+
+    def version_of(package: str) -> str:
+        try:
+            return metadata.version(package)
+        except metadata.PackageNotFoundError:
+            return "unknown"
+
+    return {
+        "comma-deps-acados": version_of("comma-deps-acados"),
+        "casadi": casadi.CasadiMeta.version(),
+        "auvdp": version_of("auvdp"),
+    }
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -150,3 +150,15 @@ def test_peer_holds_the_first_stage_at_n5() -> None:
         assert all(v <= 1e-6 for v in row.residuals.values()), (what, row.residuals)
         assert sum(row.peer["statuses"].values()) == 30, what
         assert row.fallbacks <= 1, what  # step 0 of the scenario is degenerate (v = 0)
+
+
+def test_peer_options_from_the_command_line() -> None:
+    assert peer.parse_options(["shift=true", "cond_N=5", "tol_stage0=1e-6"]) == {
+        "shift": True,
+        "cond_N": 5,
+        "tol_stage0": 1e-6,
+    }
+    with pytest.raises(peer.AuvdpError, match="unknown 'shfit'"):
+        peer.parse_options(["shfit=true"])
+    with pytest.raises(peer.AuvdpError, match="KEY=VALUE"):
+        peer.parse_options(["shift"])

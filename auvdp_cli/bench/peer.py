@@ -55,6 +55,19 @@ PROTOCOL = "auvdp-peer/1"
 #: The variable naming the peer's virtual environment (default ``.venv-acados`` at the
 #: repository's root).
 VENV_VARIABLE = "AUVDP_ACADOS_VENV"
+#: The peer's options (``auvdp bench --peer-option KEY=VALUE``): ``penalty`` as for ``rti``,
+#: ``tol_stage0`` of the first-stage check, ``cond_N`` the horizon after partial
+#: condensing (default: N, no condensing), ``max_iter`` of ``acados-sqp``, and ``shift``:
+#: start each step from the previous solution shifted by one stage (default: acados'
+#: own iterate, unshifted, as the acados examples do; the shift costs 4 N calls of the
+#: Python interface).
+OPTIONS: dict[str, Any] = {
+    "penalty": 1e3,
+    "tol_stage0": 1e-7,
+    "cond_N": None,
+    "max_iter": None,
+    "shift": False,
+}
 #: The per-step arrays a record carries, as the closed loop logged them.
 STEP_ARRAYS = (
     "x",
@@ -79,6 +92,29 @@ class PeerMissingError(AuvdpError):
 
 class PeerFailedError(AuvdpError):
     """The peer's process ended without an answer."""
+
+
+def parse_options(items: Sequence[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` items as the peer's options: VALUE read as JSON (true, 5, 1e-6),
+    else kept as a string.
+
+    Raises
+    ------
+    AuvdpError
+        For an item without ``=``.
+    """
+    options: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise AuvdpError(f"--peer-option: expected KEY=VALUE, got {item!r}")
+        if key not in OPTIONS:
+            raise AuvdpError(f"--peer-option: unknown {key!r}; known: {', '.join(OPTIONS)}")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError:
+            options[key] = value
+    return options
 
 
 def default_venv() -> Path:
@@ -145,7 +181,7 @@ def run_peer(
     jobs : sequence of dict
         ``{"name": entry, "peer": one of PEERS, "horizon": N}`` each.
     options : dict, optional
-        The peer's options (``auvdp_cli.bench.acados.ocp.OPTIONS``).
+        The peer's options (:data:`OPTIONS`).
 
     Raises
     ------

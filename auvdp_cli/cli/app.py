@@ -326,6 +326,16 @@ def bench(
             show_default=False,
         ),
     ] = None,
+    peer_options: Annotated[
+        Optional[list[str]],
+        typer.Option(
+            "--peer-option",
+            metavar="KEY=VALUE",
+            help="An option of the acados peer, e.g. shift=true, cond_N=5, max_iter=50 "
+            "(repeatable; see docs/acados.md).",
+            show_default=False,
+        ),
+    ] = None,
     cold_cache: Annotated[
         bool,
         typer.Option(
@@ -338,7 +348,7 @@ def bench(
     """Per-step solve times of each NMPC backend on a scenario, side by side, and the
     horizon scaling (timing lives here, never in the tests)."""
     with session(as_json=as_json) as (output, _):
-        from auvdp_cli.bench.peer import PEERS, add_peers, peer_python
+        from auvdp_cli.bench.peer import PEERS, add_peers, parse_options, peer_python
         from auvdp_cli.bench.solvers import format_bench, run_bench
         from auvdp_cli.bench.sweep import format_speedup, parallel_speedup
         from auvdp_cli.control.nlp.backends import BACKENDS
@@ -366,7 +376,7 @@ def bench(
             peer_python()  # before any run: the peer's environment must be there
         result = None if backends and not own else run_bench(str(path), own or None, ns, cold_cache)
         if asked or result is None:
-            result = add_peers(result, str(path), asked, ns)
+            result = add_peers(result, str(path), asked, ns, parse_options(peer_options or []))
         if sweep:
             result.sweep = parallel_speedup(str(resolve("paper-sweep")))
         if as_json:

@@ -12,9 +12,12 @@ Nothing of the vehicle is typed again here. The mapping:
 - cost: ``NONLINEAR_LS`` with the residual r and the weight 2 W (acados weighs
   0.5 |r|_W^2; W holds only constants, so it is evaluated once), terminal likewise;
 - rows: this acados has no ``con_h_expr_0``, so ``con_h_expr`` holds a generic stage's
-  rows *and* the rows only the first stage has (the contraction (4d)/(19f)); those get
-  their bounds (upper bound 0 for the contraction) at stage 0 and the wide bound
-  :data:`WIDE` elsewhere;
+  rows *and* the rows only the first stage has (the contraction (4d)/(19f)), the latter
+  multiplied by a parameter that is 1 at stage 0 and 0 elsewhere: at stage 0 they have
+  their bounds (upper bound 0 for the contraction), elsewhere they are the row 0 within
+  the wide bound :data:`WIDE`. (The contraction row itself beyond stage 0, within a wide
+  bound only, made HPIPM fail 594 of 600 QPs of ``nmpc`` at N = 20: its normalisation by
+  |dV/dtau| puts coefficients of order 1/|v| into the QP at predicted states.)
 - a first-stage row with one entry in z, such as (19e) (tau(0) - h(x(0)) within
   Delta tau_max), is the stage-0 box of that entry instead, recomputed from x(0) each step
   (the row is affine in z, so the box is exact);
@@ -43,6 +46,7 @@ import casadi as ca
 import numpy as np
 from acados.acados_template import AcadosModel, AcadosOcp, AcadosOcpSolver
 
+from auvdp_cli.bench.peer import OPTIONS
 from auvdp_cli.control.nlp.solution import Solution
 from auvdp_cli.control.nlp.stagewise import StageOCP
 
@@ -72,19 +76,6 @@ MODES: dict[str, dict[str, Any]] = {
         "nlp_solver_max_iter": 20,
         "tol": 1e-6,
     },
-}
-#: The peer's own options (``solver_options`` passed on): ``penalty`` as for ``rti``,
-#: ``tol_stage0`` of the first-stage check, ``cond_N`` the horizon after partial
-#: condensing (default: N, no condensing), ``max_iter`` of ``acados-sqp``, and ``shift``:
-#: start each step from the previous solution shifted by one stage (default: acados'
-#: own iterate, unshifted, as the acados examples do; the shift costs 4 N calls of the
-#: Python interface).
-OPTIONS: dict[str, Any] = {
-    "penalty": 1e3,
-    "tol_stage0": 1e-7,
-    "cond_N": None,
-    "max_iter": None,
-    "shift": False,
 }
 ACCEPTED = (0, 2)  # converged; SQP at its iteration limit (then checked as every step)
 
@@ -217,15 +208,17 @@ class AcadosSolver:
         r_e, W_e = ocp.terminal(x, par)
         model = AcadosModel()
         model.name = f"{ocp.name}_{self.mode.replace('-', '_')}_N{N}"
-        model.x, model.u, model.p = x, z, par
+        model.x, model.u = x, z
         model.disc_dyn_expr = x_next
         model.cost_y_expr, model.cost_y_expr_0, model.cost_y_expr_e = r, r0, r_e
-        h = ca.vertcat(g[rows.h_stage], g0[rows.h_first]) if rows.h_first else g
+        first = ca.SX.sym("first")  # 1 at stage 0, 0 elsewhere: a parameter per stage
+        model.p = ca.vertcat(par, first)
+        h = ca.vertcat(g[rows.h_stage], first * g0[rows.h_first]) if rows.h_first else g
         model.con_h_expr = h
         problem = AcadosOcp()
         problem.model = model
         problem.dims.N = N
-        problem.parameter_values = self._par
+        problem.parameter_values = np.append(self._par, 0.0)
         cost = problem.cost
         cost.cost_type = cost.cost_type_0 = cost.cost_type_e = "NONLINEAR_LS"
         cost.W, cost.W_0 = W, W0
@@ -323,22 +316,24 @@ class AcadosSolver:
         ocp, solver, N = self.ocp, self.solver, self.N
         x0_dm, par_dm = ocp.initial(p, ocp.theta)
         x0, par = np.asarray(x0_dm).ravel(), np.asarray(par_dm).ravel()
-        if self._par_set is None or not np.array_equal(par, self._par_set):
-            for k in range(N + 1):
-                solver.set(k, "p", par)
-            self._par_set = par
+        if not self._warm:
+            if guess is None:
+                raise ValueError("no warm start: an initial guess is needed")
+            solver.reset()  # a failed QP can leave NaN multipliers behind
+            self._par_set = None
+            self._initialize(x0, guess)
+        elif self.opts["shift"]:
+            self._shift()
         solver.set(0, "lbx", x0)
         solver.set(0, "ubx", x0)
         lbu0, ubu0 = self._stage0_box(x0, par)
         if lbu0.size:
             solver.set(0, "lbu", lbu0)
             solver.set(0, "ubu", ubu0)
-        if not self._warm:
-            if guess is None:
-                raise ValueError("no warm start: an initial guess is needed")
-            self._initialize(x0, guess)
-        elif self.opts["shift"]:
-            self._shift()
+        if self._par_set is None or not np.array_equal(par, self._par_set):
+            for k in range(N + 1):
+                solver.set(k, "p", np.append(par, 1.0 if k == 0 else 0.0))
+            self._par_set = par
         solver.set(0, "x", x0)
         status = solver.solve()
         self.statuses[status] += 1

@@ -15,9 +15,9 @@ Nothing of the vehicle is typed again here. The mapping:
   rows *and* the rows only the first stage has (the contraction (4d)/(19f)), the latter
   multiplied by a parameter that is 1 at stage 0 and 0 elsewhere: at stage 0 they have
   their bounds (upper bound 0 for the contraction), elsewhere they are the row 0 within
-  the wide bound :data:`WIDE`. (The contraction row itself beyond stage 0, within a wide
-  bound only, made HPIPM fail 594 of 600 QPs of ``nmpc`` at N = 20: its normalisation by
-  |dV/dtau| puts coefficients of order 1/|v| into the QP at predicted states.)
+  the wide bound :data:`WIDE` (rather than the contraction row itself within a wide
+  bound: its normalisation by |dV/dtau| would put coefficients of order 1/|v| into the
+  QP at predicted states; the two were not compared);
 - a first-stage row with one entry in z, such as (19e) (tau(0) - h(x(0)) within
   Delta tau_max), is the stage-0 box of that entry instead, recomputed from x(0) each step
   (the row is affine in z, so the box is exact);
@@ -31,7 +31,8 @@ the first stage's bounds and rows (evaluated anew, within ``tol_stage0``), since
 reports status 0 also for a QP stopped at its iteration limit. A step that fails the check,
 or ends with a status other than 0 (converged) or 2 (SQP at its iteration limit, whose
 iterate still counts when its first stage holds), is a failure: the controller applies
-h(x), and the next step starts from the rolled-out candidate again.
+h(x), and the next step starts from the rolled-out candidate again, on a reset acados
+(a failed QP can leave NaN multipliers behind, which made every later QP fail).
 """
 
 from __future__ import annotations

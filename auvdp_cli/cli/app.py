@@ -372,11 +372,12 @@ def bench(
         chosen = [b for b in backends or [] if b in PEERS] + list(peers or [])
         asked = list(dict.fromkeys(chosen))
         own = [b for b in backends or [] if b in BACKENDS]
+        options = parse_options(peer_options or [])  # bad options stop it before any run
         if asked:
-            peer_python()  # before any run: the peer's environment must be there
+            peer_python()  # and so does a missing peer (naming `make acados`)
         result = None if backends and not own else run_bench(str(path), own or None, ns, cold_cache)
         if asked or result is None:
-            result = add_peers(result, str(path), asked, ns, parse_options(peer_options or []))
+            result = add_peers(result, str(path), asked, ns, options)
         if sweep:
             result.sweep = parallel_speedup(str(resolve("paper-sweep")))
         if as_json:

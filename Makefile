@@ -56,7 +56,7 @@ figures: run       ## refresh the README's figures from fresh runs
 	cp results/paper-sweep/sweep_*.png docs/figures/
 	for f in results/bluerov2/fig*.png; do cp $$f docs/figures/bluerov2_$$(basename $$f); done
 
-smoothness: run    ## the evidence of docs/smoothness.md: runs, sweep, ablations, replay, figures
+smoothness: run    ## the evidence of docs/smoothness.md: runs, sweep, ablations, replay, figures, start
 	$(BIN)/auvdp run configs/smooth.yaml --force
 	$(BIN)/auvdp sweep configs/smooth-sweep.yaml --force
 	$(BIN)/python tools/smoothness_evidence.py compare
@@ -64,6 +64,7 @@ smoothness: run    ## the evidence of docs/smoothness.md: runs, sweep, ablations
 	$(BIN)/python tools/smoothness_evidence.py ablations
 	$(BIN)/python tools/smoothness_evidence.py bluerov2
 	$(BIN)/python tools/smoothness_evidence.py figures
+	$(BIN)/python tools/smoothness_evidence.py start
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -188,18 +188,38 @@ def test_a_sweep_over_the_rate_weight_compiles_nothing_new(tmp_path, monkeypatch
     assert ctrl.step(STATES[1])[1].success
 
 
+#: the keys of an NMPC entry that are its cost (4a)/(19a); every other key, the constraints
+#: among them, must be the paper's in configs/smooth.yaml
+COST_KEYS = {"Q", "R", "P", "R_delta"}
+
+
+def test_smooth_scenario_changes_only_the_cost() -> None:
+    """configs/smooth.yaml is configs/paper.yaml with other cost weights, and nothing else:
+    the same scenario, limits and gains, and in each NMPC entry every key beyond Q, R, P and
+    R_delta (horizon, H, tau_max, dtau_max, the prediction, the solver) the paper's."""
+    smooth = load_scenario(str(CONFIGS / "smooth.yaml"))
+    paper = paper_scenario()
+    assert smooth.model_dump(exclude={"name", "controllers"}) == paper.model_dump(
+        exclude={"name", "controllers"}
+    )
+    assert [c.kind for c in smooth.controllers] == [c.kind for c in paper.controllers]
+    for a, b in zip(smooth.controllers, paper.controllers, strict=True):
+        assert a.model_dump(exclude=COST_KEYS) == b.model_dump(exclude=COST_KEYS)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
-def test_smooth_scenario_holds_every_constraint_and_chatters_less(name: str) -> None:
-    """The first 15 s of configs/smooth.yaml against configs/paper.yaml: |u_i| <= u_max,
-    |Delta u_i| <= du_max (inmpc), the contraction at every solved step, and far fewer
-    increment sign flips."""
-    smooth = load_scenario(str(CONFIGS / "smooth.yaml"), ["duration=15"])
-    paper = paper_scenario("duration=15")
-    a, b = run_controller(smooth, name), run_controller(paper, name)
-    m = a.metrics
-    assert m["fallbacks"] == 0 and m["u_violations"] == 0 and m["contraction_violations"] == 0
+def test_smooth_scenario_meets_the_targets_of_the_issue(name: str) -> None:
+    """configs/smooth.yaml against configs/paper.yaml, 60 s each: at least 10x fewer
+    increment sign flips, at most 5% of the power above half Nyquist, at most 30% of the
+    total variation, settling within 10%, |u_i| <= u_max, |Delta u_i| <= du_max (inmpc), the
+    contraction at every solved step, no fallback (docs/smoothness.md)."""
+    smooth = load_scenario(str(CONFIGS / "smooth.yaml"))
+    a, b = run_controller(smooth, name).metrics, run_controller(paper_scenario(), name).metrics
+    assert a["fallbacks"] == 0 and a["u_violations"] == 0 and a["contraction_violations"] == 0
     if name == "inmpc":
-        assert m["du_violations"] == 0
-    assert m["du_sign_flips"] * 10 <= b.metrics["du_sign_flips"]
-    assert m["u_total_variation"] <= 0.3 * b.metrics["u_total_variation"]
+        assert a["du_violations"] == 0
+    assert a["du_sign_flips"] * 10 <= b["du_sign_flips"]
+    assert a["u_hf_share"] <= 0.05
+    assert a["u_total_variation"] <= 0.3 * b["u_total_variation"]
+    assert a["settling_time"] <= 1.1 * b["settling_time"]

@@ -1,17 +1,20 @@
-"""The evidence of docs/smoothness.md: why both NMPCs of the paper chatter, and what the
-rate weight R_delta does about it. Prints markdown tables and draws two figures.
+"""The evidence of docs/smoothness.md: why both NMPCs of the paper chatter, and what the rate
+weight R_delta and the heading weight of configs/smooth.yaml do about it. Prints markdown
+tables and draws two figures.
 
     python tools/smoothness_evidence.py ablations      # closed loops with one cause removed
     python tools/smoothness_evidence.py replay         # the logged steps of results/paper
     python tools/smoothness_evidence.py compare        # results/smooth against results/paper
     python tools/smoothness_evidence.py bluerov2       # the rate weight on the BlueROV2 Heavy
     python tools/smoothness_evidence.py figures        # docs/figures/smoothness_*.png
+    python tools/smoothness_evidence.py start          # the start pulse of nmpc, sample by sample
+    python tools/smoothness_evidence.py search         # the weights of smooth.yaml: the search
 
 ``replay``, ``compare`` and ``figures`` read the run folders of ``auvdp run configs/paper.yaml``,
 ``auvdp run configs/smooth.yaml`` and ``auvdp sweep configs/smooth-sweep.yaml``
-(``make smoothness`` runs all of it). The ablations change a controller's NLP by
-overriding its transcription here, in this script: the tool offers no switch that removes a
-constraint of the paper, on purpose.
+(``make smoothness`` runs all of it but ``search``: 192 closed loops, some 3 minutes). The
+ablations change a controller's NLP by overriding its transcription here, in this script: the
+tool offers no switch that removes a constraint of the paper, on purpose.
 """
 
 from __future__ import annotations
@@ -65,12 +68,16 @@ def _ablated(kind: str, drop: str) -> type[NMPC]:
     return Ablated
 
 
+#: the first rate weight tried, the paper's cost otherwise: X and Y as R, yaw 6 R
+FIRST_RATE = [0.005, 0.005, 0.3]
 VARIANTS = [  # label, config, overrides of the controller entry, dropped constraint
     ("the paper's formulation", PAPER, [], ""),
     ("IPOPT, tol 1e-11", PAPER, ["solver=ipopt", "solver_options.tol=1e-11"], ""),
     ("no contraction (4d)/(19f)", PAPER, [], "contraction"),
     ("no (19e)", PAPER, [], "19e"),
-    ("rate weight R_delta (configs/smooth.yaml)", SMOOTH, [], ""),
+    (f"rate weight alone, R_delta = {FIRST_RATE}", PAPER, [f"R_delta={FIRST_RATE}"], ""),
+    ("heading weight alone, smooth.yaml's Q", PAPER, ["Q=smooth"], ""),
+    ("rate and heading weights (configs/smooth.yaml)", SMOOTH, [], ""),
 ]
 COLUMNS = ["settling_time", "u_hf_share", "du_sign_flips", "u_total_variation", "r_hf_share"]
 
@@ -90,6 +97,9 @@ def ablations() -> None:
         for label, config, overrides, drop in VARIANTS:
             if drop == "19e" and kind != "inmpc":
                 continue
+            if overrides == ["Q=smooth"]:  # the Q of smooth.yaml's entry, nothing else of it
+                (entry,) = load_scenario(SMOOTH).only([kind]).controllers
+                overrides = [f"Q={np.asarray(entry.Q, dtype=float).tolist()}"]
             scenario = load_scenario(config, [f"controllers.{kind}.{o}" for o in overrides])
             (spec,) = scenario.only([kind]).controllers
             controller = _ablated(kind, drop)(spec, scenario, vehicle_of(scenario))
@@ -177,7 +187,7 @@ def compare() -> None:
         "settling [s]",
         "max abs(u) [N]",
         "max abs(du) [N]",
-        "u, du, contraction violations; fallbacks",
+        "u, du, contraction violations; fallbacks; IPOPT rescues",
     )
     for kind in ("nmpc", "inmpc"):
         a = read_run(RESULTS / "paper" / f"{kind}.h5").metrics
@@ -192,7 +202,7 @@ def compare() -> None:
             f"({b['settling_time'] / a['settling_time'] - 1:+.1%}) | "
             f"{b['max_abs_u']:.0f} | {b['max_abs_du']:.0f} | "
             f"{b['u_violations']}, {b['du_violations']}, {b['contraction_violations']}; "
-            f"{b['fallbacks']} |"
+            f"{b['fallbacks']}; {b['rescues']} |"
         )
 
 
@@ -243,7 +253,7 @@ def figures() -> None:
             ax.set_xlim(0, 20)
             ax.set_ylim(-1.6 * run.du_max, 1.6 * run.du_max)
             ax.set_ylabel(f"{kind}: $\\Delta u$ [N]")
-            name = "paper's cost" if folder == "paper" else "with R_delta (smooth.yaml)"
+            name = "paper's cost" if folder == "paper" else "smooth.yaml: rate and heading weights"
             m = run.metrics
             ax.text(
                 0.98,
@@ -269,7 +279,17 @@ def figures() -> None:
         )
         ts = [r["settling_time"] for r in mine]
         tv = [r["u_total_variation"] for r in mine]
-        ax.plot(tv, ts, marker=marker, label=kind)
+        (line,) = ax.plot(tv, ts, marker=marker, label=f"{kind}: s {FIRST_RATE}, the paper's Q")
+        m = read_run(RESULTS / "smooth" / f"{kind}.h5").metrics
+        ax.plot(
+            m["u_total_variation"],
+            m["settling_time"],
+            marker="*",
+            ms=12,
+            ls="none",
+            color=line.get_color(),
+            label=f"{kind}: configs/smooth.yaml",
+        )
         for r in mine:
             s = r[f"controllers.{kind}.R_delta.2"] / 0.3
             weights = ", ".join(f"{r[f'controllers.{kind}.R_delta.{i}']:g}" for i in range(3))
@@ -288,8 +308,182 @@ def figures() -> None:
     ax.set_xscale("log")
     ax.set_xlabel("total variation of the worst thrust [N] (log)")
     ax.set_ylabel("settling time [s]")
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.savefig(FIGURES / "smoothness_tradeoff.png", dpi=150)
+
+
+# --- the weights of configs/smooth.yaml: the start pulse of nmpc, and the search ------------
+
+
+def _loop(config: Path, kind: str, overrides: list[str]) -> Any:
+    """One closed loop of the kind's entry of config, its entry's keys overridden."""
+    from auvdp_cli.experiment.run import run_controller
+
+    scenario = load_scenario(config, [f"controllers.{kind}.{o}" for o in overrides])
+    return run_controller(scenario, kind)
+
+
+def _meets(m: dict[str, Any], paper: dict[str, Any], kind: str) -> bool:
+    """The issue's targets against the paper formulation's metrics: 10x fewer sign flips, at
+    most 5% of the power above half Nyquist, 30% of the total variation, settling within 10%,
+    every constraint held and no fallback."""
+    return bool(
+        m["du_sign_flips"] * 10 <= paper["du_sign_flips"]
+        and m["u_hf_share"] <= 0.05
+        and m["u_total_variation"] <= 0.3 * paper["u_total_variation"]
+        and m["settling_time"] <= 1.1 * paper["settling_time"]
+        and m["u_violations"] == m["contraction_violations"] == m["fallbacks"] == 0
+        and (kind != "inmpc" or m["du_violations"] == 0)
+    )
+
+
+def _weights(p: np.ndarray) -> list[str]:
+    """Overrides of an NMPC entry of paper.yaml for p = [R_delta (3), heading weight of Q]."""
+    (spec,) = load_scenario(PAPER).only(["nmpc"]).controllers
+    Q = list(np.diag(np.asarray(spec.Q, dtype=float)) if np.ndim(spec.Q) == 2 else spec.Q)
+    Q[2] = p[3]
+    return [
+        "R_delta=[" + ", ".join(f"{w:.3g}" for w in p[:3]) + "]",
+        "Q=[" + ", ".join(f"{w:.4g}" for w in Q) + "]",
+    ]
+
+
+def _smooth_weights(kind: str) -> np.ndarray:
+    """[R_delta (3), heading weight of Q] of the kind's entry of configs/smooth.yaml."""
+    (spec,) = load_scenario(SMOOTH).only([kind]).controllers
+    Q = np.asarray(spec.Q, dtype=float)
+    return np.array([*np.diag(_as_matrix(spec.R_delta)), np.diag(_as_matrix(Q))[2]])
+
+
+def _as_matrix(w: Any) -> np.ndarray:
+    """A weight given as its diagonal or as a matrix, as a matrix."""
+    w = np.asarray(w, dtype=float)
+    return np.diag(w) if w.ndim == 1 else w
+
+
+def _power(s: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per column of s, the power above half Nyquist and the whole power, as
+    :func:`auvdp_cli.experiment.smoothness.high_frequency_share` counts them."""
+    s = s - s.mean(axis=0)
+    power = np.abs(np.fft.rfft(s, axis=0)) ** 2
+    power[1 : (len(s) + 1) // 2] *= 2
+    f = np.fft.rfftfreq(len(s), dt)
+    return power[f > 0.25 / dt].sum(axis=0), power.sum(axis=0)
+
+
+def start() -> None:
+    """The start of nmpc: where its power above half Nyquist is, and the first samples of
+    tau with the contraction's bound on its component along the velocity v, v^T tau <=
+    v^T h(x) (the rate dV/dx f depends on tau through v^T tau alone)."""
+    from auvdp_cli.experiment.metrics import settling_time
+    from auvdp_cli.experiment.smoothness import high_frequency_share
+
+    rate = _smooth_weights("nmpc")[:3].tolist()
+    runs = [
+        ("paper", PAPER, []),
+        (f"R_delta = {FIRST_RATE}", PAPER, [f"R_delta={FIRST_RATE}"]),
+        ("smooth.yaml's R_delta, the paper's Q", PAPER, [f"R_delta={rate}"]),
+        ("smooth.yaml", SMOOTH, []),
+    ]
+    trajectories = [(label, _loop(config, "nmpc", o)) for label, config, o in runs]
+    _header(
+        "nmpc",
+        "power above f_N/2",
+        "from t = 0.5 s",
+        "thrusters' shares of it",
+        "force axes' own shares (X, Y, N)",
+        "settling [s]: position, heading, both",
+    )
+    for label, tr in trajectories:
+        tol = tr.config["metrics"]
+        position = settling_time(tr.t, tr.error, tol["settle_position"], np.inf)
+        heading = settling_time(tr.t, tr.error, np.inf, tol["settle_heading"])
+        hi, _ = _power(tr.u, tr.dt)
+        axis_hi, axis_all = _power(tr.tau, tr.dt)
+        shares = ", ".join(f"{x:.0%}" for x in hi / hi.sum())
+        own = ", ".join(f"{x:.0%}" for x in axis_hi / axis_all)
+        print(
+            f"| {label} | {tr.metrics['u_hf_share']:.1%} | "
+            f"{high_frequency_share(tr.u[5:], tr.dt):.1%} | {shares} | {own} | "
+            f"{position:.1f}, {heading:.1f}, {tr.metrics['settling_time']:.1f} |"
+        )
+    print()
+    _header("nmpc", "k", "tau_k [N]", "v_k", "v^T tau_k / abs(v) [N]", "bound v^T h / abs(v) [N]")
+    for label, tr in trajectories:
+        for k in range(5):
+            v = tr.x[k, 3:]
+            n = np.linalg.norm(v)
+            along, bound = (
+                ("-", "- (v = 0: void)")
+                if n == 0
+                else (
+                    f"{v @ tr.tau[k] / n:.1f}",
+                    f"{v @ tr.h[k] / n:.1f}",
+                )
+            )
+            tau = ", ".join(f"{x:.0f}" for x in tr.tau[k])
+            vel = ", ".join(f"{x:.2f}" for x in v)
+            print(f"| {label} | {k} | [{tau}] | [{vel}] | {along} | {bound} |")
+
+
+SEARCH = 80  # random weightings of each of the two searches
+
+
+def search() -> None:
+    """How the weights of configs/smooth.yaml were found, for nmpc against paper.yaml:
+    (a) R_delta alone, log-uniform random, the paper's Q: none meets every target, the
+    Pareto front of power above half Nyquist against settling time; (b) R_delta with the
+    heading weight of Q; (c) the neighbourhood of smooth.yaml's weights, both NMPCs
+    (each weight by 0.8 and 1.25 in turn, and six joint draws within those factors)."""
+    rng = np.random.default_rng(15)
+
+    def draw(lo: list[float], hi: list[float]) -> np.ndarray:
+        return np.exp(rng.uniform(np.log(lo), np.log(hi)))
+
+    paper = {kind: _loop(PAPER, kind, []).metrics for kind in ("nmpc", "inmpc")}
+    searches = [
+        ("(a) R_delta alone", [1e-3, 1e-3, 1e-2, 1e2], [2.0, 2.0, 10.0, 1e2]),
+        ("(b) R_delta and the heading weight", [0.1, 0.05, 0.3, 1e2], [1.0, 0.5, 5.0, 3e3]),
+    ]
+    for name, lo, hi in searches:
+        rows = []
+        for _ in range(SEARCH):
+            p = draw(lo, hi)
+            m = _loop(PAPER, "nmpc", _weights(p)).metrics
+            rows.append((p, m, _meets(m, paper["nmpc"], "nmpc")))
+        print(f"{name}: {sum(r[2] for r in rows)} of {len(rows)} weightings meet every target")
+        print()
+        _header("R_delta", "heading weight", "power above f_N/2", "settling [s]", "flips", "TV [N]")
+        best = np.inf  # the Pareto front: settling time falling with the share rising
+        for p, m, ok in sorted(rows, key=lambda r: r[1]["u_hf_share"]):
+            if m["settling_time"] < best:
+                best = m["settling_time"]
+                met = " (all met)" if ok else ""
+                print(
+                    f"| [{', '.join(f'{w:.3g}' for w in p[:3])}] | {p[3]:.3g} | "
+                    f"{m['u_hf_share']:.1%} | {m['settling_time']:.1f}{met} | "
+                    f"{m['du_sign_flips']} | {m['u_total_variation']:.0f} |"
+                )
+        print()
+    print("(c) the neighbourhood of configs/smooth.yaml's weights")
+    print()
+    _header("NMPC", "weights", "meet every target", "settling [s]", "power above f_N/2")
+    for kind in ("nmpc", "inmpc"):
+        centre = _smooth_weights(kind)
+        points = [centre]
+        points += [
+            centre * np.where(np.arange(4) == i, f, 1.0) for i in range(4) for f in (0.8, 1.25)
+        ]
+        points += [centre * draw([0.8] * 4, [1.25] * 4) for _ in range(6)]
+        ms = [_loop(PAPER, kind, _weights(p)).metrics for p in points]
+        ok = sum(_meets(m, paper[kind], kind) for m in ms)
+        t = [m["settling_time"] for m in ms]
+        hf = [m["u_hf_share"] for m in ms]
+        print(
+            f"| {kind} | [{', '.join(f'{w:.3g}' for w in centre[:3])}], {centre[3]:.3g}, "
+            f"each x0.8..1.25 | {ok} of {len(ms)} | {min(t):.1f} to {max(t):.1f} | "
+            f"{min(hf):.1%} to {max(hf):.1%} |"
+        )
 
 
 if __name__ == "__main__":
@@ -299,6 +493,8 @@ if __name__ == "__main__":
         "compare": compare,
         "bluerov2": bluerov2,
         "figures": figures,
+        "start": start,
+        "search": search,
     }
     if len(sys.argv) != 2 or sys.argv[1] not in commands:
         sys.exit(f"usage: python {sys.argv[0]} {{{','.join(commands)}}}")

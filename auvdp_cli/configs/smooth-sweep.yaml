@@ -1,7 +1,8 @@
 # Settling time against smoothness over the rate weight R_delta.
-# The trade-off of docs/smoothness.md: the paper scenario with R_delta = s [0.005, 0.005,
-# 0.3] for s = 0, 0.25, 0.5, 1, 2, 4, 8 (s = 1: configs/smooth.yaml), for both NMPCs:
-# settling time against the total variation of the thrusts.
+# The trade-off of docs/smoothness.md: the paper scenario, the paper's Q, with R_delta =
+# s [0.005, 0.005, 0.3] for s = 0, 0.25, 0.5, 1, 2, 4, 8 (s = 1: the first rate weight tried;
+# configs/smooth.yaml has another, and a heading weight), for both NMPCs: settling time
+# against the total variation of the thrusts.
 #   auvdp sweep configs/smooth-sweep.yaml     # -> results/smooth-sweep/
 # R_delta is a parameter of the compiled code: the whole sweep compiles one solver a kind.
 name: smooth

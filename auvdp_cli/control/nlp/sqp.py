@@ -50,12 +50,13 @@ OPTIONS: dict[str, float | str] = {
 #: ``exact``: the Hessian of the Lagrangian as it is; ``convexified``: each stage block
 #: made positive definite (``stagewise.convexified``); ``gauss-newton``: the cost's.
 HESSIANS = ("exact", "convexified", "gauss-newton")
-#: HPIPM's options in the SQP: its QPs are warm-started steps, solved in 10 to 15
-#: iterations; a QP it has not solved in 20 (an indefinite one) gives an inexact step,
-#: which the next iteration corrects, rather than a slow one.
+#: HPIPM's options in the SQP. ``balance`` rather than ``speed``: the SQP's convergence
+#: test needs the QP's multipliers, and in ``speed`` mode they stay inexact on a few steps
+#: of the paper scenario's transient, which then never converge (5 of the first 50 at
+#: N = 5, 10 N off IPOPT's forces); 30 iterations a QP bound the time of an indefinite one.
 HPIPM: dict[str, object] = {
-    "mode": "speed",
-    "iter_max": 20,
+    "mode": "balance",
+    "iter_max": 30,
     "res_g_max": 1e-8,
     "res_b_max": 1e-8,
     "res_d_max": 1e-8,
@@ -95,8 +96,7 @@ class SQPSolver(StagewiseSolver):
             "lbg": ca.DM(h.lbg),
             "ubg": ca.DM(h.ubg),
         }
-        self._shift = _shift_function(h)
-        self._excess0 = _stage0_excess(ocp, h.size)
+        self._after = _after_function(ocp, h)
         self._start: dict[str, ca.DM] = {}
 
     @property
@@ -116,67 +116,74 @@ class SQPSolver(StagewiseSolver):
             if guess is None:
                 raise ValueError("no warm start: an initial guess is needed")
             self._start = {"x0": ca.DM(self.horizon.from_problem(np.asarray(guess, float)))}
-        params = ca.DM(np.concatenate([p, self.ocp.theta]))
-        result = self.sqp.call({**self._start, **self._bounds, "p": params})
+        start, params = self._start, ca.DM(p)
+        result = self.sqp.call({**start, **self._bounds, "p": params})
         stats = self.sqp.stats()
         its, status = int(stats.get("iter_count", 0)), str(stats.get("return_status", ""))
-        if not np.all(np.isfinite(result["x"].nonzeros())):
-            self.reset()
-            return self._failure(its, f"{status}: not finite")
         if its == 0 and not stats.get("success", False):  # nothing solved (max_iter 0)
             self.reset()
             return self._failure(0, f"{status} (no iteration)")
-        w = np.array(result["x"].nonzeros())
-        if not float(self._excess0(params, result["x"])) <= self.opts["tol_stage0"]:
-            self.reset()
-            x0, par = self.ocp.initial(p, self._theta)
+        z = result["x"]
+        excess, finite, *shifted = self._after(params, z, result["lam_x"], result["lam_g"])
+        if float(finite) == 0.0 and float(excess) <= self.opts["tol_stage0"]:
+            # converged or not, the iterate warm-starts the next sample: unconverged, it
+            # is still nearer the solution than a roll-out, and the next sample goes on
+            self._start = dict(zip(("x0", "lam_x0", "lam_g0"), shifted, strict=True))
+            return Solution(self._kept(z), True, its, status, "sqp")
+        # the iterate misses the first stage's rows or is not finite (a step into NaN
+        # dynamics): the next sample starts from a roll-out, and this one applies the
+        # iterate projected onto those rows, else the start projected
+        self.reset()
+        x0, par = self.ocp.initial(p, self._theta)
+        for candidate, note in ((z, "projected"), (start["x0"], "the start projected")):
+            w = np.array(candidate.nonzeros())
             z0 = self.nearest_stage0(w[: self.ocp.nz], x0, par)
-            if z0 is None:
-                return self._failure(its, f"{status}: the first stage's rows fail")
-            w[: self.ocp.nz] = z0
-            return Solution(w[self.horizon.keep], True, its, f"{status}, projected", "sqp")
-        # converged or not, the iterate warm-starts the next sample: unconverged, it is
-        # still nearer the solution than a roll-out, and the next sample goes on from it
-        shifted = self._shift(result["x"], result["lam_x"], result["lam_g"])
-        self._start = dict(zip(("x0", "lam_x0", "lam_g0"), shifted, strict=True))
-        return Solution(w[self.horizon.keep], True, its, status, "sqp")
+            if z0 is not None:
+                w[: self.ocp.nz] = z0
+                return Solution(w[self.horizon.keep], True, its, f"{status}, {note}", "sqp")
+        return self._failure(its, f"{status}: the first stage's rows fail")
+
+    def _kept(self, z: ca.DM) -> np.ndarray:
+        return np.array(z.nonzeros())[self.horizon.keep]
 
 
-def _shift_function(h: Horizon) -> ca.Function:
-    """(w, lam_x, lam_g) -> the same one stage later (:meth:`.Horizon.shift` and
-    :meth:`.Horizon.shift_multipliers` as index maps, in CasADi's matrices)."""
-    w_index = h.shift(np.arange(h.size, dtype=float)).astype(int).tolist()
-    g_index = h.shift_multipliers(np.arange(h.rows, dtype=float)).astype(int).tolist()
+def _after_function(ocp: StageOCP, h: Horizon) -> ca.Function:
+    """(p, w, lam_x, lam_g) -> (excess, finite, w, lam_x and lam_g one stage later).
+
+    ``excess`` is the largest excess of z_0 (w's first entries) over the first stage's
+    bounds and rows at the measured state (<= 0 when they hold; NaN when z_0 is not
+    finite), ``finite`` 0 when every entry of w is finite (else NaN), and the shift is
+    :meth:`.Horizon.shift` and :meth:`.Horizon.shift_multipliers` as index maps.
+    """
+    p = ca.SX.sym("p", ocp.initial.size1_in(0))
     w, lam_x, lam_g = ca.SX.sym("w", h.size), ca.SX.sym("lam_x", h.size), ca.SX.sym("g", h.rows)
-    return ca.Function("shift", [w, lam_x, lam_g], [w[w_index], lam_x[w_index], lam_g[g_index]])
-
-
-def _stage0_excess(ocp: StageOCP, size: int) -> ca.Function:
-    """(params, w) -> the largest excess of z_0 (w's first entries) over the first
-    stage's bounds and rows at the measured state: <= 0 when they hold, NaN when z_0 is
-    not finite."""
-    n_p = int(ocp.initial.size1_in(0))
-    params = ca.SX.sym("p", n_p + ocp.theta.size)
-    w = ca.SX.sym("w", size)
     z0 = w[: ocp.nz]
-    x0, par = ocp.initial(params[:n_p], params[n_p:])
+    x0, par = ocp.initial(p, ca.DM(ocp.theta))
     rows = ocp.first(x0, z0, par)[3]
     excess = ca.vertcat(
         ca.DM(ocp.lbz) - z0, z0 - ca.DM(ocp.ubz), ca.DM(ocp.lbg0) - rows, rows - ca.DM(ocp.ubg0)
     )
-    return ca.Function("stage0_excess", [params, w], [ca.mmax(excess) + 0 * ca.sum1(z0)])
+    w_index = h.shift(np.arange(h.size, dtype=float)).astype(int).tolist()
+    g_index = h.shift_multipliers(np.arange(h.rows, dtype=float)).astype(int).tolist()
+    outputs = [
+        ca.mmax(excess) + 0 * ca.sum1(z0),  # fmax drops NaN: the sum carries it
+        0 * ca.sum1(w),
+        w[w_index],
+        lam_x[w_index],
+        lam_g[g_index],
+    ]
+    return ca.Function("after", [p, w, lam_x, lam_g], outputs)
 
 
 def _sqpmethod(solver: SQPSolver) -> ca.Function:
     """``sqpmethod`` on the horizon's NLP, its functions assembled around the stage
     code."""
     ocp, h, hessian = solver.ocp, solver.horizon, solver.hessian
-    n_p = int(ocp.initial.size1_in(0))
     w = ca.MX.sym("w", h.size)
-    p = ca.MX.sym("p", n_p + ocp.theta.size)
+    p = ca.MX.sym("p", ocp.initial.size1_in(0))  # the step's; theta is a constant here
     lam_f = ca.MX.sym("lam_f")  # sqpmethod's objective multiplier: always 1
     lam_g = ca.MX.sym("lam_g", h.rows)
-    x0, par = ocp.initial(p[:n_p], p[n_p:])
+    x0, par = ocp.initial(p, ca.DM(ocp.theta))
     cost, q, g, A = h.derivatives(w, x0, par)
     multipliers = ca.MX(h.rows, 1) if hessian == "gauss-newton" else lam_g
     convexified, exact = h.hessians(w, multipliers, x0, par)
@@ -197,6 +204,9 @@ def _sqpmethod(solver: SQPSolver) -> ca.Function:
         "print_iteration": False,
         "print_status": False,
         "print_time": False,
+        # a line-search trial point far out can make the dynamics NaN; the line search
+        # rejects it, and the warning would only clutter the terminal
+        "show_eval_warnings": False,
     }
     nlp = {"x": w, "p": p, "f": f_only, "g": g_only}  # for the line search
     return ca.nlpsol(f"{ocp.name}_sqp", "sqpmethod", nlp, options)

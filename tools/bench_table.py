@@ -6,9 +6,9 @@
 
 One Markdown row per controller, backend and horizon: the median and p99 step time, p99
 over the median, the speed-up of the median and the closed-loop cost against ``ipopt`` at
-the same N, the share of applied inputs that held the exact first-stage constraints,
-fallbacks, rescues, settling, max |Delta u| and the mean iterations; then each backend's
-fitted exponent of the median against N.
+the same N (as ``auvdp bench`` computed them), the share of applied inputs that held the
+exact first-stage constraints, fallbacks, rescues, settling, max |Delta u| and the mean
+iterations; then each backend's fitted exponent of the median against N.
 """
 
 from __future__ import annotations
@@ -27,21 +27,15 @@ HEADER = (
 def rows(data: dict[str, Any]) -> list[str]:
     out = [HEADER]
     for kind, table in data["scaling"].items():
-        reference = table.get("ipopt")
         for backend, scaling in table.items():
-            for i, (n, run) in enumerate(zip(scaling["horizons"], scaling["runs"], strict=True)):
-                t = run["solve_ms"]
-                ref = reference["runs"][i] if reference else None
-                speedup = f"{ref['solve_ms']['median'] / t['median']:.1f}x" if ref else "-"
-                cost = (
-                    f"{100 * (run['closed_loop_cost'] / ref['closed_loop_cost'] - 1):+.2f}%"
-                    if ref
-                    else "-"
-                )
+            for n, run in zip(scaling["horizons"], scaling["runs"], strict=True):
+                t, speedup, change = run["solve_ms"], run["speedup"], run["cost_change"]
                 settle = run["settling_time_s"]
                 out.append(
                     f"| {kind} | {backend} | {n} | {t['median']:.3f} | {t['p99']:.2f} "
-                    f"| {t['p99'] / t['median']:.1f} | {speedup} | {cost} "
+                    f"| {t['p99'] / t['median']:.1f} "
+                    f"| {'-' if speedup is None else f'{speedup:.1f}x'} "
+                    f"| {'-' if change is None else f'{100 * change:+.2f}%'} "
                     f"| {100 * run['stage0_share']:.0f}% | {run['fallbacks']} | {run['rescues']} "
                     f"| {'-' if settle is None else f'{settle:.1f}'} | {run['max_du']:.1f} "
                     f"| {run['iterations_mean']:.2f} |"

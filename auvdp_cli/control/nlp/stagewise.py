@@ -219,13 +219,21 @@ def compile_stages(ocp: StageOCP) -> StageCode:
 
 
 class Horizon:
-    """The QP of a horizon N around the stage code, and HPIPM to solve it.
+    """The NLP and the QP of a horizon N around the stage code, and HPIPM to solve it.
 
-    :attr:`assemble` is an MX function (CasADi's runtime, nothing compiled)
-    ``(w, lam, x0, par) -> (H, g, A, lba, uba, lbx, ubx, cost, violation)``: the QP in the
-    step dw from the iterate w with the rows' multipliers lam (those of the previous QP;
-    zero for Gauss-Newton), the NLP's cost (with the L1 penalty) and the L1 norm of its
-    constraint violation at w.
+    MX functions (CasADi's runtime, nothing compiled), each gathering the mapped stage
+    outputs in one step per matrix (:class:`_Assembly`):
+
+    - :attr:`assemble` ``(w, lam, x0, par) -> (H, g, A, lba, uba, lbx, ubx, cost,
+      violation)``: the QP in the step dw from the iterate w with the rows' multipliers lam
+      (those of the previous QP; zero for Gauss-Newton), the NLP's cost (with the L1
+      penalty) and the L1 norm of its constraint violation at w;
+    - :attr:`derivatives` ``(w, x0, par) -> (cost, q, g, A)``, :attr:`hessians` ``(w, lam,
+      x0, par) -> (H, H_exact)`` (convexified and exact) and :attr:`values` ``(w, x0, par)
+      -> (cost, g)``: the NLP itself, rows g within [:attr:`lbg`, :attr:`ubg`] (dynamics
+      rows F - x_next), for :mod:`.sqp`.
+
+    ``soften=False`` keeps every row hard (no slack), whatever ``StageOCP.soft`` says.
     """
 
     def __init__(

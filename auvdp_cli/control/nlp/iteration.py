@@ -88,7 +88,15 @@ class StagewiseSolver:
         self._theta = ca.DM(ocp.theta)
         x, z, par = (ca.SX.sym(n, ocp.first.size1_in(i)) for i, n in enumerate("xzp"))
         rows = ocp.first(x, z, par)[3]
-        self._rows0 = ca.Function("rows0", [x, z, par], [rows])
+        excess = ca.vertcat(
+            ca.DM(ocp.lbz) - z, z - ca.DM(ocp.ubz), ca.DM(ocp.lbg0) - rows, rows - ca.DM(ocp.ubg0)
+        )
+        #: (x0, z_0, par) -> the largest excess of z_0 over the first stage's bounds and
+        #: rows (<= 0: they hold; NaN when z_0 is not finite: fmax drops a NaN, the sum
+        #: carries it)
+        self.stage0_excess = ca.Function(
+            "stage0_excess", [x, z, par], [ca.mmax(excess) + 0 * ca.sum1(z)]
+        )
         self._jac0 = ca.Function("jac0", [x, z, par], [rows, ca.jacobian(rows, z)])
         self._nearest = _nearest_qp(ocp.nz, rows.numel())
         self._w: np.ndarray | None = None
@@ -152,13 +160,7 @@ class StagewiseSolver:
     def stage0_holds(self, z0: np.ndarray, x0: Any, par: Any) -> bool:
         """Whether z_0 satisfies the first stage's bounds and rows within ``tol_stage0``,
         evaluated at z_0 itself (x0 and par as ``StageOCP.initial`` gives them)."""
-        ocp, tol = self.ocp, self.opts["tol_stage0"]
-        if not np.all(np.isfinite(z0)):
-            return False
-        if np.any(z0 < ocp.lbz - tol) or np.any(z0 > ocp.ubz + tol):
-            return False
-        g0 = self._rows0(x0, z0, par).full().ravel()
-        return bool(np.all(g0 >= ocp.lbg0 - tol) and np.all(g0 <= ocp.ubg0 + tol))
+        return bool(float(self.stage0_excess(x0, z0, par)) <= self.opts["tol_stage0"])
 
     def nearest_stage0(self, z_qp: np.ndarray, x0: Any, par: Any) -> np.ndarray | None:
         """The point nearest z_qp that satisfies the first stage's bounds and rows, checked

@@ -35,7 +35,7 @@ import numpy as np
 
 from auvdp_cli.control.nlp.iteration import StagewiseSolver
 from auvdp_cli.control.nlp.solution import Solution
-from auvdp_cli.control.nlp.stagewise import Horizon, StageCode, StageOCP
+from auvdp_cli.control.nlp.stagewise import StageCode, StageOCP
 
 #: The options (``solver_options`` of a scenario entry) and their defaults: ``max_iter``
 #: SQP iterations a sample, ``tol`` the tolerance on the scaled NLP's primal
@@ -96,7 +96,7 @@ class SQPSolver(StagewiseSolver):
             "lbg": ca.DM(h.lbg),
             "ubg": ca.DM(h.ubg),
         }
-        self._after = _after_function(ocp, h)
+        self._after = _after_function(self)
         self._start: dict[str, ca.DM] = {}
 
     @property
@@ -129,7 +129,7 @@ class SQPSolver(StagewiseSolver):
             # converged or not, the iterate warm-starts the next sample: unconverged, it
             # is still nearer the solution than a roll-out, and the next sample goes on
             self._start = dict(zip(("x0", "lam_x0", "lam_g0"), shifted, strict=True))
-            return Solution(self._kept(z), True, its, status, "sqp")
+            return Solution(np.array(z.nonzeros())[self.horizon.keep], True, its, status, "sqp")
         # the iterate misses the first stage's rows or is not finite (a step into NaN
         # dynamics): the next sample starts from a roll-out, and this one applies the
         # iterate projected onto those rows, else the start projected
@@ -143,30 +143,20 @@ class SQPSolver(StagewiseSolver):
                 return Solution(w[self.horizon.keep], True, its, f"{status}, {note}", "sqp")
         return self._failure(its, f"{status}: the first stage's rows fail")
 
-    def _kept(self, z: ca.DM) -> np.ndarray:
-        return np.array(z.nonzeros())[self.horizon.keep]
 
-
-def _after_function(ocp: StageOCP, h: Horizon) -> ca.Function:
-    """(p, w, lam_x, lam_g) -> (excess, finite, w, lam_x and lam_g one stage later).
-
-    ``excess`` is the largest excess of z_0 (w's first entries) over the first stage's
-    bounds and rows at the measured state (<= 0 when they hold; NaN when z_0 is not
-    finite), ``finite`` 0 when every entry of w is finite (else NaN), and the shift is
-    :meth:`.Horizon.shift` and :meth:`.Horizon.shift_multipliers` as index maps.
-    """
+def _after_function(solver: SQPSolver) -> ca.Function:
+    """(p, w, lam_x, lam_g) -> (excess, finite, w, lam_x and lam_g one stage later), in one
+    call: ``excess`` is :attr:`.StagewiseSolver.stage0_excess` of z_0 (w's first entries)
+    at the measured state, ``finite`` 0 when every entry of w is finite (else NaN), and the
+    shift is :meth:`.Horizon.shift` and :meth:`.Horizon.shift_multipliers` as index maps."""
+    ocp, h = solver.ocp, solver.horizon
     p = ca.SX.sym("p", ocp.initial.size1_in(0))
     w, lam_x, lam_g = ca.SX.sym("w", h.size), ca.SX.sym("lam_x", h.size), ca.SX.sym("g", h.rows)
-    z0 = w[: ocp.nz]
     x0, par = ocp.initial(p, ca.DM(ocp.theta))
-    rows = ocp.first(x0, z0, par)[3]
-    excess = ca.vertcat(
-        ca.DM(ocp.lbz) - z0, z0 - ca.DM(ocp.ubz), ca.DM(ocp.lbg0) - rows, rows - ca.DM(ocp.ubg0)
-    )
     w_index = h.shift(np.arange(h.size, dtype=float)).astype(int).tolist()
     g_index = h.shift_multipliers(np.arange(h.rows, dtype=float)).astype(int).tolist()
     outputs = [
-        ca.mmax(excess) + 0 * ca.sum1(z0),  # fmax drops NaN: the sum carries it
+        solver.stage0_excess(x0, w[: ocp.nz], par),
         0 * ca.sum1(w),
         w[w_index],
         lam_x[w_index],

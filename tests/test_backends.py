@@ -160,7 +160,8 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
     before = len(backends.compiled_libraries())
     build("inmpc", "sqp", "controllers.inmpc.horizon=1")
     built = backends.compiled_libraries()[before:]
-    assert len(built) == 1  # the stage code, whatever the horizon
+    # the stage code, whatever the horizon, and the C driver that loops over the stages
+    assert sorted(p.name.split("-")[0] for p in built) == ["driver", "stages"]
     assert sorted(tmp_path.glob("*.so")) == sorted(built)
     stamps = {p: p.stat().st_mtime_ns for p in built}
     ctrl, _ = build(

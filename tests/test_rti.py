@@ -15,6 +15,7 @@ import pytest
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.control import make_controller
 from auvdp_cli.control.nlp import backends
+from auvdp_cli.control.nlp.driver import DriverSolver
 from auvdp_cli.model.allocation import scenario_box
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import FALCON
@@ -44,7 +45,7 @@ def test_prediction_with_dt_as_input_is_the_vehicles(method: str, substeps: int)
 
 
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
-def test_qp_is_the_transcribed_nlps_linearization(name: str) -> None:
+def test_qp_is_the_transcribed_nlps_linearization(name: str, portable) -> None:
     """At a random iterate, the assembled QP's gradient and Jacobian are those of the whole
     transcribed NLP (dynamics rows with the opposite sign: F - x_next), and its
     Gauss-Newton Hessian is the exact Hessian of the NLP's cost (quadratic in (x, tau)
@@ -142,7 +143,7 @@ def test_every_applied_input_satisfies_the_exact_stage0_constraints(
             assert np.max(np.abs(tau - tau_a_hand(e))) <= 100 / (2 * FALCON.b_plus) + TOL  # (19e)
 
 
-def test_softened_rows_are_exact_when_feasible() -> None:
+def test_softened_rows_are_exact_when_feasible(portable) -> None:
     """The L1 penalty of (19d) beyond stage 0 is exact: on the paper scenario no slack is
     used (the softened NLP's solution is the hard one's)."""
     ctrl, s = build("inmpc", "controllers.inmpc.horizon=10")
@@ -160,7 +161,7 @@ def test_softened_rows_are_exact_when_feasible() -> None:
     assert finished >= 25
 
 
-def test_shift_moves_every_stage_one_back() -> None:
+def test_shift_moves_every_stage_one_back(portable) -> None:
     ctrl, _ = build("inmpc", "controllers.inmpc.horizon=4")
     horizon = ctrl.solver.horizon
     nz, block = ctrl.solver.ocp.nz, horizon.block
@@ -183,8 +184,10 @@ def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, mo
     before = len(backends.compiled_libraries())
     first, _ = build("inmpc", "controllers.inmpc.horizon=2")
     built = backends.compiled_libraries()[before:]
-    assert len(built) == 1 and sorted(tmp_path.glob("*.so")) == list(built)
-    assert first.solver.horizon.assemble is not None
+    # the stage code, and the C driver that loops over the stages (driver.c)
+    assert sorted(p.name.split("-")[0] for p in built) == ["driver", "stages"]
+    assert sorted(tmp_path.glob("*.so")) == sorted(built)
+    assert isinstance(first.solver, DriverSolver)
     stamp = built[0].stat().st_mtime_ns
     for overrides in (
         ["controllers.inmpc.horizon=7"],
@@ -198,7 +201,7 @@ def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, mo
         ctrl, _ = build("inmpc", *overrides)
         assert backends.compiled_libraries()[before:] == built
         assert ctrl.step(STATES[1])[1].success
-    assert built[0].stat().st_mtime_ns == stamp and sorted(tmp_path.glob("*.so")) == list(built)
+    assert built[0].stat().st_mtime_ns == stamp and sorted(tmp_path.glob("*.so")) == sorted(built)
 
 
 def test_rated_cost_and_options() -> None:

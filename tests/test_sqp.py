@@ -28,7 +28,7 @@ def build(name: str, *overrides: str):
 
 @pytest.mark.parametrize("config", ["paper.yaml", "smooth.yaml"])
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
-def test_sqp_functions_are_the_transcribed_nlps(name: str, config: str) -> None:
+def test_sqp_functions_are_the_transcribed_nlps(name: str, config: str, portable) -> None:
     """At a random iterate and random multipliers, the functions sqpmethod evaluates (cost,
     gradient, rows, Jacobian, exact Hessian of the Lagrangian, all gathered from the
     stage code) equal those of the whole NLP as transcribed and differentiated by CasADi

@@ -26,7 +26,10 @@ solver. Backends:
 functions and their derivatives, once per controller kind and cached on disk
 (:func:`cache_dir`), keyed by a hash of the generated source, which depends on neither
 the horizon nor dt (:mod:`.stagewise`); a second horizon, sampling period or sweep point
-compiles nothing. Without a working C compiler they run in CasADi's virtual machine.
+compiles nothing. Their iteration runs in C (:mod:`.driver`: one call a sample loops over
+the stages, fills HPIPM's QP and solves it), compiled once for every controller. Without a
+working C compiler (or with ``AUVDP_DRIVER=0``) the Python loops of :mod:`.iteration` and
+:mod:`.sqp` run the same NLP instead, the stage functions in CasADi's virtual machine.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from auvdp_cli.control.nlp import driver
 from auvdp_cli.control.nlp.cache import COMPILER, cache_dir, compiled_libraries
 from auvdp_cli.control.nlp.iteration import StagewiseSolver
 from auvdp_cli.control.nlp.solution import Solution
@@ -223,8 +227,12 @@ def make_solver(
             if stages is None:
                 raise SolverError(f"controller {name!r}: the {backend} backend needs the stages")
             code = compile_stages(stages)
+            N = problem.stages.N
+            compiled = driver.make(backend, stages, code, N, options)
+            if compiled is not None:
+                return compiled
             kind = SQPSolver if backend == "sqp" else StagewiseSolver
-            return kind(stages, code, problem.stages.N, options)
+            return kind(stages, code, N, options)
     except (RuntimeError, ValueError) as exc:
         raise SolverError(
             f"controller {name!r}: cannot build the {backend} solver: {exc}"

@@ -46,16 +46,19 @@ def source_of(functions: Sequence[ca.Function], name: str = "auvdp_nlp") -> str:
     return str(generator.dump())
 
 
-def library(source: str, prefix: str) -> tuple[Path | None, str]:
+def library(source: str, prefix: str, flags: Sequence[str] = ()) -> tuple[Path | None, str]:
     """The compiled library of a C source, from the cache or compiled now, and why not
-    (no compiler, gcc's message) when it is None."""
-    tag = "\n".join([source, COMPILER, *CFLAGS, ca.CasadiMeta.version(), platform.machine()])
+    (no compiler, gcc's message) when it is None; ``flags`` are the compiler's and
+    linker's beyond :data:`CFLAGS` (part of the hash)."""
+    tag = "\n".join(
+        [source, COMPILER, *CFLAGS, *flags, ca.CasadiMeta.version(), platform.machine()]
+    )
     path = cache_dir() / f"{prefix}-{hashlib.sha256(tag.encode()).hexdigest()[:20]}.so"
     if path.exists():
         return path, ""
     if shutil.which(COMPILER) is None:
         return None, f"no C compiler {COMPILER!r}"
-    problem = _compile(source, path)
+    problem = _compile(source, path, flags)
     return (None, problem) if problem else (path, "")
 
 
@@ -63,14 +66,14 @@ class _CompileError(Exception):
     """gcc refused the generated source (the message is gcc's)."""
 
 
-def _compile(source: str, path: Path) -> str:
+def _compile(source: str, path: Path, flags: Sequence[str] = ()) -> str:
     """Compile into the cache under a temporary name, then rename, so that concurrent
     builds of the same code are safe; the error message, or "" on success."""
     try:
         with tempfile.TemporaryDirectory() as tmp, atomic_path(path) as partial:
             code = Path(tmp, "auvdp_nlp.c")
             code.write_text(source)
-            command = [COMPILER, *CFLAGS, str(code), "-o", str(partial), "-lm"]
+            command = [COMPILER, *CFLAGS, str(code), "-o", str(partial), *flags, "-lm"]
             done = subprocess.run(command, capture_output=True, text=True, check=False)
             if done.returncode != 0:
                 raise _CompileError(done.stderr.strip()[:300])

@@ -70,6 +70,14 @@ class StagewiseSolver:
     def __init__(
         self, ocp: StageOCP, code: StageCode, N: int, options: Mapping[str, object]
     ) -> None:
+        self._configure(ocp, options)
+        penalty = self.opts.get("penalty", 0.0)  # only softened rows have one
+        self.horizon = Horizon(ocp, code, N, penalty, self.soften)
+        self._w: np.ndarray | None = None
+        self._lam = np.zeros(self.horizon.rows)
+
+    def _configure(self, ocp: StageOCP, options: Mapping[str, object]) -> None:
+        """The options, and the first stage's check and projection."""
         unknown = sorted(set(options) - set(self.defaults))
         if unknown:
             known = ", ".join(self.defaults)
@@ -82,8 +90,6 @@ class StagewiseSolver:
         self.opts = {k: float(v) for k, v in opts.items()}  # type: ignore[arg-type]
         self.max_iter = int(self.opts["max_iter"])
         self.ocp = ocp
-        penalty = self.opts.get("penalty", 0.0)  # only softened rows have one
-        self.horizon = Horizon(ocp, code, N, penalty, self.soften)
         self.rescues = 0  # no rescue solver: always 0
         self._theta = ca.DM(ocp.theta)
         x, z, par = (ca.SX.sym(n, ocp.first.size1_in(i)) for i, n in enumerate("xzp"))
@@ -99,8 +105,6 @@ class StagewiseSolver:
         )
         self._jac0 = ca.Function("jac0", [x, z, par], [rows, ca.jacobian(rows, z)])
         self._nearest = _nearest_qp(ocp.nz, rows.numel())
-        self._w: np.ndarray | None = None
-        self._lam = np.zeros(self.horizon.rows)
 
     @property
     def warm(self) -> bool:

@@ -1,0 +1,559 @@
+/* The stage-wise SQP iteration of auvdp, in C: the loop over the stages that evaluates the
+ * compiled stage functions (casadi code, called through function pointers), fills HPIPM's
+ * OCP QP stage by stage, solves it and takes the step, all in one call a sample.
+ *
+ * Nothing here depends on the horizon or on the controller: N, the sizes and the stage
+ * functions are given at run time (driver.py), so this file is compiled once.
+ *
+ * The iterate w is ordered [z_0, x_1, z_1, ..., x_{N-1}, z_{N-1}, x_N] (x_0 is the measured
+ * state). HPIPM's stage k has the state step dx_k (none at k = 0) and the input step dz_k
+ * (none at k = N): dx_{k+1} = A_k dx_k + B_k dz_k + (F_k - x_{k+1}); its cost is the stage's
+ * Hessian block and gradient; its rows lg <= C dx + D dz <= ug are the path rows, bounds
+ * relative to the iterate; the decisions' bounds are boxes on dz. Rows marked soft get
+ * HPIPM's slacks with an L1 penalty (and a tiny quadratic one). Infinite bounds are masked.
+ *
+ * Multipliers in the stage Lagrangian cost + lam_x^T x_next + lam_g^T g: lam_x = pi_k
+ * (HPIPM's multiplier of the dynamics), lam_g = lam_ug - lam_lg.
+ */
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "hpipm_d_ocp_qp.h"
+#include "hpipm_d_ocp_qp_dim.h"
+#include "hpipm_d_ocp_qp_ipm.h"
+#include "hpipm_d_ocp_qp_sol.h"
+
+typedef long long cint;
+typedef int (*stage_fn)(const double **arg, double **res, cint *iw, double *w, int mem);
+
+/* the stage functions, in the order of stagewise.CODE_FIELDS */
+enum { FIRST, STAGE, TERMINAL, FIRST_H, STAGE_H, TERMINAL_H, FIRST_V, STAGE_V, TERMINAL_V, NFN };
+
+typedef struct {
+  int N, nx, nz, ng0, ng, ns, npar;
+  stage_fn fn[NFN];
+  double *lbz, *ubz, *lbg0, *ubg0, *lbg, *ubg; /* bounds (inf allowed) */
+  int *soft;                                   /* ns row indices of a generic stage's g */
+  double penalty, slack_reg;
+  /* casadi work */
+  const double **arg;
+  double **res;
+  cint *iw;
+  double *cw;
+  /* HPIPM */
+  struct d_ocp_qp_dim dim;
+  struct d_ocp_qp qp;
+  struct d_ocp_qp_sol sol;
+  struct d_ocp_qp_ipm_arg ipm;
+  struct d_ocp_qp_ipm_ws ws;
+  void *mem, *dim_mem, *arg_mem;
+  /* per-stage values at the iterate */
+  double *xn, *A, *B, *g, *C, *D, *q, *H, *cost; /* stage k's at offsets, see below */
+  double *tmp;                                   /* scratch */
+  /* multipliers of the last QP: pi (N x nx), lam_g (ng0 + (N - 1) ng), bounds' */
+  double *pi, *lam_g, *lam_z;
+  double *w_trial;
+  int size, rows;
+} driver;
+
+static int imax(int a, int b) { return a > b ? a : b; }
+
+/* offsets of stage k's blocks in the per-stage arrays (k = 0 the first stage) */
+#define XN(d, k) ((d)->xn + (size_t)(k) * (d)->nx)
+#define AK(d, k) ((d)->A + (size_t)(k) * (d)->nx * (d)->nx)
+#define BK(d, k) ((d)->B + (size_t)(k) * (d)->nx * (d)->nz)
+#define GK(d, k) ((d)->g + (size_t)(k) * imax((d)->ng0, (d)->ng))
+#define CK(d, k) ((d)->C + (size_t)(k) * imax((d)->ng0, (d)->ng) * (d)->nx)
+#define DK(d, k) ((d)->D + (size_t)(k) * imax((d)->ng0, (d)->ng) * (d)->nz)
+#define QK(d, k) ((d)->q + (size_t)(k) * ((d)->nx + (d)->nz))
+#define HK(d, k) ((d)->H + (size_t)(k) * ((d)->nx + (d)->nz) * ((d)->nx + (d)->nz))
+
+/* the iterate's blocks: z_k (k = 0 .. N-1), x_k (k = 1 .. N) */
+static double *z_of(driver *d, double *w, int k) {
+  return w + (k == 0 ? 0 : d->nz + (size_t)(k - 1) * (d->nx + d->nz) + d->nx);
+}
+static double *x_of(driver *d, double *w, int k) {
+  return w + d->nz + (size_t)(k - 1) * (d->nx + d->nz);
+}
+
+static void *take(char **p, size_t bytes) {
+  void *out = *p;
+  *p += (bytes + 63) / 64 * 64;
+  return out;
+}
+
+static int call(driver *d, int f) { return d->fn[f](d->arg, d->res, d->iw, d->cw, 0); }
+
+driver *auvdp_create(int N, int nx, int nz, int ng0, int ng, int ns, int npar, void **fns,
+                     const double *bounds, const int *soft, double penalty, double slack_reg,
+                     const cint *work, int mode, int iter_max, double tol) {
+  driver *d = calloc(1, sizeof(driver));
+  int k, i, ngm = imax(ng0, ng), nv = nx + nz;
+  if (!d) return NULL;
+  d->N = N, d->nx = nx, d->nz = nz, d->ng0 = ng0, d->ng = ng, d->ns = ns, d->npar = npar;
+  for (i = 0; i < NFN; ++i) d->fn[i] = (stage_fn)fns[i];
+  d->penalty = penalty, d->slack_reg = slack_reg;
+  d->size = nz + (N - 1) * nv + nx;
+  d->rows = ng0 + (N - 1) * ng;
+
+  int *nxs = calloc(N + 1, sizeof(int)), *nus = calloc(N + 1, sizeof(int));
+  int *nbx = calloc(N + 1, sizeof(int)), *nbu = calloc(N + 1, sizeof(int));
+  int *ngs = calloc(N + 1, sizeof(int)), *nss = calloc(N + 1, sizeof(int));
+  for (k = 0; k <= N; ++k) {
+    nxs[k] = k == 0 ? 0 : nx;
+    nus[k] = k == N ? 0 : nz;
+    nbu[k] = nus[k];
+    ngs[k] = k == 0 ? ng0 : (k == N ? 0 : ng);
+    nss[k] = (k == 0 || k == N) ? 0 : ns;
+  }
+  size_t bytes = d_ocp_qp_dim_memsize(N) + 64;
+  d->dim_mem = malloc(bytes);
+  d_ocp_qp_dim_create(N, &d->dim, d->dim_mem);
+  d_ocp_qp_dim_set_all(nxs, nus, nbx, nbu, ngs, nss, &d->dim);
+  free(nxs), free(nus), free(nbx), free(nbu), free(ngs), free(nss);
+
+  size_t sizes[4] = {d_ocp_qp_memsize(&d->dim), d_ocp_qp_sol_memsize(&d->dim),
+                     d_ocp_qp_ipm_arg_memsize(&d->dim), 0};
+  size_t values = sizeof(double) * ((size_t)N * nx + (size_t)N * nx * nx + (size_t)N * nx * nz +
+                                    (size_t)N * ngm * (1 + nx + nz) + (size_t)N * nv +
+                                    (size_t)N * nv * nv + N + 8 * (size_t)(nv + ngm) * (nv + 1) +
+                                    (size_t)N * nx + d->rows + (size_t)N * 2 * nz + d->size);
+  size_t cbytes = sizeof(double *) * (work[0] + work[1]) + sizeof(cint) * work[2] +
+                  sizeof(double) * work[3];
+  size_t fixed = sizeof(double) * (2 * nz + 2 * ng0 + 2 * ng) + sizeof(int) * (ns + 1);
+  /* the workspace's size needs the arguments set first */
+  d->arg_mem = malloc(sizes[2] + 64);
+  d_ocp_qp_ipm_arg_create(&d->dim, &d->ipm, d->arg_mem);
+  d_ocp_qp_ipm_arg_set_default((enum hpipm_mode)mode, &d->ipm);
+  d_ocp_qp_ipm_arg_set_iter_max(&iter_max, &d->ipm);
+  d_ocp_qp_ipm_arg_set_tol_stat(&tol, &d->ipm);
+  d_ocp_qp_ipm_arg_set_tol_eq(&tol, &d->ipm);
+  d_ocp_qp_ipm_arg_set_tol_ineq(&tol, &d->ipm);
+  d_ocp_qp_ipm_arg_set_tol_comp(&tol, &d->ipm);
+  sizes[3] = d_ocp_qp_ipm_ws_memsize(&d->dim, &d->ipm);
+  bytes = sizes[0] + sizes[1] + sizes[3] + values + cbytes + fixed + 64 * 40;
+  d->mem = calloc(1, bytes);
+  if (!d->mem) return NULL;
+  char *p = d->mem;
+  d_ocp_qp_create(&d->dim, &d->qp, take(&p, sizes[0]));
+  d_ocp_qp_sol_create(&d->dim, &d->sol, take(&p, sizes[1]));
+  d_ocp_qp_ipm_ws_create(&d->dim, &d->ipm, &d->ws, take(&p, sizes[3]));
+  d->arg = take(&p, sizeof(double *) * work[0]);
+  d->res = take(&p, sizeof(double *) * work[1]);
+  d->iw = take(&p, sizeof(cint) * work[2]);
+  d->cw = take(&p, sizeof(double) * work[3]);
+  d->xn = take(&p, sizeof(double) * N * nx);
+  d->A = take(&p, sizeof(double) * N * nx * nx);
+  d->B = take(&p, sizeof(double) * N * nx * nz);
+  d->g = take(&p, sizeof(double) * N * ngm);
+  d->C = take(&p, sizeof(double) * N * ngm * nx);
+  d->D = take(&p, sizeof(double) * N * ngm * nz);
+  d->q = take(&p, sizeof(double) * (N + 1) * nv);
+  d->H = take(&p, sizeof(double) * (N + 1) * nv * nv);
+  d->cost = take(&p, sizeof(double) * (N + 1));
+  d->tmp = take(&p, sizeof(double) * 8 * (nv + ngm) * (nv + 1));
+  d->pi = take(&p, sizeof(double) * N * nx);
+  d->lam_g = take(&p, sizeof(double) * (d->rows + 1));
+  d->lam_z = take(&p, sizeof(double) * N * 2 * nz);
+  d->w_trial = take(&p, sizeof(double) * d->size);
+  d->lbz = take(&p, sizeof(double) * nz);
+  d->ubz = take(&p, sizeof(double) * nz);
+  d->lbg0 = take(&p, sizeof(double) * (ng0 + 1));
+  d->ubg0 = take(&p, sizeof(double) * (ng0 + 1));
+  d->lbg = take(&p, sizeof(double) * (ng + 1));
+  d->ubg = take(&p, sizeof(double) * (ng + 1));
+  d->soft = take(&p, sizeof(int) * (ns + 1));
+  memcpy(d->lbz, bounds, sizeof(double) * nz);
+  memcpy(d->ubz, bounds + nz, sizeof(double) * nz);
+  memcpy(d->lbg0, bounds + 2 * nz, sizeof(double) * ng0);
+  memcpy(d->ubg0, bounds + 2 * nz + ng0, sizeof(double) * ng0);
+  memcpy(d->lbg, bounds + 2 * nz + 2 * ng0, sizeof(double) * ng);
+  memcpy(d->ubg, bounds + 2 * nz + 2 * ng0 + ng, sizeof(double) * ng);
+  memcpy(d->soft, soft, sizeof(int) * ns);
+
+  /* the structure that never changes: box indices, soft rows, their penalty */
+  int *idx = (int *)d->tmp;
+  for (i = 0; i < nz; ++i) idx[i] = i;
+  for (k = 0; k < N; ++k) d_ocp_qp_set_idxbu(k, idx, &d->qp);
+  double *zl = d->tmp + nz, *Zl = zl + ns + 1, *zero = Zl + ns + 1;
+  int *sidx = (int *)(zero + ns + 1);
+  for (i = 0; i < ns; ++i) zl[i] = penalty, Zl[i] = slack_reg, zero[i] = 0.0, sidx[i] = nz + soft[i];
+  for (k = 1; k < N && ns > 0; ++k) {
+    d_ocp_qp_set_idxs(k, sidx, &d->qp);
+    d_ocp_qp_set_Zl(k, Zl, &d->qp), d_ocp_qp_set_Zu(k, Zl, &d->qp);
+    d_ocp_qp_set_zl(k, zl, &d->qp), d_ocp_qp_set_zu(k, zl, &d->qp);
+    d_ocp_qp_set_lls(k, zero, &d->qp), d_ocp_qp_set_lus(k, zero, &d->qp);
+  }
+  return d;
+}
+
+void auvdp_free(driver *d) {
+  if (!d) return;
+  free(d->mem), free(d->dim_mem), free(d->arg_mem);
+  free(d);
+}
+
+/* lo <= v + dv <= up as bounds on dv, infinite ones masked: writes lo - v, up - v, masks */
+static void relative(int n, const double *lo, const double *up, const double *v, double *l,
+                     double *u, double *ml, double *mu) {
+  for (int i = 0; i < n; ++i) {
+    ml[i] = isfinite(lo[i]) ? 1.0 : 0.0, mu[i] = isfinite(up[i]) ? 1.0 : 0.0;
+    l[i] = ml[i] ? lo[i] - v[i] : 0.0, u[i] = mu[i] ? up[i] - v[i] : 0.0;
+  }
+}
+
+/* sum of max(0, v - up) + max(0, lo - v) */
+static double excess(int n, const double *lo, const double *up, const double *v) {
+  double s = 0.0;
+  for (int i = 0; i < n; ++i) s += fmax(0.0, v[i] - up[i]) + fmax(0.0, lo[i] - v[i]);
+  return s;
+}
+
+/* The stage functions' values and derivatives at w: fills xn, A, B, g, C, D, q, cost.
+ * Returns the NLP's L1 constraint violation (the soft rows' counted too) or NaN. */
+static double evaluate(driver *d, const double *x0, const double *par, double *w, double *cost) {
+  int N = d->N, nx = d->nx, nz = d->nz, k;
+  double viol = 0.0, f = 0.0;
+  d->arg[0] = x0, d->arg[1] = z_of(d, w, 0), d->arg[2] = par;
+  d->res[0] = XN(d, 0), d->res[1] = BK(d, 0), d->res[2] = GK(d, 0), d->res[3] = DK(d, 0);
+  d->res[4] = QK(d, 0), d->res[5] = d->cost;
+  if (call(d, FIRST)) return NAN;
+  for (k = 1; k < N; ++k) {
+    d->arg[0] = x_of(d, w, k), d->arg[1] = z_of(d, w, k), d->arg[2] = par;
+    d->res[0] = XN(d, k), d->res[1] = AK(d, k), d->res[2] = BK(d, k), d->res[3] = GK(d, k);
+    d->res[4] = CK(d, k), d->res[5] = DK(d, k), d->res[6] = QK(d, k), d->res[7] = d->cost + k;
+    if (call(d, STAGE)) return NAN;
+  }
+  d->arg[0] = x_of(d, w, N), d->arg[1] = par;
+  d->res[0] = QK(d, N), d->res[1] = d->cost + N;
+  if (call(d, TERMINAL)) return NAN;
+  for (k = 0; k < N; ++k) {
+    const double *next = x_of(d, w, k + 1);
+    for (int i = 0; i < nx; ++i) viol += fabs(XN(d, k)[i] - next[i]);
+    viol += k == 0 ? excess(d->ng0, d->lbg0, d->ubg0, GK(d, 0))
+                   : excess(d->ng, d->lbg, d->ubg, GK(d, k));
+    viol += excess(nz, d->lbz, d->ubz, z_of(d, w, k));
+  }
+  for (k = 0; k <= N; ++k) f += d->cost[k];
+  *cost = f;
+  return viol;
+}
+
+/* The merit at w: cost + penalty L1 violation (values only) */
+static double merit(driver *d, const double *x0, const double *par, double *w, double mu) {
+  int N = d->N, nx = d->nx, nz = d->nz, k;
+  double f = 0.0, viol = 0.0, c;
+  double *xn = d->tmp, *g = xn + nx;
+  for (k = 0; k < N; ++k) {
+    d->arg[0] = k == 0 ? x0 : x_of(d, w, k), d->arg[1] = z_of(d, w, k), d->arg[2] = par;
+    d->res[0] = xn, d->res[1] = g, d->res[2] = &c;
+    if (call(d, k == 0 ? FIRST_V : STAGE_V)) return NAN;
+    f += c;
+    const double *next = x_of(d, w, k + 1);
+    for (int i = 0; i < nx; ++i) viol += fabs(xn[i] - next[i]);
+    viol += k == 0 ? excess(d->ng0, d->lbg0, d->ubg0, g) : excess(d->ng, d->lbg, d->ubg, g);
+    viol += excess(nz, d->lbz, d->ubz, z_of(d, w, k));
+  }
+  d->arg[0] = x_of(d, w, N), d->arg[1] = par, d->res[0] = &c;
+  if (call(d, TERMINAL_V)) return NAN;
+  return f + c + mu * viol;
+}
+
+/* The Hessian blocks at w with the multipliers pi, lam_g (zero: Gauss-Newton, the cost's):
+ * exact (the Lagrangian's as it is) or convexified */
+static int hessians(driver *d, const double *x0, const double *par, double *w, int exact,
+                    int use_lam) {
+  int N = d->N, nx = d->nx, k;
+  double *zeros = d->tmp;
+  memset(zeros, 0, sizeof(double) * (nx + imax(d->ng0, d->ng)));
+  for (k = 0; k < N; ++k) {
+    d->arg[0] = k == 0 ? x0 : x_of(d, w, k), d->arg[1] = z_of(d, w, k), d->arg[2] = par;
+    d->arg[3] = use_lam ? d->pi + (size_t)k * nx : zeros;
+    d->arg[4] = !use_lam ? zeros : (k == 0 ? d->lam_g : d->lam_g + d->ng0 + (size_t)(k - 1) * d->ng);
+    d->res[0] = exact ? NULL : HK(d, k), d->res[1] = exact ? HK(d, k) : NULL;
+    if (call(d, k == 0 ? FIRST_H : STAGE_H)) return 1;
+  }
+  d->arg[0] = x_of(d, w, N), d->arg[1] = par;
+  d->res[0] = exact ? NULL : HK(d, N), d->res[1] = exact ? HK(d, N) : NULL;
+  return call(d, TERMINAL_H);
+}
+
+/* Whether the QP's Hessian is positive definite on the null space of its dynamics: the
+ * backward Riccati recursion of the equality-constrained QP, P_N = Q_N, P_k = Q + A'PA -
+ * (S + B'PA)' (R + B'PB)^-1 (S + B'PA), each R + B'PB Cholesky-factorized (a sufficient
+ * condition for the QP to be convex whatever its active set) */
+static int convex(driver *d) {
+  int N = d->N, nx = d->nx, nz = d->nz, nv = nx + nz, k, i, j, l;
+  double *P = d->tmp, *BP = P + nx * nx, *Rb = BP + nz * nx, *Sb = Rb + nz * nz;
+  double *Qb = Sb + nz * nx, *AP = Qb + nx * nx;
+  const double *HN = HK(d, N);
+  for (i = 0; i < nx * nx; ++i) P[i] = HN[i];
+  for (k = N - 1; k >= 0; --k) {
+    const double *A = AK(d, k), *B = BK(d, k), *H = HK(d, k);
+    int ox = k == 0 ? 0 : nx, stride = k == 0 ? nz : nv; /* stage 0's block is z only */
+    for (i = 0; i < nz; ++i) /* BP = B' P */
+      for (j = 0; j < nx; ++j) {
+        double s = 0.0;
+        for (l = 0; l < nx; ++l) s += B[l + i * nx] * P[l + j * nx];
+        BP[i + j * nz] = s;
+      }
+    for (i = 0; i < nz; ++i) /* Rb = R + B'PB */
+      for (j = 0; j < nz; ++j) {
+        double s = H[ox + i + (ox + j) * stride];
+        for (l = 0; l < nx; ++l) s += BP[i + l * nz] * B[l + j * nx];
+        Rb[i + j * nz] = s;
+      }
+    for (j = 0; j < nz; ++j) { /* Cholesky, in place (lower) */
+      double djj = Rb[j + j * nz];
+      for (l = 0; l < j; ++l) djj -= Rb[j + l * nz] * Rb[j + l * nz];
+      if (!(djj > 1e-10 * (1.0 + fabs(Rb[j + j * nz])))) return 0;
+      djj = sqrt(djj);
+      Rb[j + j * nz] = djj;
+      for (i = j + 1; i < nz; ++i) {
+        double s = Rb[i + j * nz];
+        for (l = 0; l < j; ++l) s -= Rb[i + l * nz] * Rb[j + l * nz];
+        Rb[i + j * nz] = s / djj;
+      }
+    }
+    if (k == 0) return 1;
+    for (i = 0; i < nz; ++i) /* Sb = S + B'PA */
+      for (j = 0; j < nx; ++j) {
+        double s = H[nx + i + j * nv];
+        for (l = 0; l < nx; ++l) s += BP[i + l * nz] * A[l + j * nx];
+        Sb[i + j * nz] = s;
+      }
+    for (i = 0; i < nx; ++i) /* AP = A' P */
+      for (j = 0; j < nx; ++j) {
+        double s = 0.0;
+        for (l = 0; l < nx; ++l) s += A[l + i * nx] * P[l + j * nx];
+        AP[i + j * nx] = s;
+      }
+    for (i = 0; i < nx; ++i) /* Qb = Q + A'PA */
+      for (j = 0; j < nx; ++j) {
+        double s = H[i + j * nv];
+        for (l = 0; l < nx; ++l) s += AP[i + l * nx] * A[l + j * nx];
+        Qb[i + j * nx] = s;
+      }
+    for (j = 0; j < nx; ++j) /* Sb <- L^-1 Sb (forward substitution) */
+      for (i = 0; i < nz; ++i) {
+        double s = Sb[i + j * nz];
+        for (l = 0; l < i; ++l) s -= Rb[i + l * nz] * Sb[l + j * nz];
+        Sb[i + j * nz] = s / Rb[i + i * nz];
+      }
+    for (i = 0; i < nx; ++i) /* P = Qb - Sb' Sb, symmetrized */
+      for (j = 0; j <= i; ++j) {
+        double s = 0.5 * (Qb[i + j * nx] + Qb[j + i * nx]);
+        for (l = 0; l < nz; ++l) s -= Sb[l + i * nz] * Sb[l + j * nz];
+        P[i + j * nx] = P[j + i * nx] = s;
+      }
+  }
+  return 1;
+}
+
+/* HPIPM's QP at w from the evaluated stages */
+static void fill(driver *d, double *w) {
+  int N = d->N, nx = d->nx, nz = d->nz, nv = nx + nz, k, i, j;
+  double *b = d->tmp, *Q = b + nx, *S = Q + nx * nx, *R = S + nz * nx;
+  double *l = R + nz * nz, *u = l + nv + d->ng0 + d->ng, *ml = u + nv + d->ng0 + d->ng;
+  double *mu = ml + nv + d->ng0 + d->ng;
+  for (k = 0; k < N; ++k) {
+    const double *next = x_of(d, w, k + 1);
+    for (i = 0; i < nx; ++i) b[i] = XN(d, k)[i] - next[i];
+    d_ocp_qp_set_b(k, b, &d->qp);
+    d_ocp_qp_set_B(k, BK(d, k), &d->qp);
+    relative(nz, d->lbz, d->ubz, z_of(d, w, k), l, u, ml, mu);
+    d_ocp_qp_set_lbu(k, l, &d->qp), d_ocp_qp_set_ubu(k, u, &d->qp);
+    d_ocp_qp_set_lbu_mask(k, ml, &d->qp), d_ocp_qp_set_ubu_mask(k, mu, &d->qp);
+    if (k == 0) {
+      d_ocp_qp_set_R(0, HK(d, 0), &d->qp);
+      d_ocp_qp_set_r(0, QK(d, 0), &d->qp);
+      if (d->ng0) {
+        d_ocp_qp_set_D(0, DK(d, 0), &d->qp);
+        relative(d->ng0, d->lbg0, d->ubg0, GK(d, 0), l, u, ml, mu);
+        d_ocp_qp_set_lg(0, l, &d->qp), d_ocp_qp_set_ug(0, u, &d->qp);
+        d_ocp_qp_set_lg_mask(0, ml, &d->qp), d_ocp_qp_set_ug_mask(0, mu, &d->qp);
+      }
+      continue;
+    }
+    d_ocp_qp_set_A(k, AK(d, k), &d->qp);
+    const double *H = HK(d, k); /* [x; z] x [x; z], column-major */
+    for (j = 0; j < nx; ++j) {
+      for (i = 0; i < nx; ++i) Q[i + j * nx] = H[i + j * nv];
+      for (i = 0; i < nz; ++i) S[i + j * nz] = H[nx + i + j * nv];
+    }
+    for (j = 0; j < nz; ++j)
+      for (i = 0; i < nz; ++i) R[i + j * nz] = H[nx + i + (nx + j) * nv];
+    d_ocp_qp_set_Q(k, Q, &d->qp), d_ocp_qp_set_S(k, S, &d->qp), d_ocp_qp_set_R(k, R, &d->qp);
+    d_ocp_qp_set_q(k, QK(d, k), &d->qp), d_ocp_qp_set_r(k, QK(d, k) + nx, &d->qp);
+    if (d->ng) {
+      d_ocp_qp_set_C(k, CK(d, k), &d->qp), d_ocp_qp_set_D(k, DK(d, k), &d->qp);
+      relative(d->ng, d->lbg, d->ubg, GK(d, k), l, u, ml, mu);
+      d_ocp_qp_set_lg(k, l, &d->qp), d_ocp_qp_set_ug(k, u, &d->qp);
+      d_ocp_qp_set_lg_mask(k, ml, &d->qp), d_ocp_qp_set_ug_mask(k, mu, &d->qp);
+    }
+  }
+  d_ocp_qp_set_Q(N, HK(d, N), &d->qp);
+  d_ocp_qp_set_q(N, QK(d, N), &d->qp);
+}
+
+/* The QP's step into dw, its multipliers into pi, lam_g, lam_z; max |dw| */
+static double step(driver *d, double *dw) {
+  int N = d->N, nx = d->nx, nz = d->nz, k, i;
+  double big = 0.0, *lo = d->tmp, *up = lo + imax(d->ng0, d->ng);
+  for (k = 0; k < N; ++k) {
+    d_ocp_qp_sol_get_u(k, &d->sol, z_of(d, dw, k));
+    d_ocp_qp_sol_get_x(k + 1, &d->sol, x_of(d, dw, k + 1));
+    d_ocp_qp_sol_get_pi(k, &d->sol, d->pi + (size_t)k * nx);
+    int n = k == 0 ? d->ng0 : d->ng;
+    double *lam = k == 0 ? d->lam_g : d->lam_g + d->ng0 + (size_t)(k - 1) * d->ng;
+    if (n) {
+      d_ocp_qp_sol_get_lam_lg(k, &d->sol, lo);
+      d_ocp_qp_sol_get_lam_ug(k, &d->sol, up);
+      for (i = 0; i < n; ++i) lam[i] = up[i] - lo[i];
+    }
+    d_ocp_qp_sol_get_lam_lbu(k, &d->sol, lo);
+    d_ocp_qp_sol_get_lam_ubu(k, &d->sol, up);
+    for (i = 0; i < nz; ++i) d->lam_z[(size_t)k * nz + i] = up[i] - lo[i];
+  }
+  for (i = 0; i < d->size; ++i) big = fmax(big, fabs(dw[i]));
+  return big;
+}
+
+/* The inf-norm of the NLP's Lagrangian gradient at the evaluated iterate with the last QP's
+ * multipliers (the SQP's stationarity test) */
+static double stationarity(driver *d) {
+  int N = d->N, nx = d->nx, nz = d->nz, nv = nx + nz, k, i, j;
+  double worst = 0.0;
+  for (k = 0; k < N; ++k) {
+    int n = k == 0 ? d->ng0 : d->ng;
+    const double *lam = k == 0 ? d->lam_g : d->lam_g + d->ng0 + (size_t)(k - 1) * d->ng;
+    const double *pi = d->pi + (size_t)k * nx, *grad = QK(d, k);
+    const double *gz = k == 0 ? grad : grad + nx;
+    for (j = 0; j < nz; ++j) { /* d/dz_k */
+      double s = gz[j] + d->lam_z[(size_t)k * nz + j];
+      for (i = 0; i < nx; ++i) s += BK(d, k)[i + j * nx] * pi[i];
+      for (i = 0; i < n; ++i) s += DK(d, k)[i + j * n] * lam[i];
+      worst = fmax(worst, fabs(s));
+    }
+    if (k == 0) continue;
+    for (j = 0; j < nx; ++j) { /* d/dx_k: its own stage's terms less the dynamics' pi_{k-1} */
+      double s = grad[j] - d->pi[(size_t)(k - 1) * nx + j];
+      for (i = 0; i < nx; ++i) s += AK(d, k)[i + j * nx] * pi[i];
+      for (i = 0; i < n; ++i) s += CK(d, k)[i + j * n] * lam[i];
+      worst = fmax(worst, fabs(s));
+    }
+  }
+  for (j = 0; j < nx; ++j) worst = fmax(worst, fabs(QK(d, N)[j] - d->pi[(size_t)(N - 1) * nx + j]));
+  (void)nv;
+  return worst;
+}
+
+/* The largest excess of z_0 over the first stage's bounds and rows (<= 0: they hold), NaN
+ * when it cannot be evaluated */
+static double stage0_excess(driver *d, const double *x0, const double *par, double *w) {
+  double *xn = d->tmp, *g = xn + d->nx, c, worst = -INFINITY, *z = w;
+  int i;
+  d->arg[0] = x0, d->arg[1] = z, d->arg[2] = par;
+  d->res[0] = xn, d->res[1] = g, d->res[2] = &c;
+  if (call(d, FIRST_V)) return NAN;
+  for (i = 0; i < d->nz; ++i) {
+    if (!isfinite(z[i])) return NAN;
+    worst = fmax(worst, fmax(d->lbz[i] - z[i], z[i] - d->ubz[i]));
+  }
+  for (i = 0; i < d->ng0; ++i) {
+    if (!isfinite(g[i])) return NAN;
+    worst = fmax(worst, fmax(d->lbg0[i] - g[i], g[i] - d->ubg0[i]));
+  }
+  return worst;
+}
+
+/* Up to max_iter SQP iterations from w (updated in place).
+ *
+ * hessian: 0 Gauss-Newton (the cost's, convexified), 1 exact with the multipliers,
+ * convexified, 2 exact as it is. tol > 0: stop when the constraint violation and the
+ * Lagrangian gradient are below it (their inf-norm and L1 norm), checked before each QP
+ * (the first included: a shifted solution may already be one); linesearch: the step halved
+ * while the functions at the trial point are not finite (a full step otherwise: the SQP is
+ * a local method from a warm start; an exact-penalty merit with the multipliers of an
+ * unfinished QP, as large as 1e8 on the paper's first step, blocked every step).
+ * stats (out): [iterations (QPs), HPIPM status of the last QP, HPIPM iterations in all,
+ * converged (1/0), violation, stationarity, cost, stage-0 excess, QPs whose exact Hessian was
+ * not convex and was convexified]. Returns 0 (w the last iterate, which a failed later QP
+ * or non-finite derivatives end the loop at), 1 when the functions are not finite at the
+ * start, 2 when the first QP fails (HPIPM status 3, or a step that is not finite). */
+int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int hessian,
+                int max_iter, double tol, int linesearch, double *dw, double *stats) {
+  int it, status = -1, qp_iters = 0, converged = 0, i;
+  double cost = 0.0, viol = 0.0, du = INFINITY, last = 0.0;
+  memset(stats, 0, sizeof(double) * 9);
+  for (it = 0; it < max_iter; ++it) {
+    viol = evaluate(d, x0, par, w, &cost);
+    if (!isfinite(viol) || !isfinite(cost)) {
+      if (it == 0) return 1;
+      /* derivatives not finite where the values were: back to the last iterate, whose
+         were, and stop there unconverged */
+      for (i = 0; i < d->size; ++i) w[i] -= last * dw[i];
+      break;
+    }
+    if (tol > 0.0) {
+      du = stationarity(d);
+      if (viol <= tol && du <= tol) {
+        converged = 1;
+        break;
+      }
+    }
+    if (hessians(d, x0, par, w, hessian == 2, hessian > 0)) return 1;
+    if (hessian == 2 && !convex(d)) { /* an exact Hessian that HPIPM cannot take */
+      if (hessians(d, x0, par, w, 0, 1)) return 1;
+      stats[8] += 1;
+    }
+    fill(d, w);
+    d_ocp_qp_ipm_solve(&d->qp, &d->sol, &d->ipm, &d->ws);
+    int iters = 0;
+    d_ocp_qp_ipm_get_status(&d->ws, &status);
+    d_ocp_qp_ipm_get_iter(&d->ws, &iters);
+    qp_iters += iters;
+    double big = step(d, dw);
+    if (!isfinite(big) || status == 3) { /* HPIPM failed (NaN): no step from this QP */
+      stats[0] = it + 1, stats[1] = status, stats[2] = qp_iters;
+      if (it == 0) return 2;
+      break;
+    }
+    double alpha = 1.0;
+    if (linesearch) { /* the step halved while the trial point's functions are not finite */
+      for (int ls = 0; ls < 8; ++ls) {
+        for (i = 0; i < d->size; ++i) d->w_trial[i] = w[i] + alpha * dw[i];
+        if (isfinite(merit(d, x0, par, d->w_trial, 0.0))) break;
+        alpha *= 0.5;
+      }
+    }
+    for (i = 0; i < d->size; ++i) w[i] += alpha * dw[i];
+    last = alpha;
+  }
+  if (stats[0] == 0) stats[0] = it; /* the QPs solved (set already when one failed) */
+  stats[1] = status, stats[2] = qp_iters, stats[3] = converged;
+  stats[4] = viol, stats[5] = du, stats[6] = cost, stats[7] = stage0_excess(d, x0, par, w);
+  return 0;
+}
+
+/* The iterate w and the multipliers one stage later, the last stage's repeated (the first
+ * stage's rows keep their multipliers: its rows are not a generic stage's) */
+void auvdp_shift(driver *d, double *w) {
+  int N = d->N, nx = d->nx, nz = d->nz, ng = d->ng, nv = nx + nz;
+  if (N == 1) return;
+  memmove(w, w + nz + nx, sizeof(double) * nz);                 /* z_0 <- z_1 */
+  memmove(w + nz, w + nz + nv, sizeof(double) * (size_t)(N - 2) * nv); /* stages 1 .. N-2 */
+  memcpy(w + nz + (size_t)(N - 2) * nv, w + nz + (size_t)(N - 1) * nv, sizeof(double) * nx);
+  memmove(d->pi, d->pi + nx, sizeof(double) * (N - 1) * nx);
+  memmove(d->lam_z, d->lam_z + nz, sizeof(double) * (N - 1) * nz);
+  if (ng && N > 2) memmove(d->lam_g + d->ng0, d->lam_g + d->ng0 + ng, sizeof(double) * (N - 2) * ng);
+}
+
+void auvdp_reset_multipliers(driver *d) {
+  memset(d->pi, 0, sizeof(double) * d->N * d->nx);
+  memset(d->lam_g, 0, sizeof(double) * (d->rows + 1));
+  memset(d->lam_z, 0, sizeof(double) * d->N * 2 * d->nz);
+}
+

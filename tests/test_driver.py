@@ -1,0 +1,87 @@
+"""The C driver of the stage-wise backends (driver.c) against the Python loops it replaces
+(``AUVDP_DRIVER=0``, what runs without a C compiler): the same QP steps from the same
+starts, the same converged SQP solutions, and a shift that moves every stage one back.
+No timing here: timing lives in ``auvdp bench``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from auvdp_cli.control.nlp import driver, iteration, sqp
+from auvdp_cli.control.nlp.stagewise import compile_stages
+from tests.conftest import STATES, build_controller
+
+
+def pair(name: str, backend: str, *overrides: str):
+    """The controller's solver on the driver and the Python loop's, from the same stage
+    code, and a start (the controller's roll-out of the candidate)."""
+    ctrl, s = build_controller(name, f"controllers.{name}.solver={backend}", *overrides)
+    compiled = ctrl.solver
+    if not isinstance(compiled, driver.DriverSolver):
+        pytest.skip("no C compiler: no driver")
+    (spec,) = s.only([name]).controllers
+    kind = sqp.SQPSolver if backend == "sqp" else iteration.StagewiseSolver
+    code = compile_stages(compiled.ocp)
+    python = kind(compiled.ocp, code, compiled.N, dict(spec.solver_options or {}))
+    return ctrl, compiled, python
+
+
+def cold_steps(ctrl, compiled, python):
+    """Both solvers' first step from each of STATES, from the same roll-out of the
+    candidate (the step's parameters p: the state, the rest zero)."""
+    for e in STATES:
+        guess = ctrl._rollout(e, np.zeros(3))
+        p = np.concatenate([e, np.zeros(compiled.ocp.initial.size1_in(0) - e.size)])
+        compiled.reset(), python.reset()
+        yield compiled.solve(p, guess), python.solve(p, guess)
+
+
+@pytest.mark.parametrize("hessian", ["gauss-newton", "exact"])
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_one_rti_qp_is_the_python_loops(name: str, hessian: str) -> None:
+    """From the same start, one QP step of the driver equals the Python loop's, its
+    softened rows HPIPM's own slacks there, slack variables here. To 2e-5 in the scaled
+    variables (of order 1): both interior points stop at residuals of 1e-8, and the Python
+    loop's QP also boxes every state at +-1e4 (CasADi's HPIPM interface boxes every
+    variable), whose barrier moves its solution by some 1e-6."""
+    ctrl, compiled, python = pair(
+        name,
+        "rti",
+        f"controllers.{name}.horizon=6",
+        f"controllers.{name}.solver_options.hessian={hessian}",
+    )
+    for a, b in cold_steps(ctrl, compiled, python):
+        assert a.success and b.success
+        assert np.allclose(a.x, b.x, atol=2e-5)
+
+
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_converged_sqp_is_the_python_loops(name: str) -> None:
+    """From the same start and with enough iterations, the driver's SQP and sqpmethod
+    converge to the same solution of the hard-row NLP."""
+    ctrl, compiled, python = pair(
+        name,
+        "sqp",
+        f"controllers.{name}.horizon=5",
+        f"controllers.{name}.solver_options.max_iter=30",
+    )
+    for a, b in cold_steps(ctrl, compiled, python):
+        assert a.status == "converged" and b.status == "Solve_Succeeded"
+        assert np.allclose(a.x, b.x, atol=1e-5)
+
+
+def test_shift_moves_every_stage_one_back() -> None:
+    """The warm start one stage later: z_0 <- z_1, (x_k, z_k) <- (x_{k+1}, z_{k+1}), the
+    last stage's input repeated and x_N kept (as Horizon.shift, without slacks)."""
+    _, compiled, _ = pair("inmpc", "rti", "controllers.inmpc.horizon=4")
+    nx, nz = compiled.ocp.nx, compiled.ocp.nz
+    w = np.arange(compiled.size, dtype=float)
+    shifted = w.copy()
+    compiled._lib.auvdp_shift(compiled._handle.pointer, shifted.ctypes.data)
+    blocks = [w[:nz]] + [w[nz + k * (nx + nz) : nz + (k + 1) * (nx + nz)] for k in range(3)]
+    xN = w[-nx:]
+    expected = np.concatenate(
+        [blocks[1][nx:], blocks[2], blocks[3], np.concatenate([xN, blocks[3][nx:]]), xN]
+    )
+    assert np.array_equal(shifted, expected)

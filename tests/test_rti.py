@@ -145,8 +145,11 @@ def test_every_applied_input_satisfies_the_exact_stage0_constraints(
 
 def test_softened_rows_are_exact_when_feasible(portable) -> None:
     """The L1 penalty of (19d) beyond stage 0 is exact: on the paper scenario no slack is
-    used (the softened NLP's solution is the hard one's)."""
-    ctrl, s = build("inmpc", "controllers.inmpc.horizon=10")
+    used (the softened NLP's solution is the hard one's). HPIPM may take 50 iterations a
+    QP here: the QPs of the transient finish, so that their slacks can be read."""
+    ctrl, s = build(
+        "inmpc", "controllers.inmpc.horizon=10", "controllers.inmpc.solver_options.qp_iter_max=50"
+    )
     horizon = ctrl.solver.horizon
     assert ctrl.solver.ocp.soft.all() and ctrl.solver.ocp.ns == 6  # (19d)'s six rows
     e, finished = STATES[0], 0

@@ -557,3 +557,4 @@ void auvdp_reset_multipliers(driver *d) {
   memset(d->lam_z, 0, sizeof(double) * d->N * 2 * d->nz);
 }
 
+

@@ -39,6 +39,9 @@ SOURCE = Path(__file__).with_name("driver.c")
 #: The environment variable that, set to 0, runs the Python loops of :mod:`.iteration` and
 #: :mod:`.sqp` instead of the driver (they are what runs without a C compiler)
 PORTABLE = "AUVDP_DRIVER"
+#: HPIPM's tolerance on its residuals (stationarity, equalities, inequalities,
+#: complementarity), below the iteration's
+QP_TOLERANCE = 1e-8
 #: HPIPM's modes (enum hpipm_mode)
 MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
 #: the Hessian codes of ``auvdp_solve``
@@ -140,7 +143,6 @@ class DriverSolver(StagewiseSolver):
         self._bounds = np.ascontiguousarray(bounds, dtype=float)
         self._work = work + 1
         mode = MODES["balance" if backend == "sqp" else "speed"]
-        iter_max = 30 if backend == "sqp" else 50
         pointer = lib.auvdp_create(
             N,
             ocp.nx,
@@ -156,8 +158,8 @@ class DriverSolver(StagewiseSolver):
             SLACK_REGULARIZATION,
             self._work.ctypes.data,
             mode,
-            iter_max,
-            1e-8,
+            int(self.opts["qp_iter_max"]),
+            QP_TOLERANCE,
         )
         if not pointer:
             raise RuntimeError("the C driver could not allocate its memory")

@@ -28,11 +28,16 @@ from auvdp_cli.control.nlp.stagewise import Horizon, StageCode, StageOCP
 #: The options (``solver_options`` of a scenario entry) and their defaults: ``max_iter``
 #: QPs a sample, ``penalty`` rho of the L1 penalty of the softened rows (in the scaled
 #: objective's units; an exact penalty above the rows' multipliers), ``tol_stage0`` the
-#: tolerance of the first-stage check (in the rows' own units), and ``hessian``.
+#: tolerance of the first-stage check (in the rows' own units), ``qp_iter_max`` HPIPM's
+#: iterations a QP, and ``hessian``. A QP stopped at ``qp_iter_max`` is still applied
+#: when its first stage holds (and gives no warm start): 10 bounds the step's time in the
+#: transient, where HPIPM takes 15 to 50 iterations, with the same closed loop
+#: (docs/results.md).
 OPTIONS: dict[str, float | str] = {
     "max_iter": 1,
     "penalty": 1e3,
     "tol_stage0": 1e-7,
+    "qp_iter_max": 10,
     "hessian": "gauss-newton",
 }
 #: ``gauss-newton``: the least-squares cost's Hessian, positive semidefinite by
@@ -72,7 +77,8 @@ class StagewiseSolver:
     ) -> None:
         self._configure(ocp, options)
         penalty = self.opts.get("penalty", 0.0)  # only softened rows have one
-        self.horizon = Horizon(ocp, code, N, penalty, self.soften)
+        qp_iter_max = int(self.opts["qp_iter_max"])
+        self.horizon = Horizon(ocp, code, N, penalty, self.soften, qp_iter_max)
         self._w: np.ndarray | None = None
         self._lam = np.zeros(self.horizon.rows)
 

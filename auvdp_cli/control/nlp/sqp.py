@@ -40,11 +40,13 @@ from auvdp_cli.control.nlp.stagewise import StageCode, StageOCP
 #: The options (``solver_options`` of a scenario entry) and their defaults: ``max_iter``
 #: SQP iterations a sample, ``tol`` the tolerance on the scaled NLP's primal
 #: infeasibility and Lagrangian gradient (inf-norms), ``tol_stage0`` that of the
-#: first-stage check (in the rows' own units), and ``hessian`` (:data:`HESSIANS`).
+#: first-stage check (in the rows' own units), ``qp_iter_max`` HPIPM's iterations a QP,
+#: and ``hessian`` (:data:`HESSIANS`).
 OPTIONS: dict[str, float | str] = {
     "max_iter": 4,
     "tol": 1e-6,
     "tol_stage0": 1e-7,
+    "qp_iter_max": 30,
     "hessian": "exact",
 }
 #: ``exact``: the Hessian of the Lagrangian as it is; ``convexified``: each stage block
@@ -53,7 +55,7 @@ HESSIANS = ("exact", "convexified", "gauss-newton")
 #: HPIPM's options in the SQP. ``balance`` rather than ``speed``: the SQP's convergence
 #: test needs the QP's multipliers, and in ``speed`` mode they stay inexact on a few steps
 #: of the paper scenario's transient, which then never converge (5 of the first 50 at
-#: N = 5, 10 N off IPOPT's forces); 30 iterations a QP bound the time of an indefinite one.
+#: N = 5, 10 N off IPOPT's forces); ``iter_max`` is the option ``qp_iter_max``.
 HPIPM: dict[str, object] = {
     "mode": "balance",
     "iter_max": 30,
@@ -181,7 +183,10 @@ def _sqpmethod(solver: SQPSolver) -> ca.Function:
     f_only, g_only = h.values(w, x0, par)
     options: dict[str, Any] = {
         "qpsol": "hpipm",
-        "qpsol_options": {**h.qp_options, "hpipm": HPIPM},
+        "qpsol_options": {
+            **h.qp_options,
+            "hpipm": {**HPIPM, "iter_max": int(solver.opts["qp_iter_max"])},
+        },
         "hessian_approximation": "exact",
         "jac_fg": ca.Function("jac_fg", [w, p], [cost, q, g, A]),
         "hess_lag": ca.Function("hess_lag", [w, p, lam_f, lam_g], [H]),

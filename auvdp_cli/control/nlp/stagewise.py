@@ -233,11 +233,18 @@ class Horizon:
       -> (cost, g)``: the NLP itself, rows g within [:attr:`lbg`, :attr:`ubg`] (dynamics
       rows F - x_next), for :mod:`.sqp`.
 
-    ``soften=False`` keeps every row hard (no slack), whatever ``StageOCP.soft`` says.
+    ``soften=False`` keeps every row hard (no slack), whatever ``StageOCP.soft`` says;
+    ``qp_iter_max`` caps HPIPM's iterations a QP.
     """
 
     def __init__(
-        self, ocp: StageOCP, code: StageCode, N: int, penalty: float, soften: bool = True
+        self,
+        ocp: StageOCP,
+        code: StageCode,
+        N: int,
+        penalty: float,
+        soften: bool = True,
+        qp_iter_max: int = 50,
     ) -> None:
         self.ocp, self.N = ocp, N
         self.soft = ocp.soft if soften else np.zeros_like(ocp.soft)  # the rows softened
@@ -263,7 +270,9 @@ class Horizon:
         }
         out = self.assemble.sparsity_out
         sparsity = {"h": out(0), "a": out(2)}
-        options: dict[str, Any] = {"error_on_fail": False, "inf": HPIPM_INF, **stages, **_HPIPM}
+        hpipm = {**_HPIPM["hpipm"], "iter_max": qp_iter_max}  # type: ignore[dict-item]
+        options: dict[str, Any] = {"error_on_fail": False, "inf": HPIPM_INF, **stages}
+        options["hpipm"] = hpipm
         self.qp_options = options  # HPIPM's, with the stage structure
         self.qp = ca.conic(f"{ocp.name}_qp", "hpipm", sparsity, options)
         keep = np.ones(self.size, dtype=bool)

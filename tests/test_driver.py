@@ -85,3 +85,17 @@ def test_shift_moves_every_stage_one_back() -> None:
         [blocks[1][nx:], blocks[2], blocks[3], np.concatenate([xN, blocks[3][nx:]]), xN]
     )
     assert np.array_equal(shifted, expected)
+
+
+@pytest.mark.parametrize("backend", ["sqp", "rti"])
+def test_auvdp_driver_0_runs_the_python_loops(backend: str, monkeypatch) -> None:
+    """AUVDP_DRIVER=0 builds the Python loop of the backend (what runs without a C compiler),
+    which steps as well."""
+    ctrl, _ = build_controller("inmpc", f"controllers.inmpc.solver={backend}")
+    assert isinstance(ctrl.solver, driver.DriverSolver) or ctrl.solver.backend == backend
+    monkeypatch.setenv(driver.PORTABLE, "0")
+    ctrl, _ = build_controller("inmpc", f"controllers.inmpc.solver={backend}")
+    kind = sqp.SQPSolver if backend == "sqp" else iteration.StagewiseSolver
+    assert type(ctrl.solver) is kind
+    _, info = ctrl.step(STATES[1])
+    assert info.success and not info.fallback

@@ -13,6 +13,7 @@ from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.control import make_controller
 from auvdp_cli.control.nlp import backends
 from auvdp_cli.control.nlp.backends import BACKENDS, DEFAULT_BACKEND
+from auvdp_cli.control.nlp.driver import DriverSolver
 from auvdp_cli.model.allocation import (
     ThrustBox,
     attainable_set,
@@ -158,10 +159,12 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
         pytest.skip("no C compiler")
     monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
     before = len(backends.compiled_libraries())
-    build("inmpc", "sqp", "controllers.inmpc.horizon=1")
+    first, _ = build("inmpc", "sqp", "controllers.inmpc.horizon=1")
     built = backends.compiled_libraries()[before:]
     # the stage code, whatever the horizon, and the C driver that loops over the stages
-    assert sorted(p.name.split("-")[0] for p in built) == ["driver", "stages"]
+    # (unless a casadi without HPIPM's headers leaves the Python loop)
+    names = sorted(p.name.split("-")[0] for p in built)
+    assert names == (["driver", "stages"] if isinstance(first.solver, DriverSolver) else ["stages"])
     assert sorted(tmp_path.glob("*.so")) == sorted(built)
     stamps = {p: p.stat().st_mtime_ns for p in built}
     ctrl, _ = build(

@@ -241,24 +241,21 @@ static double evaluate(driver *d, const double *x0, const double *par, double *w
   return viol;
 }
 
-/* The merit at w: cost + penalty L1 violation (values only) */
-static double merit(driver *d, const double *x0, const double *par, double *w, double mu) {
-  int N = d->N, nx = d->nx, nz = d->nz, k;
-  double f = 0.0, viol = 0.0, c;
-  double *xn = d->tmp, *g = xn + nx;
+/* Whether the stage functions' values are finite at w */
+static int finite_at(driver *d, const double *x0, const double *par, double *w) {
+  int N = d->N, nx = d->nx, k, i;
+  double c, sum = 0.0, *xn = d->tmp, *g = xn + nx;
   for (k = 0; k < N; ++k) {
     d->arg[0] = k == 0 ? x0 : x_of(d, w, k), d->arg[1] = z_of(d, w, k), d->arg[2] = par;
     d->res[0] = xn, d->res[1] = g, d->res[2] = &c;
-    if (call(d, k == 0 ? FIRST_V : STAGE_V)) return NAN;
-    f += c;
-    const double *next = x_of(d, w, k + 1);
-    for (int i = 0; i < nx; ++i) viol += fabs(xn[i] - next[i]);
-    viol += k == 0 ? excess(d->ng0, d->lbg0, d->ubg0, g) : excess(d->ng, d->lbg, d->ubg, g);
-    viol += excess(nz, d->lbz, d->ubz, z_of(d, w, k));
+    if (call(d, k == 0 ? FIRST_V : STAGE_V)) return 0;
+    sum += c;
+    for (i = 0; i < nx; ++i) sum += xn[i];
+    for (i = 0; i < (k == 0 ? d->ng0 : d->ng); ++i) sum += g[i];
   }
   d->arg[0] = x_of(d, w, N), d->arg[1] = par, d->res[0] = &c;
-  if (call(d, TERMINAL_V)) return NAN;
-  return f + c + mu * viol;
+  if (call(d, TERMINAL_V)) return 0;
+  return isfinite(sum + c);
 }
 
 /* The Hessian blocks at w with the multipliers pi, lam_g (zero: Gauss-Newton, the cost's):
@@ -424,7 +421,7 @@ static double step(driver *d, double *dw) {
 /* The inf-norm of the NLP's Lagrangian gradient at the evaluated iterate with the last QP's
  * multipliers (the SQP's stationarity test) */
 static double stationarity(driver *d) {
-  int N = d->N, nx = d->nx, nz = d->nz, nv = nx + nz, k, i, j;
+  int N = d->N, nx = d->nx, nz = d->nz, k, i, j;
   double worst = 0.0;
   for (k = 0; k < N; ++k) {
     int n = k == 0 ? d->ng0 : d->ng;
@@ -446,7 +443,6 @@ static double stationarity(driver *d) {
     }
   }
   for (j = 0; j < nx; ++j) worst = fmax(worst, fabs(QK(d, N)[j] - d->pi[(size_t)(N - 1) * nx + j]));
-  (void)nv;
   return worst;
 }
 
@@ -474,7 +470,7 @@ static double stage0_excess(driver *d, const double *x0, const double *par, doub
  * hessian: 0 Gauss-Newton (the cost's, convexified), 1 exact with the multipliers,
  * convexified, 2 exact as it is. tol > 0: stop when the constraint violation and the
  * Lagrangian gradient are below it (their inf-norm and L1 norm), checked before each QP
- * (the first included: a shifted solution may already be one); linesearch: the step halved
+ * (the first included: a shifted solution may already be one); backtrack: the step halved
  * while the functions at the trial point are not finite (a full step otherwise: the SQP is
  * a local method from a warm start; an exact-penalty merit with the multipliers of an
  * unfinished QP, as large as 1e8 on the paper's first step, blocked every step).
@@ -484,7 +480,7 @@ static double stage0_excess(driver *d, const double *x0, const double *par, doub
  * or non-finite derivatives end the loop at), 1 when the functions are not finite at the
  * start, 2 when the first QP fails (HPIPM status 3, or a step that is not finite). */
 int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int hessian,
-                int max_iter, double tol, int linesearch, double *dw, double *stats) {
+                int max_iter, double tol, int backtrack, double *dw, double *stats) {
   int it, status = -1, qp_iters = 0, converged = 0, i;
   double cost = 0.0, viol = 0.0, du = INFINITY, last = 0.0;
   memset(stats, 0, sizeof(double) * 9);
@@ -522,10 +518,10 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int h
       break;
     }
     double alpha = 1.0;
-    if (linesearch) { /* the step halved while the trial point's functions are not finite */
+    if (backtrack) { /* the step halved while the trial point's functions are not finite */
       for (int ls = 0; ls < 8; ++ls) {
         for (i = 0; i < d->size; ++i) d->w_trial[i] = w[i] + alpha * dw[i];
-        if (isfinite(merit(d, x0, par, d->w_trial, 0.0))) break;
+        if (finite_at(d, x0, par, d->w_trial)) break;
         alpha *= 0.5;
       }
     }

@@ -3,9 +3,9 @@
 One C call a sample: the loop over the stages evaluates the compiled stage functions of
 :mod:`.stagewise` (through their C symbols), fills HPIPM's OCP QP stage by stage, solves
 it and takes the step; ``sqp`` adds the convergence test (constraint violation and
-Lagrangian gradient below ``tol``) and a backtracking line search on an exact-penalty merit
-function. HPIPM is the one CasADi ships (its library and headers in the casadi package).
-Nothing of it depends on the horizon or the controller: ``driver.c`` is compiled once into
+Lagrangian gradient below ``tol``), with full steps, halved only into points where the
+stage functions are not finite. HPIPM is the one CasADi ships (its library and headers in
+the casadi package). Nothing of it depends on the horizon or the controller: ``driver.c`` is compiled once into
 the cache of :mod:`.cache` and serves every controller, horizon and dt.
 
 The Python loops of :mod:`.iteration` and :mod:`.sqp` remain for a machine without a C
@@ -109,7 +109,7 @@ class DriverSolver(StagewiseSolver):
     ``rti``: ``max_iter`` full QP steps, the rows that ``StageOCP.soft`` marks softened
     (HPIPM's own slacks, penalty ``penalty``), HPIPM in ``speed`` mode. ``sqp``: up to
     ``max_iter`` iterations until the violation and the Lagrangian gradient are below
-    ``tol``, every row hard, a line search, HPIPM in ``balance`` mode (the convergence
+    ``tol``, every row hard, full steps, HPIPM in ``balance`` mode (the convergence
     test uses its multipliers).
     """
 
@@ -172,7 +172,7 @@ class DriverSolver(StagewiseSolver):
         self._stats = np.zeros(_STATS)
         self._code_hessian = _HESSIAN_CODES[(backend, self.hessian)]
         self._tol = float(self.opts.get("tol", 0.0)) if backend == "sqp" else 0.0
-        self._linesearch = 1 if backend == "sqp" else 0
+        self._backtrack = 1 if backend == "sqp" else 0
         self._initial = ocp.initial
 
     def reset(self) -> None:
@@ -198,7 +198,7 @@ class DriverSolver(StagewiseSolver):
             self._code_hessian,
             self.max_iter,
             self._tol,
-            self._linesearch,
+            self._backtrack,
             self._dw.ctypes.data,
             self._stats.ctypes.data,
         )

@@ -50,6 +50,7 @@ def test_one_rti_qp_is_the_python_loops(name: str, hessian: str) -> None:
         "rti",
         f"controllers.{name}.horizon=6",
         f"controllers.{name}.solver_options.hessian={hessian}",
+        f"controllers.{name}.solver_options.qp_iter_max=50",  # QPs that finish
     )
     for a, b in cold_steps(ctrl, compiled, python):
         assert a.success and b.success
@@ -99,3 +100,34 @@ def test_auvdp_driver_0_runs_the_python_loops(backend: str, monkeypatch) -> None
     assert type(ctrl.solver) is kind
     _, info = ctrl.step(STATES[1])
     assert info.success and not info.fallback
+
+
+def test_nearest_point_of_a_polyhedron_is_the_qp_solvers() -> None:
+    """The projection of the C loop (Goldfarb and Idnani's dual method, min |x|^2 / 2 s.t.
+    A x >= b) against IPOPT on random polyhedra that hold a known point (rows of norms 1 and
+    100, as the first stage's bounds and rows are), and an infeasible pair of rows reported
+    as such."""
+    import casadi as ca
+
+    lib, _ = driver.library()
+    if lib is None:
+        pytest.skip("no C compiler: no driver")
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        n, m = int(rng.integers(1, 7)), int(rng.integers(1, 16))
+        A = rng.normal(size=(m, n)) * rng.choice([1.0, 100.0], size=(m, 1))
+        inside = rng.normal(size=n)
+        b = A @ inside - rng.uniform(0.0, 1.0, size=m)  # inside holds every row
+        x = np.zeros(n)
+        A_c, b_c = np.ascontiguousarray(A), np.ascontiguousarray(b)
+        assert lib.auvdp_nearest(n, m, A_c.ctypes.data, b_c.ctypes.data, x.ctypes.data) == 0
+        v = ca.MX.sym("v", n)
+        opts = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-12}}
+        qp = ca.nlpsol("qp", "ipopt", {"x": v, "f": 0.5 * ca.dot(v, v), "g": ca.mtimes(A, v)}, opts)
+        ref = qp(x0=0, lbg=b, ubg=np.inf)["x"].full().ravel()
+        assert np.all(A @ x >= b - 1e-9 * (1 + np.abs(b)))
+        assert np.allclose(x, ref, atol=1e-7 * (1 + np.abs(ref).max()))
+    A = np.array([[1.0], [-1.0]])  # x >= 1 and x <= -1
+    b = np.array([1.0, 1.0])
+    x = np.zeros(1)
+    assert lib.auvdp_nearest(1, 2, A.ctypes.data, b.ctypes.data, x.ctypes.data) == 1

@@ -54,6 +54,8 @@ typedef struct {
   double *tmp;                                   /* scratch */
   /* multipliers of the last QP: pi (N x nx), lam_g (ng0 + (N - 1) ng), bounds' */
   double *pi, *lam_g, *lam_z;
+  double *ptmp; /* the projection's rows and work */
+  int *pactive;
   double *w_trial;
   int size, rows;
 } driver;
@@ -122,7 +124,9 @@ driver *auvdp_create(int N, int nx, int nz, int ng0, int ng, int ns, int npar, v
                                     (size_t)N * nx + d->rows + (size_t)N * 2 * nz + d->size);
   size_t cbytes = sizeof(double *) * (work[0] + work[1]) + sizeof(cint) * work[2] +
                   sizeof(double) * work[3];
-  size_t fixed = sizeof(double) * (2 * nz + 2 * ng0 + 2 * ng) + sizeof(int) * (ns + 1);
+  size_t fixed = sizeof(double) * (2 * nz + 2 * ng0 + 2 * ng) + sizeof(int) * (ns + 1) +
+                 sizeof(double) * (2 * (nz + ng0) * (nz + 1) + 5 * nz + nz * nz + 8) +
+                 sizeof(int) * (2 * (nz + ng0) + 1);
   /* the workspace's size needs the arguments set first */
   d->arg_mem = malloc(sizes[2] + 64);
   d_ocp_qp_ipm_arg_create(&d->dim, &d->ipm, d->arg_mem);
@@ -158,6 +162,8 @@ driver *auvdp_create(int N, int nx, int nz, int ng0, int ng, int ns, int npar, v
   d->lam_g = take(&p, sizeof(double) * (d->rows + 1));
   d->lam_z = take(&p, sizeof(double) * N * 2 * nz);
   d->w_trial = take(&p, sizeof(double) * d->size);
+  d->ptmp = take(&p, sizeof(double) * (2 * (nz + ng0) * (nz + 1) + 5 * nz + nz * nz + 8));
+  d->pactive = take(&p, sizeof(int) * (2 * (nz + ng0) + 1));
   d->lbz = take(&p, sizeof(double) * nz);
   d->ubz = take(&p, sizeof(double) * nz);
   d->lbg0 = take(&p, sizeof(double) * (ng0 + 1));
@@ -465,6 +471,118 @@ static double stage0_excess(driver *d, const double *x0, const double *par, doub
   return worst;
 }
 
+/* min |x|^2 / 2 subject to a_i^T x >= b_i, i < m (a_i the rows of the m x n row-major A),
+ * by the dual active-set method of Goldfarb and Idnani with the identity Hessian: from the
+ * unconstrained minimum x = 0, the most violated row is added to the active set, rows whose
+ * multipliers would turn negative on the way are dropped. Finite for this strictly convex
+ * QP; returns 0 with x, 1 when the rows are infeasible (or the method stalls). work: at
+ * least 3 n + 1 + n * n doubles, active: m ints. */
+static int nearest(int n, int m, const double *A, const double *b, double *x, double *work,
+                   int *active) {
+  double *u = work, *z = u + n + 1, *r = z + n, *G = r + n;
+  int k = 0, i, j, l, iter;
+  memset(x, 0, sizeof(double) * n);
+  for (iter = 0; iter < 10 * (m + n); ++iter) {
+    int p = -1;
+    double worst = 0.0;
+    for (i = 0; i < m; ++i) { /* the most violated row, relative to its norm */
+      double s = -b[i], norm = 0.0;
+      for (l = 0; l < n; ++l) s += A[i * n + l] * x[l], norm += A[i * n + l] * A[i * n + l];
+      s /= sqrt(norm) + 1e-300;
+      if (s < worst - 1e-12 * (1.0 + fabs(b[i]))) worst = s, p = i;
+    }
+    if (p < 0) return 0;
+    const double *ap = A + p * n;
+    double u_p = 0.0;
+    for (;;) { /* steps towards a_p^T x = b_p, dropping rows whose multiplier vanishes */
+      /* r = (N N^T)^-1 N a_p, z = a_p - N^T r; N the k active rows (Cholesky of N N^T) */
+      for (i = 0; i < k; ++i) {
+        for (j = 0; j <= i; ++j) {
+          double s = 0.0;
+          for (l = 0; l < n; ++l) s += A[active[i] * n + l] * A[active[j] * n + l];
+          G[i * n + j] = s;
+        }
+        double s = 0.0;
+        for (l = 0; l < n; ++l) s += A[active[i] * n + l] * ap[l];
+        r[i] = s;
+      }
+      for (j = 0; j < k; ++j) { /* G = L L^T in place (lower), then r = G^-1 r */
+        double djj = G[j * n + j];
+        for (l = 0; l < j; ++l) djj -= G[j * n + l] * G[j * n + l];
+        if (!(djj > 1e-14)) return 1; /* dependent active rows */
+        G[j * n + j] = sqrt(djj);
+        for (i = j + 1; i < k; ++i) {
+          double s = G[i * n + j];
+          for (l = 0; l < j; ++l) s -= G[i * n + l] * G[j * n + l];
+          G[i * n + j] = s / G[j * n + j];
+        }
+      }
+      for (i = 0; i < k; ++i) { /* forward */
+        double s = r[i];
+        for (l = 0; l < i; ++l) s -= G[i * n + l] * r[l];
+        r[i] = s / G[i * n + i];
+      }
+      for (i = k - 1; i >= 0; --i) { /* backward */
+        double s = r[i];
+        for (l = i + 1; l < k; ++l) s -= G[l * n + i] * r[l];
+        r[i] = s / G[i * n + i];
+      }
+      double zz = 0.0, gap = b[p];
+      for (l = 0; l < n; ++l) {
+        double s = ap[l];
+        for (i = 0; i < k; ++i) s -= A[active[i] * n + l] * r[i];
+        z[l] = s, zz += s * ap[l], gap -= ap[l] * x[l];
+      }
+      double t1 = INFINITY, t2 = INFINITY;
+      int drop = -1;
+      for (i = 0; i < k; ++i)
+        if (r[i] > 1e-14 && u[i] / r[i] < t1) t1 = u[i] / r[i], drop = i;
+      if (zz > 1e-14 * (1.0 + fabs(gap))) t2 = gap / zz;
+      if (drop < 0 && !isfinite(t2)) return 1; /* no step: infeasible */
+      double t = fmin(t1, t2);
+      if (isfinite(t2))
+        for (l = 0; l < n; ++l) x[l] += t * z[l];
+      for (i = 0; i < k; ++i) u[i] -= t * r[i];
+      u_p += t;
+      if (t2 <= t1) { /* a_p now holds with equality: it joins the active set */
+        active[k] = p, u[k] = u_p, ++k;
+        break;
+      }
+      for (i = drop; i + 1 < k; ++i) active[i] = active[i + 1], u[i] = u[i + 1]; /* drop */
+      --k;
+    }
+  }
+  return 1;
+}
+
+/* z_0 moved to the nearest point that satisfies the first stage's bounds and rows: they
+ * are linear in z_0 at the measured state (docs/theory.md), so the QP min |dz|^2 / 2 s.t.
+ * lbz <= z_0 + dz <= ubz, lbg0 <= g0 + D0 dz <= ubg0 is exact (nearest). Returns 0 with
+ * z_0 moved, 1 when there is none (the caller checks the rows again either way). */
+static int project(driver *d, const double *x0, const double *par, double *w) {
+  int nz = d->nz, ng0 = d->ng0, m = 0, i, l;
+  double c, *A = d->ptmp, *b = A + 2 * (nz + ng0) * nz, *dz = b + 2 * (nz + ng0);
+  double *work = dz + nz;
+  d->arg[0] = x0, d->arg[1] = w, d->arg[2] = par;
+  d->res[0] = XN(d, 0), d->res[1] = BK(d, 0), d->res[2] = GK(d, 0), d->res[3] = DK(d, 0);
+  d->res[4] = QK(d, 0), d->res[5] = &c;
+  if (call(d, FIRST)) return 1;
+  for (i = 0; i < nz + ng0; ++i) { /* each finite side as a row a^T dz >= b */
+    double lo = i < nz ? d->lbz[i] - w[i] : d->lbg0[i - nz] - GK(d, 0)[i - nz];
+    double hi = i < nz ? d->ubz[i] - w[i] : d->ubg0[i - nz] - GK(d, 0)[i - nz];
+    for (int side = 0; side < 2; ++side) {
+      double bound = side == 0 ? lo : -hi, sign = side == 0 ? 1.0 : -1.0;
+      if (!isfinite(bound)) continue;
+      for (l = 0; l < nz; ++l)
+        A[m * nz + l] = sign * (i < nz ? (l == i) : DK(d, 0)[(i - nz) + l * ng0]);
+      b[m++] = bound;
+    }
+  }
+  if (nearest(nz, m, A, b, dz, work, d->pactive)) return 1;
+  for (i = 0; i < nz; ++i) w[i] += dz[i];
+  return 0;
+}
+
 /* Up to max_iter SQP iterations from w (updated in place).
  *
  * hessian: 0 Gauss-Newton (the cost's, convexified), 1 exact with the multipliers,
@@ -476,14 +594,17 @@ static double stage0_excess(driver *d, const double *x0, const double *par, doub
  * unfinished QP, as large as 1e8 on the paper's first step, blocked every step).
  * stats (out): [iterations (QPs), HPIPM status of the last QP, HPIPM iterations in all,
  * converged (1/0), violation, stationarity, cost, stage-0 excess, QPs whose exact Hessian was
- * not convex and was convexified]. Returns 0 (w the last iterate, which a failed later QP
+ * not convex and was convexified, projected (1/0): a z_0 whose excess is above tol_stage0
+ * is moved to the nearest point that holds the first stage (project), the excess then
+ * z_0's after]. Returns 0 (w the last iterate, which a failed later QP
  * or non-finite derivatives end the loop at), 1 when the functions are not finite at the
  * start, 2 when the first QP fails (HPIPM status 3, or a step that is not finite). */
 int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int hessian,
-                int max_iter, double tol, int backtrack, double *dw, double *stats) {
+                int max_iter, double tol, int backtrack, double tol_stage0, double *dw,
+                double *stats) {
   int it, status = -1, qp_iters = 0, converged = 0, i;
   double cost = 0.0, viol = 0.0, du = INFINITY, last = 0.0;
-  memset(stats, 0, sizeof(double) * 9);
+  memset(stats, 0, sizeof(double) * 10);
   for (it = 0; it < max_iter; ++it) {
     viol = evaluate(d, x0, par, w, &cost);
     if (!isfinite(viol) || !isfinite(cost)) {
@@ -531,6 +652,10 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int h
   if (stats[0] == 0) stats[0] = it; /* the QPs solved (set already when one failed) */
   stats[1] = status, stats[2] = qp_iters, stats[3] = converged;
   stats[4] = viol, stats[5] = du, stats[6] = cost, stats[7] = stage0_excess(d, x0, par, w);
+  if (!(stats[7] <= tol_stage0) && isfinite(stats[7]) && project(d, x0, par, w) == 0) {
+    stats[7] = stage0_excess(d, x0, par, w);
+    stats[9] = 1;
+  }
   return 0;
 }
 
@@ -554,3 +679,12 @@ void auvdp_reset_multipliers(driver *d) {
 }
 
 
+
+/* nearest() on its own, for the tests: min |x|^2 / 2 s.t. A x >= b (A m x n, row-major) */
+int auvdp_nearest(int n, int m, const double *A, const double *b, double *x) {
+  double *work = malloc(sizeof(double) * (3 * n + 1 + n * n + 1));
+  int *active = malloc(sizeof(int) * (m + 1)), status = 1;
+  if (work && active) status = nearest(n, m, A, b, x, work, active);
+  free(work), free(active);
+  return status;
+}

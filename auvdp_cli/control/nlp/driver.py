@@ -5,8 +5,9 @@ One C call a sample: the loop over the stages evaluates the compiled stage funct
 it and takes the step; ``sqp`` adds the convergence test (constraint violation and
 Lagrangian gradient below ``tol``), with full steps, halved only into points where the
 stage functions are not finite. HPIPM is the one CasADi ships (its library and headers in
-the casadi package). Nothing of it depends on the horizon or the controller: ``driver.c`` is compiled once into
-the cache of :mod:`.cache` and serves every controller, horizon and dt.
+the casadi package). Nothing of it depends on the horizon or the controller: ``driver.c``
+is compiled once into the cache of :mod:`.cache` and serves every controller, horizon and
+dt.
 
 The Python loops of :mod:`.iteration` and :mod:`.sqp` remain for a machine without a C
 compiler (the stage functions then run in CasADi's virtual machine); the tests check that
@@ -52,7 +53,7 @@ _HESSIAN_CODES = {
     ("sqp", "convexified"): 1,
     ("sqp", "exact"): 2,
 }
-_STATS = 9  # see auvdp_solve
+_STATS = 10  # see auvdp_solve
 _double_p = ctypes.POINTER(ctypes.c_double)
 
 _libraries: dict[Path, tuple[ctypes.CDLL | None, str]] = {}  # per cache folder
@@ -81,10 +82,11 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.auvdp_create.restype = vp
     lib.auvdp_create.argtypes = [i] * 7 + [vp, vp, vp, d, d, vp, i, i, d]
     lib.auvdp_solve.restype = i
-    lib.auvdp_solve.argtypes = [vp, vp, vp, vp, i, i, d, i, vp, vp]
+    lib.auvdp_solve.argtypes = [vp, vp, vp, vp, i, i, d, i, d, vp, vp]
     lib.auvdp_shift.argtypes = [vp, vp]
     lib.auvdp_reset_multipliers.argtypes = [vp]
     lib.auvdp_free.argtypes = [vp]
+    lib.auvdp_nearest.argtypes = [i, i, vp, vp, vp]
     return lib
 
 
@@ -199,12 +201,15 @@ class DriverSolver(StagewiseSolver):
             self.max_iter,
             self._tol,
             self._backtrack,
+            self.opts["tol_stage0"],
             self._dw.ctypes.data,
             self._stats.ctypes.data,
         )
-        its, qp_status, converged, excess = (self._stats[i] for i in (0, 1, 3, 7))
+        its, qp_status, converged, excess, projected = (self._stats[i] for i in (0, 1, 3, 7, 9))
         its = int(its)
         status = self._status(rc, int(qp_status), bool(converged))
+        if projected:  # the first stage missed its rows: the C loop projected it onto them
+            status += ", projected"
         if rc == 1:
             self.reset()
             return self._failure(its, status)
@@ -216,7 +221,9 @@ class DriverSolver(StagewiseSolver):
         finished = converged if self.backend == "sqp" else qp_status == 0
         if excess <= self.opts["tol_stage0"]:  # NaN fails this test
             z = w.copy()
-            if finished or self.backend == "sqp":
+            if projected:  # the next sample starts from a roll-out
+                self.reset()
+            elif finished or self.backend == "sqp":
                 # sqp: converged or not, the iterate warm-starts the next sample, which goes
                 # on from it; rti: an unfinished QP gives no warm start
                 self._lib.auvdp_shift(self._handle.pointer, w.ctypes.data)

@@ -30,14 +30,14 @@ from auvdp_cli.control.nlp.stagewise import Horizon, StageCode, StageOCP
 #: objective's units; an exact penalty above the rows' multipliers), ``tol_stage0`` the
 #: tolerance of the first-stage check (in the rows' own units), ``qp_iter_max`` HPIPM's
 #: iterations a QP, and ``hessian``. A QP stopped at ``qp_iter_max`` is still applied
-#: when its first stage holds (and gives no warm start): 10 bounds the step's time in the
-#: transient, where HPIPM takes 15 to 50 iterations, with the same closed loop
-#: (docs/results.md).
+#: when its first stage holds, else projected onto it (and gives no warm start): 8 bounds
+#: the step's time in the transient, where HPIPM takes 15 to 50 iterations, and keeps the
+#: closed-loop cost within 3% of IPOPT's (docs/results.md).
 OPTIONS: dict[str, float | str] = {
     "max_iter": 1,
     "penalty": 1e3,
     "tol_stage0": 1e-7,
-    "qp_iter_max": 10,
+    "qp_iter_max": 8,
     "hessian": "gauss-newton",
 }
 #: ``gauss-newton``: the least-squares cost's Hessian, positive semidefinite by

@@ -92,8 +92,10 @@ def test_shift_moves_every_stage_one_back() -> None:
 def test_auvdp_driver_0_runs_the_python_loops(backend: str, monkeypatch) -> None:
     """AUVDP_DRIVER=0 builds the Python loop of the backend (what runs without a C compiler),
     which steps as well."""
+    monkeypatch.delenv(driver.PORTABLE, raising=False)
     ctrl, _ = build_controller("inmpc", f"controllers.inmpc.solver={backend}")
-    assert isinstance(ctrl.solver, driver.DriverSolver) or ctrl.solver.backend == backend
+    if driver.library()[0] is not None:  # a compiler and HPIPM's headers: the C loop
+        assert isinstance(ctrl.solver, driver.DriverSolver)
     monkeypatch.setenv(driver.PORTABLE, "0")
     ctrl, _ = build_controller("inmpc", f"controllers.inmpc.solver={backend}")
     kind = sqp.SQPSolver if backend == "sqp" else iteration.StagewiseSolver

@@ -1,4 +1,6 @@
-"""The real-time iteration (the ``rti`` backend) on the stage-wise QPs of :mod:`.stagewise`.
+"""The real-time iteration (the ``rti`` backend) on the stage-wise QPs of :mod:`.stagewise`,
+in Python: what runs without a C compiler; with one, :mod:`.driver` runs the same
+iteration in C, and these options and this first-stage check are its.
 
 From the previous solution shifted by one stage, K full SQP steps a sample (the option
 ``max_iter``, default 1: one QP per sample), each one QP that HPIPM solves.

@@ -1,4 +1,6 @@
-"""The ``sqp`` backend: SQP on the stage-wise NLP of :mod:`.stagewise`.
+"""The ``sqp`` backend: SQP on the stage-wise NLP of :mod:`.stagewise`, in Python (CasADi's
+``sqpmethod``): what runs without a C compiler; with one, :mod:`.driver` runs the same
+iteration in C.
 
 The same NLP as the real-time iteration (:mod:`.iteration`) with its rows hard (the
 paper's NLP as written), built from the same compiled stage code, which depends on
@@ -58,7 +60,6 @@ HESSIANS = ("exact", "convexified", "gauss-newton")
 #: N = 5, 10 N off IPOPT's forces); ``iter_max`` is the option ``qp_iter_max``.
 HPIPM: dict[str, object] = {
     "mode": "balance",
-    "iter_max": 30,
     "res_g_max": 1e-8,
     "res_b_max": 1e-8,
     "res_d_max": 1e-8,

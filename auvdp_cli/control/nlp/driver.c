@@ -88,6 +88,8 @@ static void *take(char **p, size_t bytes) {
 
 static int call(driver *d, int f) { return d->fn[f](d->arg, d->res, d->iw, d->cw, 0); }
 
+void auvdp_free(driver *d);
+
 driver *auvdp_create(int N, int nx, int nz, int ng0, int ng, int ns, int npar, void **fns,
                      const double *bounds, const int *soft, double penalty, double slack_reg,
                      const cint *work, int mode, int iter_max, double tol) {
@@ -112,6 +114,11 @@ driver *auvdp_create(int N, int nx, int nz, int ng0, int ng, int ns, int npar, v
   }
   size_t bytes = d_ocp_qp_dim_memsize(N) + 64;
   d->dim_mem = malloc(bytes);
+  if (!d->dim_mem || !nxs || !nus || !nbx || !nbu || !ngs || !nss) {
+    free(nxs), free(nus), free(nbx), free(nbu), free(ngs), free(nss);
+    auvdp_free(d);
+    return NULL;
+  }
   d_ocp_qp_dim_create(N, &d->dim, d->dim_mem);
   d_ocp_qp_dim_set_all(nxs, nus, nbx, nbu, ngs, nss, &d->dim);
   free(nxs), free(nus), free(nbx), free(nbu), free(ngs), free(nss);
@@ -129,6 +136,10 @@ driver *auvdp_create(int N, int nx, int nz, int ng0, int ng, int ns, int npar, v
                  sizeof(int) * (2 * (nz + ng0) + 1);
   /* the workspace's size needs the arguments set first */
   d->arg_mem = malloc(sizes[2] + 64);
+  if (!d->arg_mem) {
+    auvdp_free(d);
+    return NULL;
+  }
   d_ocp_qp_ipm_arg_create(&d->dim, &d->ipm, d->arg_mem);
   d_ocp_qp_ipm_arg_set_default((enum hpipm_mode)mode, &d->ipm);
   d_ocp_qp_ipm_arg_set_iter_max(&iter_max, &d->ipm);
@@ -139,7 +150,10 @@ driver *auvdp_create(int N, int nx, int nz, int ng0, int ng, int ns, int npar, v
   sizes[3] = d_ocp_qp_ipm_ws_memsize(&d->dim, &d->ipm);
   bytes = sizes[0] + sizes[1] + sizes[3] + values + cbytes + fixed + 64 * 40;
   d->mem = calloc(1, bytes);
-  if (!d->mem) return NULL;
+  if (!d->mem) {
+    auvdp_free(d);
+    return NULL;
+  }
   char *p = d->mem;
   d_ocp_qp_create(&d->dim, &d->qp, take(&p, sizes[0]));
   d_ocp_qp_sol_create(&d->dim, &d->sol, take(&p, sizes[1]));
@@ -283,6 +297,18 @@ static int hessians(driver *d, const double *x0, const double *par, double *w, i
   return call(d, TERMINAL_H);
 }
 
+/* Z = C + op(X) Y, Z m x n (leading dimension ldz), summed over l < k; op(X) is X^T when
+ * tx (X[l + i ldx]), else X (X[i + l ldx]); C (leading dimension ldc) NULL for zero */
+static void gemm(int m, int n, int k, const double *X, int ldx, int tx, const double *Y,
+                 int ldy, const double *C, int ldc, double *Z, int ldz) {
+  for (int i = 0; i < m; ++i)
+    for (int j = 0; j < n; ++j) {
+      double s = C ? C[i + j * ldc] : 0.0;
+      for (int l = 0; l < k; ++l) s += (tx ? X[l + i * ldx] : X[i + l * ldx]) * Y[l + j * ldy];
+      Z[i + j * ldz] = s;
+    }
+}
+
 /* Whether the QP's Hessian is positive definite on the null space of its dynamics: the
  * backward Riccati recursion of the equality-constrained QP, P_N = Q_N, P_k = Q + A'PA -
  * (S + B'PA)' (R + B'PB)^-1 (S + B'PA), each R + B'PB Cholesky-factorized (a sufficient
@@ -296,18 +322,9 @@ static int convex(driver *d) {
   for (k = N - 1; k >= 0; --k) {
     const double *A = AK(d, k), *B = BK(d, k), *H = HK(d, k);
     int ox = k == 0 ? 0 : nx, stride = k == 0 ? nz : nv; /* stage 0's block is z only */
-    for (i = 0; i < nz; ++i) /* BP = B' P */
-      for (j = 0; j < nx; ++j) {
-        double s = 0.0;
-        for (l = 0; l < nx; ++l) s += B[l + i * nx] * P[l + j * nx];
-        BP[i + j * nz] = s;
-      }
-    for (i = 0; i < nz; ++i) /* Rb = R + B'PB */
-      for (j = 0; j < nz; ++j) {
-        double s = H[ox + i + (ox + j) * stride];
-        for (l = 0; l < nx; ++l) s += BP[i + l * nz] * B[l + j * nx];
-        Rb[i + j * nz] = s;
-      }
+    const double *R = H + ox + ox * stride; /* the stage's blocks of H */
+    gemm(nz, nx, nx, B, nx, 1, P, nx, NULL, 0, BP, nz);  /* BP = B' P */
+    gemm(nz, nz, nx, BP, nz, 0, B, nx, R, stride, Rb, nz); /* Rb = R + B'PB */
     for (j = 0; j < nz; ++j) { /* Cholesky, in place (lower) */
       double djj = Rb[j + j * nz];
       for (l = 0; l < j; ++l) djj -= Rb[j + l * nz] * Rb[j + l * nz];
@@ -321,24 +338,9 @@ static int convex(driver *d) {
       }
     }
     if (k == 0) return 1;
-    for (i = 0; i < nz; ++i) /* Sb = S + B'PA */
-      for (j = 0; j < nx; ++j) {
-        double s = H[nx + i + j * nv];
-        for (l = 0; l < nx; ++l) s += BP[i + l * nz] * A[l + j * nx];
-        Sb[i + j * nz] = s;
-      }
-    for (i = 0; i < nx; ++i) /* AP = A' P */
-      for (j = 0; j < nx; ++j) {
-        double s = 0.0;
-        for (l = 0; l < nx; ++l) s += A[l + i * nx] * P[l + j * nx];
-        AP[i + j * nx] = s;
-      }
-    for (i = 0; i < nx; ++i) /* Qb = Q + A'PA */
-      for (j = 0; j < nx; ++j) {
-        double s = H[i + j * nv];
-        for (l = 0; l < nx; ++l) s += AP[i + l * nx] * A[l + j * nx];
-        Qb[i + j * nx] = s;
-      }
+    gemm(nz, nx, nx, BP, nz, 0, A, nx, H + nx, nv, Sb, nz); /* Sb = S + B'PA */
+    gemm(nx, nx, nx, A, nx, 1, P, nx, NULL, 0, AP, nx);      /* AP = A' P */
+    gemm(nx, nx, nx, AP, nx, 0, A, nx, H, nv, Qb, nx);       /* Qb = Q + A'PA */
     for (j = 0; j < nx; ++j) /* Sb <- L^-1 Sb (forward substitution) */
       for (i = 0; i < nz; ++i) {
         double s = Sb[i + j * nz];

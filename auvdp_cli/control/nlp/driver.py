@@ -173,7 +173,7 @@ class DriverSolver(StagewiseSolver):
         self._dw = np.zeros(self.size)
         self._stats = np.zeros(_STATS)
         self._code_hessian = _HESSIAN_CODES[(backend, self.hessian)]
-        self._tol = float(self.opts.get("tol", 0.0)) if backend == "sqp" else 0.0
+        self._tol = self.opts.get("tol", 0.0)  # sqp's; rti has no convergence test
         self._backtrack = 1 if backend == "sqp" else 0
         self._initial = ocp.initial
 
@@ -251,11 +251,6 @@ class DriverSolver(StagewiseSolver):
 
     def _failure(self, iterations: int, status: str) -> Solution:
         return Solution(np.full(self.size, np.nan), False, iterations, status)
-
-    @property
-    def warm(self) -> bool:
-        """Whether the next solve starts from the previous solution."""
-        return self._w is not None
 
 
 def make(

@@ -1,6 +1,7 @@
 """The C driver of the stage-wise backends (driver.c) against the Python loops it replaces
 (``AUVDP_DRIVER=0``, what runs without a C compiler): the same QP steps from the same
-starts, the same converged SQP solutions, and a shift that moves every stage one back.
+starts, the same converged SQP solutions, and a shift that moves every stage one back;
+and the driver's SQP against IPOPT in closed loop.
 No timing here: timing lives in ``auvdp bench``."""
 
 from __future__ import annotations
@@ -8,9 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from auvdp_cli.api import load_scenario, run_controller
+from auvdp_cli.bench.solvers import closed_loop_cost
 from auvdp_cli.control.nlp import driver, iteration, sqp
 from auvdp_cli.control.nlp.stagewise import compile_stages
-from tests.conftest import STATES, build_controller
+from tests.conftest import CONFIGS, STATES, build_controller
 
 
 def pair(name: str, backend: str, *overrides: str):
@@ -70,6 +73,26 @@ def test_converged_sqp_is_the_python_loops(name: str) -> None:
     for a, b in cold_steps(ctrl, compiled, python):
         assert a.status == "converged" and b.status == "Solve_Succeeded"
         assert np.allclose(a.x, b.x, atol=1e-5)
+
+
+@pytest.mark.slow
+def test_converged_sqp_applies_ipopts_closed_loop(monkeypatch) -> None:
+    """The driver's SQP reproduces the reference backend: over the paper scenario's first
+    20 s at N = 20 (its transient, where four iterations a sample do not always finish),
+    nmpc's closed-loop cost is within 2% of the ipopt backend's. With HPIPM's square-root
+    Riccati recursion (driver.RICCATI), whose QPs stalled there, it was 16% below."""
+    monkeypatch.delenv(driver.PORTABLE, raising=False)
+    if driver.library()[0] is None:
+        pytest.skip("no C compiler: no driver")
+    cost = {}
+    for backend in ("ipopt", "sqp"):
+        s = load_scenario(
+            str(CONFIGS / "paper.yaml"),
+            ["duration=20", f"controllers.nmpc.solver={backend}", "controllers.nmpc.horizon=20"],
+        )
+        (spec,) = s.only(["nmpc"]).controllers
+        cost[backend] = closed_loop_cost(run_controller(s, "nmpc"), spec)
+    assert abs(cost["sqp"] / cost["ipopt"] - 1) < 0.02
 
 
 def test_shift_moves_every_stage_one_back() -> None:

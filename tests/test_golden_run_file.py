@@ -129,10 +129,14 @@ def test_values_read_with_h5py_are_what_read_run_returns(golden: tuple[str, Traj
 
 @pytest.mark.parametrize("name", NAMES)
 def test_a_fresh_run_of_the_smoke_scenario_reproduces_the_file(name: str) -> None:
-    """A golden short run, with a tolerance for another platform or solver build: the
-    NLP is solved to 1e-6 in its scaled inputs, about 5e-4 N of thrust (u_max = 500 N),
-    so thrusts agree to 1e-3 N and the states they drive to 1e-6."""
+    """A golden short run, with a tolerance for another platform or solver build. The NLP
+    is solved to a KKT residual of 1e-6, and its cost is flat enough in some directions
+    that two correct QP factorizations stop apart: HPIPM's classical and square-root
+    Riccati recursions (driver.RICCATI) end 2e-6 apart in the scaled inputs (6e-4 N) at the
+    run's step 14 even at a residual of 1e-10, and the closed loop carries that to 4e-3 N of
+    thrust and 9e-6 in the states over the 30 steps. So thrusts agree to 1e-2 N (u_max =
+    500 N) and the states they drive to 5e-5."""
     run = read_run(path_of(name))
     fresh = run_controller(load_scenario(str(CONFIGS / "smoke.yaml")), name)
-    np.testing.assert_allclose(fresh.x, run.x, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(fresh.u, run.u, rtol=0, atol=1e-3)
+    np.testing.assert_allclose(fresh.x, run.x, rtol=0, atol=5e-5)
+    np.testing.assert_allclose(fresh.u, run.u, rtol=0, atol=1e-2)

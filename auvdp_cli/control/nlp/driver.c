@@ -90,9 +90,14 @@ static int call(driver *d, int f) { return d->fn[f](d->arg, d->res, d->iw, d->cw
 
 void auvdp_free(driver *d);
 
+/* The driver of one horizon. HPIPM: mode (enum hpipm_mode), iter_max iterations a QP,
+ * residual tolerance tol, and its Riccati recursion: square_root 1 factorizes each
+ * cost-to-go P_k by Cholesky, which needs P_k positive definite; 0 the classical
+ * recursion, which needs only R + B'PB positive definite (what convex() tests) and so
+ * takes the exact Hessian of the Lagrangian, whose P_k need not be. */
 driver *auvdp_create(int N, int nx, int nz, int ng0, int ng, int ns, int npar, void **fns,
                      const double *bounds, const int *soft, double penalty, double slack_reg,
-                     const cint *work, int mode, int iter_max, double tol) {
+                     const cint *work, int mode, int iter_max, double tol, int square_root) {
   driver *d = calloc(1, sizeof(driver));
   int k, i, ngm = imax(ng0, ng), nv = nx + nz;
   if (!d) return NULL;
@@ -147,6 +152,7 @@ driver *auvdp_create(int N, int nx, int nz, int ng0, int ng, int ns, int npar, v
   d_ocp_qp_ipm_arg_set_tol_eq(&tol, &d->ipm);
   d_ocp_qp_ipm_arg_set_tol_ineq(&tol, &d->ipm);
   d_ocp_qp_ipm_arg_set_tol_comp(&tol, &d->ipm);
+  d_ocp_qp_ipm_arg_set_ric_alg(&square_root, &d->ipm);
   sizes[3] = d_ocp_qp_ipm_ws_memsize(&d->dim, &d->ipm);
   bytes = sizes[0] + sizes[1] + sizes[3] + values + cbytes + fixed + 64 * 40;
   d->mem = calloc(1, bytes);

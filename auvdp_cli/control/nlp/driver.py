@@ -45,6 +45,14 @@ PORTABLE = "AUVDP_DRIVER"
 QP_TOLERANCE = 1e-8
 #: HPIPM's modes (enum hpipm_mode)
 MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
+#: HPIPM's Riccati recursion per backend, 1 square-root (the default of every mode), 0
+#: classical. The square-root recursion factorizes each cost-to-go P_k by Cholesky;
+#: ``sqp``'s exact Hessian passes the convexity test (R + B'PB positive definite) with P_k
+#: that are not, and its QPs then stalled: in the paper scenario's transient they ran to
+#: the cap of 30 iterations with the stationarity residual stuck at 1e-5 to 1e-4, as large
+#: as the residual of HPIPM's own linear solves (docs/results.md). ``rti``'s Hessians are
+#: convexified per stage, and it keeps the default.
+RICCATI = {"sqp": 0, "rti": 1}
 #: the Hessian codes of ``auvdp_solve``
 _HESSIAN_CODES = {
     ("rti", "gauss-newton"): 0,
@@ -80,7 +88,7 @@ def library() -> tuple[ctypes.CDLL | None, str]:
 def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     vp, i, d = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
     lib.auvdp_create.restype = vp
-    lib.auvdp_create.argtypes = [i] * 7 + [vp, vp, vp, d, d, vp, i, i, d]
+    lib.auvdp_create.argtypes = [i] * 7 + [vp, vp, vp, d, d, vp, i, i, d, i]
     lib.auvdp_solve.restype = i
     lib.auvdp_solve.argtypes = [vp, vp, vp, vp, i, i, d, i, d, vp, vp]
     lib.auvdp_shift.argtypes = [vp, vp]
@@ -112,7 +120,7 @@ class DriverSolver(StagewiseSolver):
     (HPIPM's own slacks, penalty ``penalty``), HPIPM in ``speed`` mode. ``sqp``: up to
     ``max_iter`` iterations until the violation and the Lagrangian gradient are below
     ``tol``, every row hard, full steps, HPIPM in ``balance`` mode (the convergence
-    test uses its multipliers).
+    test uses its multipliers) with the classical Riccati recursion (:data:`RICCATI`).
     """
 
     def __init__(
@@ -162,6 +170,7 @@ class DriverSolver(StagewiseSolver):
             mode,
             int(self.opts["qp_iter_max"]),
             QP_TOLERANCE,
+            RICCATI[backend],
         )
         if not pointer:
             raise RuntimeError("the C driver could not allocate its memory")
@@ -267,4 +276,4 @@ def make(
     return DriverSolver(ocp, code, N, options, backend, lib)
 
 
-__all__ = ["MODES", "PORTABLE", "DriverSolver", "library", "make"]
+__all__ = ["MODES", "PORTABLE", "RICCATI", "DriverSolver", "library", "make"]

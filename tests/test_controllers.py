@@ -11,7 +11,8 @@ from auvdp_cli.control.nmpc import NMPC
 from auvdp_cli.control.pd import PD
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import FALCON
-from tests.conftest import STATES, TOL, build_controller, paper_scenario, tau_a_hand
+from auvdp_cli.scenario.load import load_scenario
+from tests.conftest import CONFIGS, STATES, TOL, build_controller, paper_scenario, tau_a_hand
 
 
 @pytest.fixture(scope="module")
@@ -145,3 +146,40 @@ def test_a_step_over_its_time_budget_falls_back(name: str) -> None:
         name, f"controllers.{name}.max_solve_time=1e9"
     )  # no solve is slower
     assert not roomy.step(e)[1].fallback
+
+
+@pytest.mark.parametrize("config", ["paper.yaml", "smooth.yaml"])
+@pytest.mark.parametrize("solver", ["sqp", "ipopt"])
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_the_rollout_is_the_candidate_stepped_through_the_model(
+    name: str, solver: str, config: str
+) -> None:
+    """The initial guess (one CasADi evaluation over the horizon) is the candidate h(x)
+    of (13)/(33) applied stage by stage through the prediction model, written out here as
+    a loop: tau_a by hand, B+ allocation clipped into the box (nmpc) or the clip to
+    tau_max (inmpc), a known force estimate turned into the body frame at each stage, in
+    the NLP's layout [z_k, x_(k+1)] (and tau_k with the rate term of smooth.yaml) and
+    scale; both forms (scaled for sqp, as written for ipopt)."""
+    s = load_scenario(
+        str(CONFIGS / config),
+        [f"controllers.{name}.solver={solver}", f"controllers.{name}.horizon=7"],
+    )
+    (spec,) = s.only([name]).controllers
+    ctrl = make_controller(spec, s)
+    w_hat = np.array([30.0, -15.0, 4.0])
+    for e in STATES:
+        x, blocks = e.copy(), []
+        for _ in range(7):
+            c, s_ = np.cos(x[2]), np.sin(x[2])
+            w = np.array([[c, s_, 0.0], [-s_, c, 0.0], [0.0, 0.0, 1.0]]) @ w_hat  # R(psi)^T
+            h = tau_a_hand(x) - w
+            if name == "inmpc":
+                z = tau = np.clip(h, -ctrl.tau_max, ctrl.tau_max)
+            else:
+                u = np.clip(np.linalg.pinv(FALCON.B_matrix) @ h, ctrl.box.lo, ctrl.box.hi)
+                tau = FALCON.B_matrix @ u
+                z = tau if solver == "sqp" else u
+            x = np.asarray(ctrl.predict(x, tau, w)).ravel()
+            blocks += [z, x] + ([tau] if ctrl.rated else [])
+        expected = np.concatenate(blocks) / ctrl._problem.scale
+        assert np.allclose(ctrl._rollout(e, w_hat), expected, rtol=1e-10, atol=1e-10)

@@ -77,10 +77,11 @@ def test_converged_sqp_is_the_python_loops(name: str) -> None:
 
 @pytest.mark.slow
 def test_converged_sqp_applies_ipopts_closed_loop(monkeypatch) -> None:
-    """The driver's SQP reproduces the reference backend: over the paper scenario's first
+    """The driver's SQP against the reference backend: over the paper scenario's first
     20 s at N = 20 (its transient, where four iterations a sample do not always finish),
-    nmpc's closed-loop cost is within 2% of the ipopt backend's. With HPIPM's square-root
-    Riccati recursion (driver.RICCATI), whose QPs stalled there, it was 16% below."""
+    nmpc's closed-loop cost is within 2% of the ipopt backend's (-0.6% when written).
+    With HPIPM's square-root Riccati recursion (driver.RICCATI), whose QPs stalled
+    there, it was 16% to 21% below."""
     monkeypatch.delenv(driver.PORTABLE, raising=False)
     if driver.library()[0] is None:
         pytest.skip("no C compiler: no driver")

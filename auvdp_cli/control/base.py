@@ -15,7 +15,8 @@ class StepInfo:
     Attributes
     ----------
     solve_time : float
-        Wall-clock seconds of the step (the solve, for an NMPC).
+        Wall-clock seconds of the step (for an NMPC the solve, the roll-out of its initial
+        guess included when there is no warm start).
     iterations : int
         Solver iterations (0 for a closed-form law).
     success : bool

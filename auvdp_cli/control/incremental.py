@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from auvdp_cli.control.nmpc import NMPC, Symbolic, _Constraints
@@ -63,9 +64,9 @@ class IncrementalNMPC(NMPC):
     def _thrusts(self, z0: np.ndarray) -> np.ndarray:
         return allocate(self.vehicle, z0)  # (10)
 
-    def _candidate_input(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    def _candidate(self, x: Any, w: Any) -> Any:
         """The feasible candidate (33), h(x) = tau_a(x) - w, within the box (19c)."""
-        return np.clip(self.law.tau(x) - w, -self.tau_max, self.tau_max)
+        return ca.fmin(ca.fmax(self.law.tau_a(x) - w, -self.tau_max), self.tau_max)
 
     def _fallback_thrusts(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         return allocate(self.vehicle, self._candidate_input(x, w))

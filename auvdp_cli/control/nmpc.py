@@ -111,6 +111,7 @@ class NMPC:
         self.rated = spec.R_delta is not None  # the rate term, see :meth:`_transcribe`
         self._tau_prev = np.zeros(NTAU)
         self._problem = self._transcribe()
+        self._roll = self._rollout_function()
         stages = self._stage_ocp() if self.backend in STAGEWISE else None
         self.solver: Solver | StagewiseSolver = make_solver(
             self.backend, f"{self.kind}_{self.name}", self._problem, spec.solver_options, stages
@@ -155,11 +156,17 @@ class NMPC:
         """Thrusts to apply from the first decision input."""
         return least_norm_thrusts(self.vehicle, z0, self.box) if self.scaled else z0
 
+    def _candidate(self, x: Any, w: Any) -> Any:
+        """The theorem's feasible candidate at x, h(x) = B+ (tau_a(x) - w) (13) within the
+        box, as a decision (w: the body-frame force estimate, zero without one); CasADi
+        (SX or DM) in and out."""
+        u = ca.mtimes(ca.DM(self.vehicle.B_pinv), self.law.tau_a(x) - w)
+        u = ca.fmin(ca.fmax(u, ca.DM(self.box.lo)), ca.DM(self.box.hi))
+        return ca.mtimes(ca.DM(self.vehicle.B_matrix), u) if self.scaled else u
+
     def _candidate_input(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """The theorem's feasible candidate at x, h(x) = B+ (tau_a(x) - w) (13), as a
-        decision (w: the body-frame force estimate, zero without one)."""
-        u = allocate(self.vehicle, self.law.tau(x) - w, self.box)
-        return self.vehicle.B_matrix @ u if self.scaled else u
+        """:meth:`_candidate` at numbers, as an array."""
+        return np.asarray(self._candidate(ca.DM(x), ca.DM(w)), dtype=float).ravel()
 
     def _fallback_thrusts(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Thrusts of the candidate, applied when the solve fails."""
@@ -348,15 +355,26 @@ class NMPC:
             self.observer.reset()
 
     def _rollout(self, x: np.ndarray, w_hat: np.ndarray) -> np.ndarray:
-        """Initial guess: the candidate solution (13)/(33), the auxiliary law rolled out."""
-        guess = []
-        for _ in range(self.horizon):
-            w = body_force(w_hat, x[2])
-            z = self._candidate_input(x, w)
-            tau = self._to_tau(ca.DM(z))
-            x = np.asarray(self.predict(x, tau, w)).ravel()
-            guess += [z, x, np.asarray(tau).ravel()[: NTAU if self.rated else 0]]
-        return np.concatenate(guess) / self._problem.scale
+        """Initial guess: the candidate solution (13)/(33), the auxiliary law rolled out
+        from x, in the NLP's layout and scale (one evaluation of :meth:`_rollout_function`).
+        """
+        return np.asarray(self._roll(x, w_hat), dtype=float).ravel()
+
+    def _rollout_function(self) -> ca.Function:
+        """(x, w_hat) -> the roll-out: one stage, z_k = h(x_k) with w_k = R(psi_k)^T w_hat
+        and x_(k+1) = F(x_k, tau(z_k), w_k), accumulated over the horizon by ``mapaccum``
+        (evaluated by CasADi's virtual machine: nothing compiled, the same graph at any N)."""
+        x, w_hat = ca.SX.sym("x", NX), ca.SX.sym("w_hat", NTAU)
+        w = body_force(w_hat, x[2])
+        z = self._candidate(x, w)
+        tau = self._to_tau(z)
+        x_next = self.predict(x, tau, w)
+        block = ca.vertcat(z, x_next, tau) if self.rated else ca.vertcat(z, x_next)
+        stage = ca.Function("candidate_stage", [x, w_hat], [x_next, block])
+        x0, w0 = ca.MX.sym("x", NX), ca.MX.sym("w_hat", NTAU)
+        _, blocks = stage.mapaccum(self.horizon)(x0, ca.repmat(w0, 1, self.horizon))
+        guess = ca.vec(blocks) / ca.DM(self._problem.scale)
+        return ca.Function("candidate_rollout", [x0, w0], [guess])
 
     def step(self, e: np.ndarray) -> tuple[np.ndarray, StepInfo]:
         """Solve the NLP at the error state e (6,); thrusts of the first stage.
@@ -366,8 +384,8 @@ class NMPC:
         """
         e = np.asarray(e, dtype=float)
         w_hat = np.zeros(NTAU) if self.observer is None else self.observer.update(e)
+        start = time.perf_counter()  # the solve's time includes its start
         guess = None if self.solver.warm else self._rollout(e, w_hat)
-        start = time.perf_counter()
         p = np.concatenate([e, w_hat, self._tau_prev if self.rated else []])
         sol = self.solver.solve(p, guess)
         elapsed = time.perf_counter() - start

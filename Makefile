@@ -41,7 +41,7 @@ lint: $(STAMP)      ## ruff, mypy and the import layers (import-linter)
 	$(BIN)/lint-imports
 
 bench: $(STAMP)     ## solver backends side by side, horizon scaling, sweep parallel speed-up
-	$(BIN)/auvdp bench configs/paper.yaml --sweep
+	$(BIN)/auvdp bench configs/paper.yaml --sweep --repeat 3
 
 $(ACADOS_STAMP): pyproject.toml
 	$(PYTHON) -m venv $(ACADOS_VENV)
@@ -54,7 +54,7 @@ acados: $(ACADOS_STAMP)   ## the acados peer's .venv-acados (PyPI: comma-deps-ac
 
 bench-acados: $(STAMP) $(ACADOS_STAMP)  ## rti and ipopt against acados SQP_RTI and SQP, N = 5..40
 	$(BIN)/auvdp bench configs/paper.yaml --backend rti --backend ipopt \
-		--peer acados-rti --peer acados-sqp --horizons 5,10,20,40
+		--peer acados-rti --peer acados-sqp --horizons 5,10,20,40 --repeat 3
 
 docs: $(STAMP)      ## regenerate docs/configuration.md and the dataset table of docs/run-format.md
 	$(BIN)/python -m auvdp_cli.scenario.reference

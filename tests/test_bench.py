@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from auvdp_cli.api import load_scenario, run_controller
+from auvdp_cli.bench import solvers
 from auvdp_cli.bench import sweep as bench_sweep
 from auvdp_cli.bench.solvers import (
     closed_loop_cost,
+    closed_loops,
     format_bench,
     residuals,
     run_bench,
@@ -20,6 +23,7 @@ from auvdp_cli.bench.solvers import (
     stage0_held,
 )
 from auvdp_cli.cli.app import app
+from auvdp_cli.control import make_controller
 from tests.conftest import CONFIGS
 
 SMOKE = str(CONFIGS / "smoke.yaml")
@@ -121,3 +125,50 @@ def test_stage0_share_checks_each_constraint() -> None:
     assert stage0_held(traj, s, spec).tolist() == [k != 2 for k in range(len(traj.u))]
     r = run_summary(s.only(["inmpc"]), "inmpc")
     assert r.stage0_share == 1.0 and r.build_s > 0 and r.fallbacks == 0
+
+
+def test_repeated_closed_loops_keep_each_steps_smallest_time(monkeypatch) -> None:
+    """--repeat: the loops are run again with the same controller; each step's time is the
+    smallest of the loops' (here they are the same computation: the same inputs); a loop
+    that applied other inputs leaves the first loop's times, with a warning."""
+    s = load_scenario(SMOKE).only(["inmpc"])
+    controller = make_controller(s.controllers[0], s)
+    loops = []
+    real = solvers.simulate
+
+    def simulate(*args):
+        loops.append(real(*args))
+        return loops[-1]
+
+    monkeypatch.setattr(solvers, "simulate", simulate)
+    traj, wall, repeats = closed_loops(s, controller, 3)
+    assert repeats == 3 and len(loops) == 3 and wall > 0
+    assert all(np.array_equal(t.u, loops[0].u) for t in loops)
+    assert np.array_equal(traj.solve_time, np.min([t.solve_time for t in loops], axis=0))
+    assert np.array_equal(traj.u, loops[0].u)
+
+    def other(*args):  # a second loop that applied other inputs
+        t = real(*args)
+        loops.append(t if len(loops) == 0 else replace(t, u=t.u + 1.0))
+        return loops[-1]
+
+    loops.clear()
+    monkeypatch.setattr(solvers, "simulate", other)
+    with pytest.warns(UserWarning, match="other inputs"):
+        traj, _, repeats = closed_loops(s, controller, 3)
+    assert repeats == 1 and len(loops) == 2
+    assert np.array_equal(traj.solve_time, loops[0].solve_time)
+
+
+@pytest.mark.slow
+def test_bench_cli_repeat() -> None:
+    """--repeat R is recorded with the result and in each row; R < 1 is refused."""
+    runner = CliRunner()
+    args = ["bench", SMOKE, "--backend", "rti", "--horizons", "2", "--repeat", "2", "--json"]
+    done = runner.invoke(app, args)
+    assert done.exit_code == 0, done.output
+    data = json.loads(done.output)
+    assert data["scenario"]["repeat"] == 2
+    assert {r["repeats"] for r in data["runs"]["inmpc"].values()} == {2}
+    bad = runner.invoke(app, ["bench", SMOKE, "--repeat", "0"])
+    assert bad.exit_code == 2 and "--repeat" in bad.output

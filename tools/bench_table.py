@@ -1,7 +1,7 @@
 """The horizon table of docs/results.md from the JSON of ``auvdp bench --json``.
 
     auvdp bench paper --backend sqp --backend rti --backend ipopt \\
-        --peer acados-rti --peer acados-sqp --horizons 5,10,20,40 --json > bench.json
+        --peer acados-rti --peer acados-sqp --horizons 5,10,20,40 --repeat 3 --json > bench.json
     python tools/bench_table.py bench.json
 
 One Markdown row per controller, backend and horizon: the median and p99 step time, p99
@@ -57,9 +57,12 @@ def main(argv: list[str]) -> int:
     with open(argv[0], encoding="utf-8") as f:
         data = json.load(f)
     m = data["machine"]
+    repeat = int(data["scenario"].get("repeat", 1))
+    times = f"; step times the smallest of {repeat} identical closed loops" if repeat > 1 else ""
     print(
         f"machine: {m['cpu_model']}, {m['cpu_count']} CPUs, casadi {m['casadi']}; load average "
-        f"{m['load_average_start']} at the start, {m.get('load_average_end')} at the end\n"
+        f"{m['load_average_start']} at the start, {m.get('load_average_end')} at the end"
+        f"{times}\n"
     )
     print("\n".join(rows(data)))
     return 0

@@ -171,6 +171,7 @@ def run_peer(
     options: dict[str, Any] | None = None,
     venv: Path | None = None,
     overrides: Sequence[str] = (),
+    repeat: int = 1,
 ) -> dict[str, Any]:
     """Run the jobs in the peer's process; its answer (``runs``: one record per job).
 
@@ -182,6 +183,8 @@ def run_peer(
         ``{"name": entry, "peer": one of PEERS, "horizon": N}`` each.
     options : dict, optional
         The peer's options (:data:`OPTIONS`).
+    repeat : int
+        Closed loops of each job (:func:`auvdp_cli.bench.solvers.closed_loops`).
 
     Raises
     ------
@@ -198,6 +201,7 @@ def run_peer(
         "overrides": list(overrides),
         "jobs": list(jobs),
         "options": options or {},
+        "repeat": repeat,
     }
     with tempfile.TemporaryDirectory(prefix="auvdp-peer-") as folder:
         req, out = Path(folder) / "request.json", Path(folder) / "answer.json"
@@ -222,12 +226,14 @@ def run_peer(
 
 
 def closed_loop_record(
-    traj: Trajectory, job: dict[str, Any], build_s: float, wall_s: float
+    traj: Trajectory, job: dict[str, Any], build_s: float, wall_s: float, repeats: int = 1
 ) -> dict[str, Any]:
     """What a job's closed loop logged, as plain JSON: the job, the build and loop times,
-    the status and :data:`STEP_ARRAYS` (what was applied and measured)."""
+    how many identical loops the step times are the smallest of, the status and
+    :data:`STEP_ARRAYS` (what was applied and measured)."""
     arrays = {name: np.asarray(getattr(traj, name)).tolist() for name in STEP_ARRAYS}
-    return {**job, "build_s": build_s, "wall_s": wall_s, "status": traj.status, **arrays}
+    times = {"build_s": build_s, "wall_s": wall_s, "repeats": repeats}
+    return {**job, **times, "status": traj.status, **arrays}
 
 
 def trajectory_of(record: dict[str, Any], scenario: Scenario) -> Trajectory:
@@ -293,7 +299,14 @@ def bench_run_of(record: dict[str, Any], scenario: Scenario) -> BenchRun:
     case = with_backend(scenario, record["name"], "rti", horizon=int(record["horizon"]))
     (spec,) = case.controllers
     traj = trajectory_of(record, case)
-    run = summarize(traj, case, spec, build_s=float(record["build_s"]), wall_s=record["wall_s"])
+    run = summarize(
+        traj,
+        case,
+        spec,
+        build_s=float(record["build_s"]),
+        wall_s=record["wall_s"],
+        repeats=int(record.get("repeats", 1)),
+    )
     run.peer = dict(record.get("peer_stats") or {})
     return run
 
@@ -316,11 +329,13 @@ def add_peers(
     horizons: Sequence[int],
     options: dict[str, Any] | None = None,
     venv: Path | None = None,
+    repeat: int = 1,
 ) -> BenchResult:
     """Run the peers on the scenario's NMPC entries at the scenario's horizon and at each
     of ``horizons``, in one peer process after auvdp's own runs, and add their rows to
     ``result`` (``runs[kind][peer]``, ``scaling[kind][peer]``), compared to the reference
-    as auvdp's backends are (a new result when ``result`` is None: the peers alone).
+    as auvdp's backends are (a new result when ``result`` is None: the peers alone);
+    ``repeat`` closed loops of each job, as :func:`~auvdp_cli.bench.solvers.closed_loops`.
 
     Raises
     ------
@@ -332,7 +347,12 @@ def add_peers(
     if result is None:
         result = BenchResult(
             machine=machine(),
-            scenario={"config": config, "duration_s": scenario.duration, "dt_s": scenario.dt},
+            scenario={
+                "config": config,
+                "duration_s": scenario.duration,
+                "dt_s": scenario.dt,
+                "repeat": repeat,
+            },
             backends=[],
         )
     if not peers:
@@ -340,7 +360,7 @@ def add_peers(
     names = controller_names(scenario)
     own = {s.name: int(getattr(s, "horizon", 0)) for s in scenario.controllers}
     jobs = peer_jobs(names, peers, [*horizons, *(own[n] for n in names.values())])
-    answer = run_peer(config, jobs, options, venv)
+    answer = run_peer(config, jobs, options, venv, repeat=repeat)
     rows = {
         (r["name"], r["peer"], int(r["horizon"])): bench_run_of(r, scenario) for r in answer["runs"]
     }

@@ -21,15 +21,17 @@ import os
 import platform
 import tempfile
 import time
+import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from auvdp_cli.control import make_controller
+from auvdp_cli.control.base import Controller
 from auvdp_cli.control.incremental import derived_limits
 from auvdp_cli.control.nlp.backends import BACKENDS
 from auvdp_cli.experiment.metrics import compute_metrics
@@ -63,7 +65,8 @@ class BenchRun:
     Attributes
     ----------
     solve_ms : StepTimes
-        The controller's own step times (the NLP solve, warm start included).
+        The controller's own step times: the NLP solve, with the roll-out of its initial
+        guess when it has no warm start (each the smallest of ``repeats`` identical loops).
     iterations_mean : float
         Mean solver iterations per step.
     fallbacks, rescues : int
@@ -92,6 +95,9 @@ class BenchRun:
         What a peer (:mod:`auvdp_cli.bench.peer`) reported besides its closed loop: its
         solver statuses, its own time measurement, its first-stage misses (empty for
         auvdp's backends).
+    repeats : int
+        How many identical closed loops each step's time is the smallest of
+        (:func:`closed_loops`).
     """
 
     solve_ms: StepTimes
@@ -111,6 +117,7 @@ class BenchRun:
     stage0_share: float = 1.0
     max_du: float = 0.0
     peer: dict[str, Any] = field(default_factory=dict)
+    repeats: int = 1
 
 
 @dataclass(frozen=True)
@@ -156,6 +163,7 @@ def run_bench(
     backends: Sequence[str] | None = None,
     horizons: Sequence[int] = (5, 10, 20, 40),
     cold_cache: bool = False,
+    repeat: int = 1,
 ) -> BenchResult:
     """Run every NMPC of the scenario with every backend.
 
@@ -170,19 +178,29 @@ def run_bench(
     cold_cache : bool
         Build every controller on an empty compiled-code cache of its own, so that
         ``build_s`` is the cold build time (compiling ``sqp`` at N = 40 takes minutes).
+    repeat : int
+        Closed loops of each run; each step's time is the smallest of them
+        (:func:`closed_loops`).
     """
     chosen = list(backends or BACKENDS)
     scenario = load_scenario(config_path)
     result = BenchResult(
         machine=machine(),
-        scenario={"config": config_path, "duration_s": scenario.duration, "dt_s": scenario.dt},
+        scenario={
+            "config": config_path,
+            "duration_s": scenario.duration,
+            "dt_s": scenario.dt,
+            "repeat": repeat,
+        },
         backends=chosen,
     )
     for kind, name in controller_names(scenario).items():
-        runs = {b: run_summary(with_backend(scenario, name, b), name, cold_cache) for b in chosen}
-        result.runs[kind] = runs
+        result.runs[kind] = {
+            b: run_summary(with_backend(scenario, name, b), name, cold_cache, repeat)
+            for b in chosen
+        }
         result.scaling[kind] = {
-            b: horizon_scaling(scenario, name, b, horizons, cold_cache) for b in chosen
+            b: horizon_scaling(scenario, name, b, horizons, cold_cache, repeat) for b in chosen
         }
     compare_to_reference(result)
     result.machine["load_average_end"] = load_average()
@@ -201,22 +219,59 @@ def machine() -> dict[str, Any]:
     }
 
 
-def run_summary(scenario: Scenario, name: str, cold_cache: bool = False) -> BenchRun:
-    """One closed loop of the named controller: build time, step times, iterations, cost,
-    residuals (``cold_cache``: built on an empty compiled-code cache of its own)."""
+def run_summary(
+    scenario: Scenario, name: str, cold_cache: bool = False, repeat: int = 1
+) -> BenchRun:
+    """The closed loop of the named controller: build time, step times, iterations, cost,
+    residuals (``cold_cache``: built on an empty compiled-code cache of its own; ``repeat``:
+    see :func:`closed_loops`)."""
     (spec,) = scenario.only([name]).controllers
     start = time.perf_counter()
     with _cache(cold_cache):
         controller = make_controller(spec, scenario, vehicle_of(scenario))
     build = time.perf_counter() - start
+    traj, wall, repeats = closed_loops(scenario, controller, repeat)
+    return summarize(traj, scenario, spec, build_s=build, wall_s=wall, repeats=repeats)
+
+
+def closed_loops(
+    scenario: Scenario, controller: Controller, repeat: int = 1
+) -> tuple[Trajectory, float, int]:
+    """The closed loop ``repeat`` times with one controller (``simulate`` resets it): the
+    first loop's trajectory with each step's solve time the smallest of the loops', the
+    first loop's wall time, and how many loops the times are the smallest of.
+
+    The loops are one computation done again (the backends are deterministic): the
+    smallest time keeps what a step costs, the transient's slow steps included, and drops
+    what the machine added to one loop (another process, the virtual machine). A loop that
+    applies other inputs than the first (a time budget that cut a solve) is not the same
+    computation: the first loop's own times are kept, with a warning, and 1 returned.
+    """
+    vehicle = vehicle_of(scenario)
     start = time.perf_counter()
-    traj = simulate(scenario, controller, vehicle_of(scenario))
+    first = simulate(scenario, controller, vehicle)
     wall = time.perf_counter() - start
-    return summarize(traj, scenario, spec, build_s=build, wall_s=wall)
+    times = [first.solve_time]
+    for _ in range(repeat - 1):
+        again = simulate(scenario, controller, vehicle)
+        if not np.array_equal(again.u, first.u):
+            warnings.warn(
+                "a repeated closed loop applied other inputs than the first: its step times "
+                "are the first loop's",
+                stacklevel=2,
+            )
+            return first, wall, 1
+        times.append(again.solve_time)
+    return replace(first, solve_time=np.min(times, axis=0)), wall, len(times)
 
 
 def summarize(
-    traj: Trajectory, scenario: Scenario, spec: Any, build_s: float, wall_s: float
+    traj: Trajectory,
+    scenario: Scenario,
+    spec: Any,
+    build_s: float,
+    wall_s: float,
+    repeats: int = 1,
 ) -> BenchRun:
     """The bench row of one closed loop, whichever process ran it (a peer's too, see
     :mod:`auvdp_cli.bench.peer`): step times, iterations, fallbacks and rescues as the
@@ -230,6 +285,8 @@ def summarize(
         The run's scenario (its one controller entry ``spec``).
     build_s, wall_s : float
         Seconds to build the controller, and of the whole closed loop.
+    repeats : int
+        How many identical closed loops the step times are the smallest of.
     """
     metrics = compute_metrics(traj)
     times = 1e3 * traj.solve_time
@@ -255,6 +312,7 @@ def summarize(
         build_s=build_s,
         stage0_share=float(stage0_held(traj, scenario, spec).mean()),
         max_du=float(np.abs(traj.du).max(initial=0.0)),
+        repeats=repeats,
     )
 
 
@@ -339,11 +397,12 @@ def horizon_scaling(
     backend: str,
     horizons: Sequence[int],
     cold_cache: bool = False,
+    repeat: int = 1,
 ) -> HorizonScaling:
     """Median step time and build time at each horizon, and the exponent p of median ~ N^p
     (least squares in log-log)."""
     runs = [
-        run_summary(with_backend(scenario, name, backend, horizon=N), name, cold_cache)
+        run_summary(with_backend(scenario, name, backend, horizon=N), name, cold_cache, repeat)
         for N in horizons
     ]
     return scaling_of(horizons, runs)
@@ -388,6 +447,9 @@ def format_bench(result: BenchResult) -> str:
         f"{_fmt_load(m.get('load_average_end'))}",
         f"scenario: {result.scenario['config']} ({result.scenario['duration_s']:g} s)",
     ]
+    repeat = int(result.scenario.get("repeat", 1))
+    if repeat > 1:
+        header.append(f"step times: each the smallest of {repeat} identical closed loops")
     blocks = [
         _time_lines(result),
         _residual_lines(result),

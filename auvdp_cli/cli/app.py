@@ -344,6 +344,16 @@ def bench(
             "the build column is the cold build time (sqp at N = 40 takes minutes).",
         ),
     ] = False,
+    repeat: Annotated[
+        int,
+        typer.Option(
+            "--repeat",
+            metavar="R",
+            min=1,
+            help="Run each closed loop R times; each step's time is the smallest of the R "
+            "(the same computation each time: what the machine added to one loop drops out).",
+        ),
+    ] = 1,
 ) -> None:
     """Per-step solve times of each NMPC backend on a scenario, side by side, and the
     horizon scaling (timing lives here, never in the tests)."""
@@ -375,9 +385,13 @@ def bench(
         options = parse_options(peer_options or [])  # bad options stop it before any run
         if asked:
             peer_python()  # and so does a missing peer (naming `make acados`)
-        result = None if backends and not own else run_bench(str(path), own or None, ns, cold_cache)
+        result = (
+            None
+            if backends and not own
+            else run_bench(str(path), own or None, ns, cold_cache, repeat)
+        )
         if asked or result is None:
-            result = add_peers(result, str(path), asked, ns, options)
+            result = add_peers(result, str(path), asked, ns, options, repeat=repeat)
         if sweep:
             result.sweep = parallel_speedup(str(resolve("paper-sweep")))
         if as_json:

@@ -24,10 +24,9 @@ from unittest import mock
 
 from auvdp_cli.bench.acados.ocp import MODES, AcadosSolver
 from auvdp_cli.bench.peer import PROTOCOL, closed_loop_record
-from auvdp_cli.bench.solvers import with_backend
+from auvdp_cli.bench.solvers import closed_loops, with_backend
 from auvdp_cli.control import make_controller, nmpc
 from auvdp_cli.control.base import Controller
-from auvdp_cli.experiment.simulate import simulate
 from auvdp_cli.model.vehicle import vehicle_of
 from auvdp_cli.scenario.load import load_scenario
 from auvdp_cli.scenario.schema import Scenario
@@ -55,8 +54,11 @@ def build(
     return controller, made["solver"]
 
 
-def run_job(scenario: Scenario, job: dict[str, Any], root: Path, options: dict[str, Any]) -> dict:
-    """One closed loop of one job, as the record the core reads."""
+def run_job(
+    scenario: Scenario, job: dict[str, Any], root: Path, options: dict[str, Any], repeat: int = 1
+) -> dict:
+    """The closed loop of one job (``repeat`` times, as the core's
+    :func:`~auvdp_cli.bench.solvers.closed_loops`), as the record the core reads."""
     name, mode, N = job["name"], job["peer"], int(job["horizon"])
     if mode not in MODES:
         raise ValueError(f"unknown peer {mode!r}; known: {', '.join(MODES)}")
@@ -64,10 +66,8 @@ def run_job(scenario: Scenario, job: dict[str, Any], root: Path, options: dict[s
     start = time.perf_counter()
     controller, solver = build(case, name, mode, root / f"{name}_{mode}_N{N}", options)
     build_s = time.perf_counter() - start
-    start = time.perf_counter()
-    traj = simulate(case, controller, vehicle_of(case))
-    wall = time.perf_counter() - start
-    record = closed_loop_record(traj, job, build_s=build_s, wall_s=wall)
+    traj, wall, repeats = closed_loops(case, controller, repeat)
+    record = closed_loop_record(traj, job, build_s=build_s, wall_s=wall, repeats=repeats)
     record["peer_stats"] = solver.stats()
     return record
 
@@ -84,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     scenario = load_scenario(request["config"], request.get("overrides") or None)
     options = dict(request.get("options") or {})
     with tempfile.TemporaryDirectory(prefix="auvdp-acados-") as folder:
-        records = [run_job(scenario, job, Path(folder), options) for job in request["jobs"]]
+        repeat = int(request.get("repeat", 1))
+        records = [run_job(scenario, job, Path(folder), options, repeat) for job in request["jobs"]]
     payload = {"protocol": PROTOCOL, "peer": _versions(), "runs": records}
     args.out.write_text(json.dumps(payload), encoding="utf-8")
     return 0

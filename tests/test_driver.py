@@ -96,6 +96,32 @@ def test_converged_sqp_applies_ipopts_closed_loop(monkeypatch) -> None:
     assert abs(cost["sqp"] / cost["ipopt"] - 1) < 0.02
 
 
+@pytest.mark.parametrize("backend", ["sqp", "rti"])
+def test_a_failed_qp_leaves_the_next_solve_as_it_was(backend: str) -> None:
+    """A QP that fails (HPIPM status 3, NaN: here from a start scrambled by 1e3) leaves NaN
+    in HPIPM's solution and workspace; the driver makes them anew, so that the next solve
+    from a good start is what it was before the failure (it failed too, at its first
+    iteration, and so did every later one, before the fix)."""
+    ctrl, _ = build_controller(
+        "nmpc", f"controllers.nmpc.solver={backend}", "controllers.nmpc.horizon=6"
+    )
+    solver = ctrl.solver
+    if not isinstance(solver, driver.DriverSolver):
+        pytest.skip("no C compiler: no driver")
+    e = STATES[1]
+    good = ctrl._rollout(e, np.zeros(3))
+    p = np.concatenate([e, np.zeros(solver.ocp.initial.size1_in(0) - e.size)])
+    solver.reset()
+    before = solver.solve(p, good)
+    bad = good + 1e3 * np.random.default_rng(0).normal(size=good.size)
+    solver.reset()
+    assert solver.solve(p, bad).status.startswith("QP failed: HPIPM 3")
+    solver.reset()
+    after = solver.solve(p, good)
+    assert after.status == before.status and not after.status.startswith("QP failed")
+    assert np.array_equal(after.x, before.x)
+
+
 def test_shift_moves_every_stage_one_back() -> None:
     """The warm start one stage later: z_0 <- z_1, (x_k, z_k) <- (x_{k+1}, z_{k+1}), the
     last stage's input repeated and x_N kept (as Horizon.shift, without slacks)."""

@@ -48,7 +48,7 @@ typedef struct {
   struct d_ocp_qp_sol sol;
   struct d_ocp_qp_ipm_arg ipm;
   struct d_ocp_qp_ipm_ws ws;
-  void *mem, *dim_mem, *arg_mem;
+  void *mem, *dim_mem, *arg_mem, *ws_mem;
   /* per-stage values at the iterate */
   double *xn, *A, *B, *g, *C, *D, *q, *H, *cost; /* stage k's at offsets, see below */
   double *tmp;                                   /* scratch */
@@ -58,6 +58,7 @@ typedef struct {
   int *pactive;
   double *w_trial;
   int size, rows;
+  int failed; /* the last QP failed: HPIPM's workspace is made anew before the next */
 } driver;
 
 static int imax(int a, int b) { return a > b ? a : b; }
@@ -89,6 +90,7 @@ static void *take(char **p, size_t bytes) {
 static int call(driver *d, int f) { return d->fn[f](d->arg, d->res, d->iw, d->cw, 0); }
 
 void auvdp_free(driver *d);
+void auvdp_reset_multipliers(driver *d);
 
 /* The driver of one horizon. HPIPM: mode (enum hpipm_mode), iter_max iterations a QP,
  * residual tolerance tol, and its Riccati recursion: square_root 1 factorizes each
@@ -163,7 +165,8 @@ driver *auvdp_create(int N, int nx, int nz, int ng0, int ng, int ns, int npar, v
   char *p = d->mem;
   d_ocp_qp_create(&d->dim, &d->qp, take(&p, sizes[0]));
   d_ocp_qp_sol_create(&d->dim, &d->sol, take(&p, sizes[1]));
-  d_ocp_qp_ipm_ws_create(&d->dim, &d->ipm, &d->ws, take(&p, sizes[3]));
+  d->ws_mem = take(&p, sizes[3]);
+  d_ocp_qp_ipm_ws_create(&d->dim, &d->ipm, &d->ws, d->ws_mem);
   d->arg = take(&p, sizeof(double *) * work[0]);
   d->res = take(&p, sizeof(double *) * work[1]);
   d->iw = take(&p, sizeof(cint) * work[2]);
@@ -409,10 +412,11 @@ static void fill(driver *d, double *w) {
   d_ocp_qp_set_q(N, QK(d, N), &d->qp);
 }
 
-/* The QP's step into dw, its multipliers into pi, lam_g, lam_z; max |dw| */
+/* The QP's step into dw, its multipliers into pi, lam_g, lam_z; max |dw|, NaN when the step
+ * or a multiplier is not finite */
 static double step(driver *d, double *dw) {
   int N = d->N, nx = d->nx, nz = d->nz, k, i;
-  double big = 0.0, *lo = d->tmp, *up = lo + imax(d->ng0, d->ng);
+  double big = 0.0, sum = 0.0, *lo = d->tmp, *up = lo + imax(d->ng0, d->ng);
   for (k = 0; k < N; ++k) {
     d_ocp_qp_sol_get_u(k, &d->sol, z_of(d, dw, k));
     d_ocp_qp_sol_get_x(k + 1, &d->sol, x_of(d, dw, k + 1));
@@ -428,8 +432,11 @@ static double step(driver *d, double *dw) {
     d_ocp_qp_sol_get_lam_ubu(k, &d->sol, up);
     for (i = 0; i < nz; ++i) d->lam_z[(size_t)k * nz + i] = up[i] - lo[i];
   }
-  for (i = 0; i < d->size; ++i) big = fmax(big, fabs(dw[i]));
-  return big;
+  for (i = 0; i < d->size; ++i) big = fmax(big, fabs(dw[i])), sum += dw[i];
+  for (i = 0; i < N * nx; ++i) sum += d->pi[i];
+  for (i = 0; i < d->rows; ++i) sum += d->lam_g[i];
+  for (i = 0; i < N * nz; ++i) sum += d->lam_z[i];
+  return isfinite(sum) ? big : NAN;
 }
 
 /* The inf-norm of the NLP's Lagrangian gradient at the evaluated iterate with the last QP's
@@ -635,6 +642,12 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int h
       stats[8] += 1;
     }
     fill(d, w);
+    if (d->failed) { /* a failed QP leaves NaN behind in HPIPM's solution and workspace,
+                        which every later QP then met (each failed at its first iteration) */
+      d_ocp_qp_sol_set_zero(&d->sol);
+      d_ocp_qp_ipm_ws_create(&d->dim, &d->ipm, &d->ws, d->ws_mem);
+      d->failed = 0;
+    }
     d_ocp_qp_ipm_solve(&d->qp, &d->sol, &d->ipm, &d->ws);
     int iters = 0;
     d_ocp_qp_ipm_get_status(&d->ws, &status);
@@ -642,6 +655,8 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int h
     qp_iters += iters;
     double big = step(d, dw);
     if (!isfinite(big) || status == 3) { /* HPIPM failed (NaN): no step from this QP */
+      d->failed = 1;
+      auvdp_reset_multipliers(d); /* its multipliers are not finite either */
       stats[0] = it + 1, stats[1] = status, stats[2] = qp_iters;
       if (it == 0) return 2;
       break;

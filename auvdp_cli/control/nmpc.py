@@ -44,7 +44,6 @@ from auvdp_cli.control.nlp.iteration import StagewiseSolver
 from auvdp_cli.control.nlp.stagewise import StageOCP
 from auvdp_cli.control.observer import DisturbanceObserver, body_force
 from auvdp_cli.model.allocation import (
-    allocate,
     attainable_set,
     least_norm_thrusts,
     scenario_box,
@@ -156,12 +155,16 @@ class NMPC:
         """Thrusts to apply from the first decision input."""
         return least_norm_thrusts(self.vehicle, z0, self.box) if self.scaled else z0
 
-    def _candidate(self, x: Any, w: Any) -> Any:
-        """The theorem's feasible candidate at x, h(x) = B+ (tau_a(x) - w) (13) within the
-        box, as a decision (w: the body-frame force estimate, zero without one); CasADi
-        (SX or DM) in and out."""
+    def _candidate_thrusts(self, x: Any, w: Any) -> Any:
+        """The theorem's feasible candidate at x, h(x) = B+ (tau_a(x) - w) (13), as thrusts
+        within the box (w: the body-frame force estimate, zero without one); CasADi (SX or
+        DM) in and out."""
         u = ca.mtimes(ca.DM(self.vehicle.B_pinv), self.law.tau_a(x) - w)
-        u = ca.fmin(ca.fmax(u, ca.DM(self.box.lo)), ca.DM(self.box.hi))
+        return ca.fmin(ca.fmax(u, ca.DM(self.box.lo)), ca.DM(self.box.hi))
+
+    def _candidate(self, x: Any, w: Any) -> Any:
+        """The candidate as a decision: its thrusts, or their force in the scaled form."""
+        u = self._candidate_thrusts(x, w)
         return ca.mtimes(ca.DM(self.vehicle.B_matrix), u) if self.scaled else u
 
     def _candidate_input(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -170,7 +173,7 @@ class NMPC:
 
     def _fallback_thrusts(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Thrusts of the candidate, applied when the solve fails."""
-        return allocate(self.vehicle, self.law.tau(x) - w, self.box)
+        return np.asarray(self._candidate_thrusts(ca.DM(x), ca.DM(w)), dtype=float).ravel()
 
     # --- transcription ---------------------------------------------------------------
 

@@ -35,7 +35,7 @@ from auvdp_cli.bench.solvers import (
     compare_to_reference,
     controller_names,
     load_average,
-    machine,
+    new_result,
     scaling_of,
     summarize,
     with_backend,
@@ -345,16 +345,7 @@ def add_peers(
     peer_python(venv)  # fail early, naming `make acados`
     scenario = load_scenario(config)
     if result is None:
-        result = BenchResult(
-            machine=machine(),
-            scenario={
-                "config": config,
-                "duration_s": scenario.duration,
-                "dt_s": scenario.dt,
-                "repeat": repeat,
-            },
-            backends=[],
-        )
+        result = new_result(config, scenario, [], repeat)
     if not peers:
         return result
     names = controller_names(scenario)

@@ -184,16 +184,7 @@ def run_bench(
     """
     chosen = list(backends or BACKENDS)
     scenario = load_scenario(config_path)
-    result = BenchResult(
-        machine=machine(),
-        scenario={
-            "config": config_path,
-            "duration_s": scenario.duration,
-            "dt_s": scenario.dt,
-            "repeat": repeat,
-        },
-        backends=chosen,
-    )
+    result = new_result(config_path, scenario, chosen, repeat)
     for kind, name in controller_names(scenario).items():
         result.runs[kind] = {
             b: run_summary(with_backend(scenario, name, b), name, cold_cache, repeat)
@@ -205,6 +196,23 @@ def run_bench(
     compare_to_reference(result)
     result.machine["load_average_end"] = load_average()
     return result
+
+
+def new_result(
+    config: str, scenario: Scenario, backends: Sequence[str], repeat: int
+) -> BenchResult:
+    """An empty :class:`BenchResult`: the machine now, the scenario's file, duration, dt and
+    the bench's ``repeat``."""
+    return BenchResult(
+        machine=machine(),
+        scenario={
+            "config": config,
+            "duration_s": scenario.duration,
+            "dt_s": scenario.dt,
+            "repeat": repeat,
+        },
+        backends=list(backends),
+    )
 
 
 def machine() -> dict[str, Any]:

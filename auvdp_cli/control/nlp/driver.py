@@ -50,8 +50,8 @@ MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
 #: ``sqp``'s exact Hessian passes the convexity test (R + B'PB positive definite) with P_k
 #: that are not, and its QPs then stalled: in the paper scenario's transient they ran to
 #: the cap of 30 iterations with the stationarity residual stuck at 1e-5 to 1e-4, as large
-#: as the residual of HPIPM's own linear solves (docs/results.md). ``rti``'s Hessians are
-#: convexified per stage, and it keeps the default.
+#: as the residual of HPIPM's own linear solves (docs/results.md). ``rti``'s Hessians
+#: (Gauss-Newton, or convexified per stage) keep the default.
 RICCATI = {"sqp": 0, "rti": 1}
 #: the Hessian codes of ``auvdp_solve``
 _HESSIAN_CODES = {

@@ -59,6 +59,7 @@ typedef struct {
   double *w_trial;
   int size, rows;
   int failed; /* the last QP failed: HPIPM's workspace is made anew before the next */
+  int bad_stage, bad_input; /* where convex() last failed: the stage and the pivot's input */
 } driver;
 
 static int imax(int a, int b) { return a > b ? a : b; }
@@ -233,15 +234,20 @@ static void relative(int n, const double *lo, const double *up, const double *v,
   }
 }
 
-/* sum of max(0, v - up) + max(0, lo - v) */
-static double excess(int n, const double *lo, const double *up, const double *v) {
-  double s = 0.0;
-  for (int i = 0; i < n; ++i) s += fmax(0.0, v[i] - up[i]) + fmax(0.0, lo[i] - v[i]);
-  return s;
+/* the largest of max(0, v - up), max(0, lo - v) and worst; NaN when a v is NaN (fmax alone
+ * would drop it) */
+static double excess(int n, const double *lo, const double *up, const double *v, double worst) {
+  for (int i = 0; i < n; ++i) {
+    if (isnan(v[i])) return NAN;
+    worst = fmax(worst, fmax(v[i] - up[i], lo[i] - v[i]));
+  }
+  return worst;
 }
 
 /* The stage functions' values and derivatives at w: fills xn, A, B, g, C, D, q, cost.
- * Returns the NLP's L1 constraint violation (the soft rows' counted too) or NaN. */
+ * Returns the NLP's largest constraint violation (inf-norm over the dynamics defects, rows
+ * and bounds; the soft rows counted too, as CasADi's sqpmethod counts its primal
+ * infeasibility) or NaN. */
 static double evaluate(driver *d, const double *x0, const double *par, double *w, double *cost) {
   int N = d->N, nx = d->nx, nz = d->nz, k;
   double viol = 0.0, f = 0.0;
@@ -258,12 +264,15 @@ static double evaluate(driver *d, const double *x0, const double *par, double *w
   d->arg[0] = x_of(d, w, N), d->arg[1] = par;
   d->res[0] = QK(d, N), d->res[1] = d->cost + N;
   if (call(d, TERMINAL)) return NAN;
-  for (k = 0; k < N; ++k) {
+  for (k = 0; k < N && !isnan(viol); ++k) {
     const double *next = x_of(d, w, k + 1);
-    for (int i = 0; i < nx; ++i) viol += fabs(XN(d, k)[i] - next[i]);
-    viol += k == 0 ? excess(d->ng0, d->lbg0, d->ubg0, GK(d, 0))
-                   : excess(d->ng, d->lbg, d->ubg, GK(d, k));
-    viol += excess(nz, d->lbz, d->ubz, z_of(d, w, k));
+    for (int i = 0; i < nx; ++i) {
+      double defect = fabs(XN(d, k)[i] - next[i]);
+      viol = isnan(defect) ? NAN : fmax(viol, defect);
+    }
+    viol = k == 0 ? excess(d->ng0, d->lbg0, d->ubg0, GK(d, 0), viol)
+                  : excess(d->ng, d->lbg, d->ubg, GK(d, k), viol);
+    viol = excess(nz, d->lbz, d->ubz, z_of(d, w, k), viol);
   }
   for (k = 0; k <= N; ++k) f += d->cost[k];
   *cost = f;
@@ -321,7 +330,8 @@ static void gemm(int m, int n, int k, const double *X, int ldx, int tx, const do
 /* Whether the QP's Hessian is positive definite on the null space of its dynamics: the
  * backward Riccati recursion of the equality-constrained QP, P_N = Q_N, P_k = Q + A'PA -
  * (S + B'PA)' (R + B'PB)^-1 (S + B'PA), each R + B'PB Cholesky-factorized (a sufficient
- * condition for the QP to be convex whatever its active set) */
+ * condition for the QP to be convex whatever its active set). On failure, records the
+ * stage and the input whose pivot was not positive (bad_stage, bad_input). */
 static int convex(driver *d) {
   int N = d->N, nx = d->nx, nz = d->nz, nv = nx + nz, k, i, j, l;
   double *P = d->tmp, *BP = P + nx * nx, *Rb = BP + nz * nx, *Sb = Rb + nz * nz;
@@ -337,7 +347,10 @@ static int convex(driver *d) {
     for (j = 0; j < nz; ++j) { /* Cholesky, in place (lower) */
       double djj = Rb[j + j * nz];
       for (l = 0; l < j; ++l) djj -= Rb[j + l * nz] * Rb[j + l * nz];
-      if (!(djj > 1e-10 * (1.0 + fabs(Rb[j + j * nz])))) return 0;
+      if (!(djj > 1e-10 * (1.0 + fabs(Rb[j + j * nz])))) {
+        d->bad_stage = k, d->bad_input = j;
+        return 0;
+      }
       djj = sqrt(djj);
       Rb[j + j * nz] = djj;
       for (i = j + 1; i < nz; ++i) {
@@ -602,8 +615,9 @@ static int project(driver *d, const double *x0, const double *par, double *w) {
  *
  * hessian: 0 Gauss-Newton (the cost's, convexified), 1 exact with the multipliers,
  * convexified, 2 exact as it is. tol > 0: stop when the constraint violation and the
- * Lagrangian gradient are below it (their inf-norm and L1 norm), checked before each QP
- * (the first included: a shifted solution may already be one); backtrack: the step halved
+ * Lagrangian gradient are below it (both inf-norms, as CasADi's sqpmethod tests them),
+ * checked before each QP (the first included: a shifted solution may already be one);
+ * backtrack: the step halved
  * while the functions at the trial point are not finite (a full step otherwise: the SQP is
  * a local method from a warm start; an exact-penalty merit with the multipliers of an
  * unfinished QP, as large as 1e8 on the paper's first step, blocked every step).
@@ -611,7 +625,8 @@ static int project(driver *d, const double *x0, const double *par, double *w) {
  * converged (1/0), violation, stationarity, cost, stage-0 excess, QPs whose exact Hessian was
  * not convex and was convexified, projected (1/0): a z_0 whose excess is above tol_stage0
  * is moved to the nearest point that holds the first stage (project), the excess then
- * z_0's after]. Returns 0 (w the last iterate, which a failed later QP
+ * z_0's after; the stage and the input at which the recursion of the last such QP found
+ * its Hessian not convex (-1 when none was)]. Returns 0 (w the last iterate, which a failed later QP
  * or non-finite derivatives end the loop at), 1 when the functions are not finite at the
  * start, 2 when the first QP fails (HPIPM status 3, or a step that is not finite). */
 int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int hessian,
@@ -619,7 +634,8 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int h
                 double *stats) {
   int it, status = -1, qp_iters = 0, converged = 0, i;
   double cost = 0.0, viol = 0.0, du = INFINITY, last = 0.0;
-  memset(stats, 0, sizeof(double) * 10);
+  memset(stats, 0, sizeof(double) * 12);
+  stats[10] = stats[11] = -1;
   for (it = 0; it < max_iter; ++it) {
     viol = evaluate(d, x0, par, w, &cost);
     if (!isfinite(viol) || !isfinite(cost)) {
@@ -639,7 +655,7 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int h
     if (hessians(d, x0, par, w, hessian == 2, hessian > 0)) return 1;
     if (hessian == 2 && !convex(d)) { /* an exact Hessian that HPIPM cannot take */
       if (hessians(d, x0, par, w, 0, 1)) return 1;
-      stats[8] += 1;
+      stats[8] += 1, stats[10] = d->bad_stage, stats[11] = d->bad_input;
     }
     fill(d, w);
     if (d->failed) { /* a failed QP leaves NaN behind in HPIPM's solution and workspace,

@@ -61,7 +61,7 @@ _HESSIAN_CODES = {
     ("sqp", "convexified"): 1,
     ("sqp", "exact"): 2,
 }
-_STATS = 10  # see auvdp_solve
+_STATS = 12  # see auvdp_solve
 _double_p = ctypes.POINTER(ctypes.c_double)
 
 _libraries: dict[Path, tuple[ctypes.CDLL | None, str]] = {}  # per cache folder

@@ -122,6 +122,36 @@ def test_a_failed_qp_leaves_the_next_solve_as_it_was(backend: str) -> None:
     assert np.array_equal(after.x, before.x)
 
 
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_sqp_tests_the_largest_violation(name: str) -> None:
+    """The driver's convergence test takes the inf-norm of the constraint violation, as
+    CasADi's sqpmethod does (the Python loop): at a start off the dynamics and the bounds,
+    the violation the driver reports is the largest of the dynamics defects, the rows'
+    excess and the bounds' excess, computed here from the Python NLP (Horizon.values),
+    and is not their sum."""
+    ctrl, compiled, python = pair(
+        name,
+        "sqp",
+        f"controllers.{name}.horizon=5",
+        f"controllers.{name}.solver_options.max_iter=1",
+    )
+    e = STATES[1]
+    start = ctrl._rollout(e, np.zeros(3))
+    start = start + 0.05 * np.random.default_rng(1).normal(size=start.size)
+    p = np.concatenate([e, np.zeros(compiled.ocp.initial.size1_in(0) - e.size)])
+    compiled.reset()
+    compiled.solve(p, start)
+    horizon = python.horizon
+    x0, par = compiled.ocp.initial(p, compiled._theta)
+    _, g = horizon.values(start, x0, par)
+    g = g.full().ravel()
+    excess = np.concatenate(
+        [g - horizon.ubg, horizon.lbg - g, start - horizon.ubw, horizon.lbw - start, [0.0]]
+    )
+    assert compiled._stats[4] == pytest.approx(excess.max(), rel=1e-9, abs=1e-12)
+    assert np.clip(excess, 0, None).sum() > 1.01 * excess.max()  # the L1 norm differs
+
+
 def test_shift_moves_every_stage_one_back() -> None:
     """The warm start one stage later: z_0 <- z_1, (x_k, z_k) <- (x_{k+1}, z_{k+1}), the
     last stage's input repeated and x_N kept (as Horizon.shift, without slacks)."""

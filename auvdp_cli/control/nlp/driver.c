@@ -245,9 +245,8 @@ static double excess(int n, const double *lo, const double *up, const double *v,
 }
 
 /* The stage functions' values and derivatives at w: fills xn, A, B, g, C, D, q, cost.
- * Returns the NLP's largest constraint violation (inf-norm over the dynamics defects, rows
- * and bounds; the soft rows counted too, as CasADi's sqpmethod counts its primal
- * infeasibility) or NaN. */
+ * Returns the NLP's largest constraint violation (the inf-norm over the dynamics defects,
+ * the rows, the soft ones included, and the bounds) or NaN. */
 static double evaluate(driver *d, const double *x0, const double *par, double *w, double *cost) {
   int N = d->N, nx = d->nx, nz = d->nz, k;
   double viol = 0.0, f = 0.0;
@@ -617,18 +616,19 @@ static int project(driver *d, const double *x0, const double *par, double *w) {
  * convexified, 2 exact as it is. tol > 0: stop when the constraint violation and the
  * Lagrangian gradient are below it (both inf-norms, as CasADi's sqpmethod tests them),
  * checked before each QP (the first included: a shifted solution may already be one);
- * backtrack: the step halved
- * while the functions at the trial point are not finite (a full step otherwise: the SQP is
- * a local method from a warm start; an exact-penalty merit with the multipliers of an
- * unfinished QP, as large as 1e8 on the paper's first step, blocked every step).
+ * backtrack: the step halved while the functions at the trial point are not finite (a full
+ * step otherwise: the SQP is a local method from a warm start; an exact-penalty merit with
+ * the multipliers of an unfinished QP, as large as 1e8 on the paper's first step, blocked
+ * every step).
  * stats (out): [iterations (QPs), HPIPM status of the last QP, HPIPM iterations in all,
  * converged (1/0), violation, stationarity, cost, stage-0 excess, QPs whose exact Hessian was
  * not convex and was convexified, projected (1/0): a z_0 whose excess is above tol_stage0
  * is moved to the nearest point that holds the first stage (project), the excess then
- * z_0's after; the stage and the input at which the recursion of the last such QP found
- * its Hessian not convex (-1 when none was)]. Returns 0 (w the last iterate, which a failed later QP
- * or non-finite derivatives end the loop at), 1 when the functions are not finite at the
- * start, 2 when the first QP fails (HPIPM status 3, or a step that is not finite). */
+ * z_0's after; the stage and the input at which the recursion of the last convexified QP
+ * found its exact Hessian not convex (-1 when none was)]. Returns 0 (w the last iterate,
+ * which a failed later QP or non-finite derivatives end the loop at), 1 when the functions
+ * are not finite at the start, 2 when the first QP fails (HPIPM status 3, or a step that is
+ * not finite). */
 int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int hessian,
                 int max_iter, double tol, int backtrack, double tol_stage0, double *dw,
                 double *stats) {

@@ -77,23 +77,48 @@ def test_converged_sqp_is_the_python_loops(name: str) -> None:
 
 @pytest.mark.slow
 def test_converged_sqp_applies_ipopts_closed_loop(monkeypatch) -> None:
-    """The driver's SQP against the reference backend: over the paper scenario's first
-    20 s at N = 20 (its transient, where four iterations a sample do not always finish),
-    nmpc's closed-loop cost is within 2% of the ipopt backend's (-0.6% when written).
-    With HPIPM's square-root Riccati recursion (driver.RICCATI), whose QPs stalled
-    there, it was 16% to 21% below."""
+    """The driver's SQP against the reference backend: with iterations enough to converge
+    (max_iter 30), over the paper scenario's first 20 s at N = 20, nmpc's closed-loop cost
+    is within 0.5% of the ipopt backend's (+0.01% when written). With HPIPM's square-root
+    Riccati recursion (driver.RICCATI), whose QPs stalled there, it is 17% below; with
+    the real-time default of 4 iterations a sample, whose transient steps end short of
+    convergence, 4% below."""
     monkeypatch.delenv(driver.PORTABLE, raising=False)
     if driver.library()[0] is None:
         pytest.skip("no C compiler: no driver")
     cost = {}
     for backend in ("ipopt", "sqp"):
+        options = ["controllers.nmpc.solver_options.max_iter=30"] if backend == "sqp" else []
         s = load_scenario(
             str(CONFIGS / "paper.yaml"),
-            ["duration=20", f"controllers.nmpc.solver={backend}", "controllers.nmpc.horizon=20"],
+            [
+                "duration=20",
+                f"controllers.nmpc.solver={backend}",
+                "controllers.nmpc.horizon=20",
+                *options,
+            ],
         )
         (spec,) = s.only(["nmpc"]).controllers
         cost[backend] = closed_loop_cost(run_controller(s, "nmpc"), spec)
-    assert abs(cost["sqp"] / cost["ipopt"] - 1) < 0.02
+    assert abs(cost["sqp"] / cost["ipopt"] - 1) < 0.005
+
+
+def test_sqp_from_a_cold_start_applies_ipopts_first_input(monkeypatch) -> None:
+    """The paper scenario's first step at N = 20 starts from the roll-out of the candidate,
+    far from the solution: there the driver's SQP takes max_iter_cold iterations with its
+    filter line search, and nmpc applies IPOPT's first thrusts to within 1 N (with full
+    steps it diverged and applied thrusts 752 N away)."""
+    monkeypatch.delenv(driver.PORTABLE, raising=False)
+    if driver.library()[0] is None:
+        pytest.skip("no C compiler: no driver")
+    first = {}
+    for backend in ("ipopt", "sqp"):
+        s = load_scenario(
+            str(CONFIGS / "paper.yaml"),
+            ["duration=0.1", f"controllers.nmpc.solver={backend}", "controllers.nmpc.horizon=20"],
+        )
+        first[backend] = run_controller(s, "nmpc").u[0]
+    assert np.abs(first["sqp"] - first["ipopt"]).max() < 1.0
 
 
 @pytest.mark.parametrize("backend", ["sqp", "rti"])
@@ -134,6 +159,7 @@ def test_sqp_tests_the_largest_violation(name: str) -> None:
         "sqp",
         f"controllers.{name}.horizon=5",
         f"controllers.{name}.solver_options.max_iter=1",
+        f"controllers.{name}.solver_options.max_iter_cold=1",  # the violation at the start
     )
     e = STATES[1]
     start = ctrl._rollout(e, np.zeros(3))

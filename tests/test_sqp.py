@@ -79,16 +79,18 @@ def test_sqp_functions_are_the_transcribed_nlps(name: str, config: str, portable
 
 
 @pytest.mark.parametrize(
-    ("horizon", "options"), [(5, []), (20, []), (5, ["max_iter=1"])], ids=["N5", "N20", "K1"]
+    ("horizon", "options"),
+    [(5, []), (20, []), (5, ["max_iter=1", "max_iter_cold=1"])],
+    ids=["N5", "N20", "K1"],
 )
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
 def test_every_applied_sqp_input_satisfies_the_exact_stage0_constraints(
     name: str, horizon: int, options: list[str]
 ) -> None:
-    """docs/theory.md: converged or not (one SQP iteration a sample in the K1 case), every
-    input sqp applies satisfies (4c)-(4d) or (19c)-(19f) at the measured state, checked
-    against the model and the law written out by hand; no step falls back, none is
-    rescued by another solver."""
+    """docs/theory.md: converged or not (one SQP iteration a sample in the K1 case, the
+    first included), every input sqp applies satisfies (4c)-(4d) or (19c)-(19f) at the
+    measured state, checked against the model and the law written out by hand; no step
+    falls back, none is rescued by another solver."""
     s = load_scenario(
         PAPER,
         [

@@ -98,8 +98,10 @@ class NMPCSpec(ControllerSpec):
     solver_options: dict[str, Union[bool, int, float, str]] = Field(
         default_factory=dict,
         description="options of the backend's solver, e.g. for `ipopt` `{max_iter: 50, tol: "
-        "1e-6}`; for `sqp` `max_iter` (iterations a sample, default 4), `tol`, `tol_stage0`, "
-        "`hessian` (`exact`, `convexified` or `gauss-newton`) (auvdp_cli/control/nlp/sqp.py); "
+        "1e-6}`; for `sqp` `max_iter` (iterations a sample, default 4), `max_iter_cold` "
+        "(those of a sample without a warm start, with a line search, default 20), `tol`, "
+        "`tol_stage0`, `qp_iter_max`, `hessian` (`exact`, `convexified` or `gauss-newton`) "
+        "(auvdp_cli/control/nlp/sqp.py); "
         "for `rti` `max_iter` (K, the QPs a sample, default 1), `penalty` (the exact L1 weight "
         "of the softened rows, such as (19d) beyond the first stage), `tol_stage0`, `hessian` "
         "(`gauss-newton` or `exact`) (auvdp_cli/control/nlp/iteration.py)",

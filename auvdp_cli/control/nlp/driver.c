@@ -26,6 +26,9 @@
 #include "hpipm_d_ocp_qp_sol.h"
 
 typedef long long cint;
+
+/* the most pairs the filter of a solve keeps (a longer cold start adds no more) */
+#define FILTER_SIZE 64
 typedef int (*stage_fn)(const double **arg, double **res, cint *iw, double *w, int mem);
 
 /* the stage functions, in the order of stagewise.CODE_FIELDS */
@@ -60,6 +63,8 @@ typedef struct {
   int size, rows;
   int failed; /* the last QP failed: HPIPM's workspace is made anew before the next */
   int bad_stage, bad_input; /* where convex() last failed: the stage and the pivot's input */
+  double filter[2 * FILTER_SIZE]; /* the filter line search's (violation, cost) pairs */
+  int filter_size;
 } driver;
 
 static int imax(int a, int b) { return a > b ? a : b; }
@@ -234,9 +239,10 @@ static void relative(int n, const double *lo, const double *up, const double *v,
   }
 }
 
-/* the largest of max(0, v - up), max(0, lo - v) and worst; NaN when a v is NaN (fmax alone
- * would drop it) */
+/* the largest of max(0, v - up), max(0, lo - v) and worst; NaN when worst or a v is NaN
+ * (fmax alone would drop it) */
 static double excess(int n, const double *lo, const double *up, const double *v, double worst) {
+  if (isnan(worst)) return NAN;
   for (int i = 0; i < n; ++i) {
     if (isnan(v[i])) return NAN;
     worst = fmax(worst, fmax(v[i] - up[i], lo[i] - v[i]));
@@ -278,21 +284,81 @@ static double evaluate(driver *d, const double *x0, const double *par, double *w
   return viol;
 }
 
-/* Whether the stage functions' values are finite at w */
-static int finite_at(driver *d, const double *x0, const double *par, double *w) {
+/* The cost and the largest constraint violation at w (as evaluate() has them) from the
+ * stage functions' values alone; 1 when a value is not finite, else 0 */
+static int merit_at(driver *d, const double *x0, const double *par, double *w, double *cost,
+                    double *viol) {
   int N = d->N, nx = d->nx, k, i;
-  double c, sum = 0.0, *xn = d->tmp, *g = xn + nx;
+  double c, f = 0.0, v = 0.0, sum = 0.0, *xn = d->tmp, *g = xn + nx;
   for (k = 0; k < N; ++k) {
     d->arg[0] = k == 0 ? x0 : x_of(d, w, k), d->arg[1] = z_of(d, w, k), d->arg[2] = par;
     d->res[0] = xn, d->res[1] = g, d->res[2] = &c;
-    if (call(d, k == 0 ? FIRST_V : STAGE_V)) return 0;
-    sum += c;
-    for (i = 0; i < nx; ++i) sum += xn[i];
-    for (i = 0; i < (k == 0 ? d->ng0 : d->ng); ++i) sum += g[i];
+    if (call(d, k == 0 ? FIRST_V : STAGE_V)) return 1;
+    f += c;
+    const double *next = x_of(d, w, k + 1);
+    for (i = 0; i < nx; ++i) sum += xn[i], v = fmax(v, fabs(xn[i] - next[i]));
+    v = k == 0 ? excess(d->ng0, d->lbg0, d->ubg0, g, v) : excess(d->ng, d->lbg, d->ubg, g, v);
+    v = excess(d->nz, d->lbz, d->ubz, z_of(d, w, k), v);
   }
   d->arg[0] = x_of(d, w, N), d->arg[1] = par, d->res[0] = &c;
-  if (call(d, TERMINAL_V)) return 0;
-  return isfinite(sum + c);
+  if (call(d, TERMINAL_V)) return 1;
+  *cost = f + c, *viol = v;
+  return !(isfinite(sum) && isfinite(*cost) && isfinite(v));
+}
+
+/* The cost's directional derivative along dw at the evaluated iterate (q of evaluate()) */
+static double slope(driver *d, const double *dw) {
+  int N = d->N, nx = d->nx, nz = d->nz, k, i;
+  double s = 0.0;
+  for (k = 0; k < N; ++k) {
+    const double *q = QK(d, k), *dz = z_of(d, (double *)dw, k);
+    if (k > 0) {
+      const double *dx = x_of(d, (double *)dw, k);
+      for (i = 0; i < nx; ++i) s += q[i] * dx[i];
+      q += nx;
+    }
+    for (i = 0; i < nz; ++i) s += q[i] * dz[i];
+  }
+  for (i = 0; i < nx; ++i) s += QK(d, N)[i] * x_of(d, (double *)dw, N)[i];
+  return s;
+}
+
+/* The step length along dw from w (cost f and violation theta there, evaluated) that the
+ * filter line search of Waechter and Biegler (IPOPT's, without its restoration phase and
+ * second-order corrections) accepts: from 1, halved up to 11 times. A trial point is
+ * acceptable when no pair (theta_j, f_j) of the filter dominates it and its violation is
+ * below theta_max = 1e4 max(1, theta_0); it is then accepted for an Armijo decrease of the
+ * cost when the step is a descent direction that promises more than the violation (the
+ * switching condition, at theta <= theta_min) or else for a sufficient decrease of the
+ * violation or the cost, and the filter then gains (theta, f). Returns the length, 0 when
+ * none is accepted. it 0 starts the filter anew (theta_0: its theta). */
+static double filter_step(driver *d, const double *x0, const double *par, double *w,
+                          const double *dw, double f, double theta, int it) {
+  const double gamma = 1e-5, eta = 1e-4, s_theta = 1.1, s_f = 2.3;
+  double *F = d->filter, slope_f = slope(d, dw), alpha = 1.0;
+  int i, j, ls;
+  if (it == 0) F[0] = 1e4 * fmax(1.0, theta), F[1] = -INFINITY, d->filter_size = 1;
+  double theta_max = F[0], theta_min = 1e-8 * theta_max;
+  for (ls = 0; ls < 12; ++ls, alpha *= 0.5) {
+    double ft, vt;
+    for (i = 0; i < d->size; ++i) d->w_trial[i] = w[i] + alpha * dw[i];
+    if (merit_at(d, x0, par, d->w_trial, &ft, &vt) || vt >= theta_max) continue;
+    int dominated = 0;
+    for (j = 0; j < d->filter_size && !dominated; ++j)
+      dominated = !(vt < (1 - gamma) * F[2 * j] || ft < F[2 * j + 1] - gamma * F[2 * j]);
+    if (dominated) continue;
+    int switching = slope_f < 0 && alpha * pow(-slope_f, s_f) > pow(theta, s_theta);
+    if (switching && theta <= theta_min) {
+      if (ft <= f + eta * alpha * slope_f) return alpha; /* an f-type step: no new pair */
+    } else if (vt <= (1 - gamma) * theta || ft <= f - gamma * theta) {
+      if (d->filter_size < FILTER_SIZE) {
+        F[2 * d->filter_size] = (1 - gamma) * theta, F[2 * d->filter_size + 1] = f - gamma * theta;
+        ++d->filter_size;
+      }
+      return alpha;
+    }
+  }
+  return 0.0;
 }
 
 /* The Hessian blocks at w with the multipliers pi, lam_g (zero: Gauss-Newton, the cost's):
@@ -616,10 +682,12 @@ static int project(driver *d, const double *x0, const double *par, double *w) {
  * convexified, 2 exact as it is. tol > 0: stop when the constraint violation and the
  * Lagrangian gradient are below it (both inf-norms, as CasADi's sqpmethod tests them),
  * checked before each QP (the first included: a shifted solution may already be one);
- * backtrack: the step halved while the functions at the trial point are not finite (a full
- * step otherwise: the SQP is a local method from a warm start; an exact-penalty merit with
- * the multipliers of an unfinished QP, as large as 1e8 on the paper's first step, blocked
- * every step).
+ * backtrack: 0 full steps (rti); 1 the step halved while the functions at the trial point
+ * are not finite (a full step otherwise: from a warm start the SQP is a local method; an
+ * exact-penalty merit with the multipliers of an unfinished QP, as large as 1e8 on the
+ * paper's first step, blocked every step); 2 the filter line search (filter_step), for a
+ * start that is no warm start, from which full steps can diverge, and the loop stops when
+ * it accepts no step.
  * stats (out): [iterations (QPs), HPIPM status of the last QP, HPIPM iterations in all,
  * converged (1/0), violation, stationarity, cost, stage-0 excess, QPs whose exact Hessian was
  * not convex and was convexified, projected (1/0): a z_0 whose excess is above tol_stage0
@@ -677,11 +745,17 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int h
       if (it == 0) return 2;
       break;
     }
-    double alpha = 1.0;
-    if (backtrack) { /* the step halved while the trial point's functions are not finite */
+    double alpha = 1.0, f_trial, v_trial;
+    if (backtrack == 2) { /* the filter line search; none accepted: stop at w */
+      alpha = filter_step(d, x0, par, w, dw, cost, viol, it);
+      if (alpha == 0.0) {
+        ++it; /* this iteration's QP was solved */
+        break;
+      }
+    } else if (backtrack) { /* the step halved while the trial point's functions are not finite */
       for (int ls = 0; ls < 8; ++ls) {
         for (i = 0; i < d->size; ++i) d->w_trial[i] = w[i] + alpha * dw[i];
-        if (finite_at(d, x0, par, d->w_trial)) break;
+        if (!merit_at(d, x0, par, d->w_trial, &f_trial, &v_trial)) break;
         alpha *= 0.5;
       }
     }

@@ -119,8 +119,10 @@ class DriverSolver(StagewiseSolver):
     ``rti``: ``max_iter`` full QP steps, the rows that ``StageOCP.soft`` marks softened
     (HPIPM's own slacks, penalty ``penalty``), HPIPM in ``speed`` mode. ``sqp``: up to
     ``max_iter`` iterations until the violation and the Lagrangian gradient are below
-    ``tol``, every row hard, full steps, HPIPM in ``balance`` mode (the convergence
-    test uses its multipliers) with the classical Riccati recursion (:data:`RICCATI`).
+    ``tol``, every row hard, full steps from a warm start, HPIPM in ``balance`` mode (the
+    convergence test uses its multipliers) with the classical Riccati recursion
+    (:data:`RICCATI`); from a start that is no warm start (the roll-out of the candidate),
+    up to ``max_iter_cold`` iterations with a filter line search.
     """
 
     def __init__(
@@ -184,6 +186,9 @@ class DriverSolver(StagewiseSolver):
         self._code_hessian = _HESSIAN_CODES[(backend, self.hessian)]
         self._tol = self.opts.get("tol", 0.0)  # sqp's; rti has no convergence test
         self._backtrack = 1 if backend == "sqp" else 0
+        #: sqp from a start that is no warm start: its iterations and the filter line search
+        cold = self.opts.get("max_iter_cold")
+        self._cold = None if cold is None else (sqp.cold_iterations(self.max_iter, cold), 2)
         self._initial = ocp.initial
 
     def reset(self) -> None:
@@ -194,10 +199,12 @@ class DriverSolver(StagewiseSolver):
     def solve(self, p: np.ndarray, guess: np.ndarray | None = None) -> Solution:
         """One sample at the step's parameters p, from the warm start or else from
         ``guess`` (both in the transcription's order, see :class:`.backends.Problem`)."""
+        max_iter, backtrack = self.max_iter, self._backtrack
         if self._w is None:
             if guess is None:
                 raise ValueError("no warm start: an initial guess is needed")
             self._w = np.array(guess, dtype=float)
+            max_iter, backtrack = self._cold or (max_iter, backtrack)
         w = self._w
         x0_dm, par_dm = self._initial(p, self._theta)
         x0, par = x0_dm.full().ravel(), par_dm.full().ravel()
@@ -207,9 +214,9 @@ class DriverSolver(StagewiseSolver):
             par.ctypes.data,
             w.ctypes.data,
             self._code_hessian,
-            self.max_iter,
+            max_iter,
             self._tol,
-            self._backtrack,
+            backtrack,
             self.opts["tol_stage0"],
             self._dw.ctypes.data,
             self._stats.ctypes.data,

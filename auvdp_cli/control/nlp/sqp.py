@@ -25,6 +25,12 @@ they are linear in z_0, so any iterate that satisfies them gives the guarantees)
 projected onto them as in the real-time iteration; only if that fails does the
 controller fall back to h(x). There is no rescue by another solver. Converged or not, the
 iterate warm-starts the next sample, which goes on from it.
+
+A sample without a warm start (the first, and after a reset) starts from the roll-out of
+the candidate, far from the solution, and gets ``max_iter_cold`` iterations: full steps
+from there can diverge (the paper scenario's first step at N = 20 did, and applied a force
+some 750 N from IPOPT's), so the C loop then takes a filter line search and sqpmethod
+its own merit line search.
 """
 
 from __future__ import annotations
@@ -40,12 +46,15 @@ from auvdp_cli.control.nlp.solution import Solution
 from auvdp_cli.control.nlp.stagewise import StageCode, StageOCP
 
 #: The options (``solver_options`` of a scenario entry) and their defaults: ``max_iter``
-#: SQP iterations a sample, ``tol`` the tolerance on the scaled NLP's primal
-#: infeasibility and Lagrangian gradient (inf-norms), ``tol_stage0`` that of the
-#: first-stage check (in the rows' own units), ``qp_iter_max`` HPIPM's iterations a QP,
-#: and ``hessian`` (:data:`HESSIANS`).
+#: SQP iterations a sample, ``max_iter_cold`` those of a sample without a warm start (the
+#: first, and after a reset: from the roll-out of the candidate, with a line search; see
+#: :func:`cold_iterations`), ``tol`` the tolerance on the scaled NLP's primal infeasibility and
+#: Lagrangian gradient (inf-norms), ``tol_stage0`` that of the first-stage check (in the
+#: rows' own units), ``qp_iter_max`` HPIPM's iterations a QP, and ``hessian``
+#: (:data:`HESSIANS`).
 OPTIONS: dict[str, float | str] = {
     "max_iter": 4,
+    "max_iter_cold": 20,
     "tol": 1e-6,
     "tol_stage0": 1e-7,
     "qp_iter_max": 30,
@@ -92,7 +101,9 @@ class SQPSolver(StagewiseSolver):
     ) -> None:
         super().__init__(ocp, code, N, options)
         h = self.horizon
-        self.sqp = _sqpmethod(self)
+        self.sqp = _sqpmethod(self, self.max_iter)
+        #: the solver of a sample without a warm start (max_iter_cold iterations)
+        self.sqp_cold = _sqpmethod(self, cold_iterations(self.max_iter, self.opts["max_iter_cold"]))
         self._bounds = {
             "lbx": ca.DM(h.lbw),
             "ubx": ca.DM(h.ubw),
@@ -115,13 +126,15 @@ class SQPSolver(StagewiseSolver):
     def solve(self, p: np.ndarray, guess: np.ndarray | None = None) -> Solution:
         """One sample at the step's parameters p, from the warm start or else from
         ``guess`` (both in the transcription's order, see :class:`.backends.Problem`)."""
+        sqp = self.sqp
         if not self._start:
             if guess is None:
                 raise ValueError("no warm start: an initial guess is needed")
             self._start = {"x0": ca.DM(self.horizon.from_problem(np.asarray(guess, float)))}
+            sqp = self.sqp_cold
         start, params = self._start, ca.DM(p)
-        result = self.sqp.call({**start, **self._bounds, "p": params})
-        stats = self.sqp.stats()
+        result = sqp.call({**start, **self._bounds, "p": params})
+        stats = sqp.stats()
         its, status = int(stats.get("iter_count", 0)), str(stats.get("return_status", ""))
         if its == 0 and not stats.get("success", False):  # nothing solved (max_iter 0)
             self.reset()
@@ -147,6 +160,12 @@ class SQPSolver(StagewiseSolver):
         return self._failure(its, f"{status}: the first stage's rows fail")
 
 
+def cold_iterations(max_iter: int, max_iter_cold: float) -> int:
+    """The SQP iterations of a sample without a warm start: ``max_iter_cold``, at least
+    ``max_iter``, and none when ``max_iter`` is 0."""
+    return max(max_iter, int(max_iter_cold)) if max_iter > 0 else 0
+
+
 def _after_function(solver: SQPSolver) -> ca.Function:
     """(p, w, lam_x, lam_g) -> (excess, finite, w, lam_x and lam_g one stage later), in one
     call: ``excess`` is :attr:`.StagewiseSolver.stage0_excess` of z_0 (w's first entries)
@@ -168,9 +187,9 @@ def _after_function(solver: SQPSolver) -> ca.Function:
     return ca.Function("after", [p, w, lam_x, lam_g], outputs)
 
 
-def _sqpmethod(solver: SQPSolver) -> ca.Function:
+def _sqpmethod(solver: SQPSolver, max_iter: int) -> ca.Function:
     """``sqpmethod`` on the horizon's NLP, its functions assembled around the stage
-    code."""
+    code, for up to ``max_iter`` iterations."""
     ocp, h, hessian = solver.ocp, solver.horizon, solver.hessian
     w = ca.MX.sym("w", h.size)
     p = ca.MX.sym("p", ocp.initial.size1_in(0))  # the step's; theta is a constant here
@@ -191,7 +210,7 @@ def _sqpmethod(solver: SQPSolver) -> ca.Function:
         "hessian_approximation": "exact",
         "jac_fg": ca.Function("jac_fg", [w, p], [cost, q, g, A]),
         "hess_lag": ca.Function("hess_lag", [w, p, lam_f, lam_g], [H]),
-        "max_iter": solver.max_iter,
+        "max_iter": max_iter,
         "tol_pr": solver.opts["tol"],
         "tol_du": solver.opts["tol"],
         "no_nlp_grad": True,  # no derivative of the NLP taken through the horizon
@@ -208,4 +227,4 @@ def _sqpmethod(solver: SQPSolver) -> ca.Function:
     return ca.nlpsol(f"{ocp.name}_sqp", "sqpmethod", nlp, options)
 
 
-__all__ = ["HESSIANS", "OPTIONS", "SQPSolver"]
+__all__ = ["HESSIANS", "OPTIONS", "SQPSolver", "cold_iterations"]

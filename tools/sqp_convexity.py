@@ -7,8 +7,9 @@ The C driver tests each exact Hessian with the Riccati recursion of its QP (``co
 whose pivot failed in the last such QP (statistics 10 and 11 of ``auvdp_solve``). This
 runs the paper scenario's closed loop on ``sqp`` and prints, per controller and N: the
 steps, how many QPs and HPIPM iterations a step took (median and p99), the steps that
-ended at ``max_iter``, the steps with a convexified QP, and which input's pivot failed.
-The counts are deterministic: they do not depend on the machine's load.
+ended unconverged (at their iteration limit), the steps with a convexified QP, and which
+input's pivot failed. The counts are deterministic: they do not depend on the machine's
+load.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ INPUTS = ("surge force X", "sway force Y", "yaw moment N")
 def main() -> int:
     print(
         "| controller | N | QPs a step, median / p99 | HPIPM iterations a step, median / p99 "
-        "| steps at max_iter | steps with a convexified QP | failing pivot, by input |"
+        "| steps not converged | steps with a convexified QP | failing pivot, by input |"
     )
     print("|---|--:|--:|--:|--:|--:|---|")
     solve = driver.DriverSolver.solve

@@ -103,13 +103,17 @@ def test_converged_sqp_applies_ipopts_closed_loop(monkeypatch) -> None:
     assert abs(cost["sqp"] / cost["ipopt"] - 1) < 0.005
 
 
-def test_sqp_from_a_cold_start_applies_ipopts_first_input(monkeypatch) -> None:
+@pytest.mark.parametrize("loop", ["C", "Python"])
+def test_sqp_from_a_cold_start_applies_ipopts_first_input(loop: str, monkeypatch) -> None:
     """The paper scenario's first step at N = 20 starts from the roll-out of the candidate,
-    far from the solution: there the driver's SQP takes max_iter_cold iterations with its
-    filter line search, and nmpc applies IPOPT's first thrusts to within 1 N (with full
-    steps it diverged and applied thrusts 752 N away)."""
+    far from the solution: there the SQP takes max_iter_cold iterations with a line search
+    (the driver's filter, sqpmethod's merit line search of sqp.COLD_LINE_SEARCH steps), and
+    nmpc applies IPOPT's first thrusts to within 1 N. With full steps the driver diverged and
+    applied thrusts 752 N away; with sqpmethod's default line search, 683 N."""
     monkeypatch.delenv(driver.PORTABLE, raising=False)
-    if driver.library()[0] is None:
+    if loop == "Python":
+        monkeypatch.setenv(driver.PORTABLE, "0")
+    elif driver.library()[0] is None:
         pytest.skip("no C compiler: no driver")
     first = {}
     for backend in ("ipopt", "sqp"):

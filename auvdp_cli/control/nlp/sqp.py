@@ -30,7 +30,7 @@ A sample without a warm start (the first, and after a reset) starts from the rol
 the candidate, far from the solution, and gets ``max_iter_cold`` iterations: full steps
 from there can diverge (the paper scenario's first step at N = 20 did, and applied a force
 some 750 N from IPOPT's), so the C loop then takes a filter line search and sqpmethod
-its own merit line search.
+its own merit line search (:data:`COLD_LINE_SEARCH`).
 """
 
 from __future__ import annotations
@@ -63,6 +63,11 @@ OPTIONS: dict[str, float | str] = {
 #: ``exact``: the Hessian of the Lagrangian as it is; ``convexified``: each stage block
 #: made positive definite (``stagewise.convexified``); ``gauss-newton``: the cost's.
 HESSIANS = ("exact", "convexified", "gauss-newton")
+#: The steps of sqpmethod's merit line search an iteration in a sample without a warm start
+#: (the Python loop's cold start; warm samples keep sqpmethod's default). With its default,
+#: the paper scenario's first step at N = 20 applied thrusts 683 N from IPOPT's; with 10,
+#: IPOPT's at N = 20 and 40 (the C loop takes a filter line search instead).
+COLD_LINE_SEARCH = 10
 #: HPIPM's options in the SQP. ``balance`` rather than ``speed``: the SQP's convergence
 #: test needs the QP's multipliers, and in ``speed`` mode they stay inexact on a few steps
 #: of the paper scenario's transient, which then never converge (5 of the first 50 at
@@ -103,7 +108,8 @@ class SQPSolver(StagewiseSolver):
         h = self.horizon
         self.sqp = _sqpmethod(self, self.max_iter)
         #: the solver of a sample without a warm start (max_iter_cold iterations)
-        self.sqp_cold = _sqpmethod(self, cold_iterations(self.max_iter, self.opts["max_iter_cold"]))
+        cold = cold_iterations(self.max_iter, self.opts["max_iter_cold"])
+        self.sqp_cold = _sqpmethod(self, cold, COLD_LINE_SEARCH)
         self._bounds = {
             "lbx": ca.DM(h.lbw),
             "ubx": ca.DM(h.ubw),
@@ -187,9 +193,10 @@ def _after_function(solver: SQPSolver) -> ca.Function:
     return ca.Function("after", [p, w, lam_x, lam_g], outputs)
 
 
-def _sqpmethod(solver: SQPSolver, max_iter: int) -> ca.Function:
+def _sqpmethod(solver: SQPSolver, max_iter: int, max_iter_ls: int | None = None) -> ca.Function:
     """``sqpmethod`` on the horizon's NLP, its functions assembled around the stage
-    code, for up to ``max_iter`` iterations."""
+    code, for up to ``max_iter`` iterations (and ``max_iter_ls`` steps of its line search
+    an iteration, when given)."""
     ocp, h, hessian = solver.ocp, solver.horizon, solver.hessian
     w = ca.MX.sym("w", h.size)
     p = ca.MX.sym("p", ocp.initial.size1_in(0))  # the step's; theta is a constant here
@@ -223,6 +230,8 @@ def _sqpmethod(solver: SQPSolver, max_iter: int) -> ca.Function:
         # rejects it, and the warning would only clutter the terminal
         "show_eval_warnings": False,
     }
+    if max_iter_ls is not None:
+        options["max_iter_ls"] = max_iter_ls
     nlp = {"x": w, "p": p, "f": f_only, "g": g_only}  # for the line search
     return ca.nlpsol(f"{ocp.name}_sqp", "sqpmethod", nlp, options)
 

@@ -62,6 +62,9 @@ _HESSIAN_CODES = {
     ("sqp", "exact"): 2,
 }
 _STATS = 12  # see auvdp_solve
+#: auvdp_solve's ``backtrack``: full steps (rti), a step halved into finite values (sqp from
+#: a warm start), the filter line search (sqp from a start that is no warm start)
+_FULL_STEPS, _FINITE_STEPS, _FILTER = 0, 1, 2
 _double_p = ctypes.POINTER(ctypes.c_double)
 
 _libraries: dict[Path, tuple[ctypes.CDLL | None, str]] = {}  # per cache folder
@@ -185,10 +188,10 @@ class DriverSolver(StagewiseSolver):
         self._stats = np.zeros(_STATS)
         self._code_hessian = _HESSIAN_CODES[(backend, self.hessian)]
         self._tol = self.opts.get("tol", 0.0)  # sqp's; rti has no convergence test
-        self._backtrack = 1 if backend == "sqp" else 0
+        self._backtrack = _FINITE_STEPS if backend == "sqp" else _FULL_STEPS
         #: sqp from a start that is no warm start: its iterations and the filter line search
         cold = self.opts.get("max_iter_cold")
-        self._cold = None if cold is None else (sqp.cold_iterations(self.max_iter, cold), 2)
+        self._cold = None if cold is None else (sqp.cold_iterations(self.max_iter, cold), _FILTER)
         self._initial = ocp.initial
 
     def reset(self) -> None:

@@ -28,8 +28,8 @@ iterate warm-starts the next sample, which goes on from it.
 
 A sample without a warm start (the first, and after a reset) starts from the roll-out of
 the candidate, far from the solution, and gets ``max_iter_cold`` iterations: full steps
-from there can diverge (the paper scenario's first step at N = 20 did, and applied a force
-some 750 N from IPOPT's), so the C loop then takes a filter line search and sqpmethod
+from there can diverge (the paper scenario's first step at N = 20 did, and applied thrusts
+752 N from IPOPT's), so the C loop then takes a filter line search and sqpmethod
 its own merit line search (:data:`COLD_LINE_SEARCH`).
 """
 

@@ -250,11 +250,24 @@ static double excess(int n, const double *lo, const double *up, const double *v,
   return worst;
 }
 
+/* The largest of v and stage k's violation at w: its dynamics defect |xn - x_{k+1}|, its
+ * rows g and its bounds' excess; NaN when a value is NaN */
+static double stage_violation(driver *d, int k, const double *xn, const double *g, double *w,
+                              double v) {
+  const double *next = x_of(d, w, k + 1);
+  for (int i = 0; i < d->nx && !isnan(v); ++i) {
+    double defect = fabs(xn[i] - next[i]);
+    v = isnan(defect) ? NAN : fmax(v, defect);
+  }
+  v = k == 0 ? excess(d->ng0, d->lbg0, d->ubg0, g, v) : excess(d->ng, d->lbg, d->ubg, g, v);
+  return excess(d->nz, d->lbz, d->ubz, z_of(d, w, k), v);
+}
+
 /* The stage functions' values and derivatives at w: fills xn, A, B, g, C, D, q, cost.
  * Returns the NLP's largest constraint violation (the inf-norm over the dynamics defects,
  * the rows, the soft ones included, and the bounds) or NaN. */
 static double evaluate(driver *d, const double *x0, const double *par, double *w, double *cost) {
-  int N = d->N, nx = d->nx, nz = d->nz, k;
+  int N = d->N, k;
   double viol = 0.0, f = 0.0;
   d->arg[0] = x0, d->arg[1] = z_of(d, w, 0), d->arg[2] = par;
   d->res[0] = XN(d, 0), d->res[1] = BK(d, 0), d->res[2] = GK(d, 0), d->res[3] = DK(d, 0);
@@ -269,16 +282,7 @@ static double evaluate(driver *d, const double *x0, const double *par, double *w
   d->arg[0] = x_of(d, w, N), d->arg[1] = par;
   d->res[0] = QK(d, N), d->res[1] = d->cost + N;
   if (call(d, TERMINAL)) return NAN;
-  for (k = 0; k < N && !isnan(viol); ++k) {
-    const double *next = x_of(d, w, k + 1);
-    for (int i = 0; i < nx; ++i) {
-      double defect = fabs(XN(d, k)[i] - next[i]);
-      viol = isnan(defect) ? NAN : fmax(viol, defect);
-    }
-    viol = k == 0 ? excess(d->ng0, d->lbg0, d->ubg0, GK(d, 0), viol)
-                  : excess(d->ng, d->lbg, d->ubg, GK(d, k), viol);
-    viol = excess(nz, d->lbz, d->ubz, z_of(d, w, k), viol);
-  }
+  for (k = 0; k < N; ++k) viol = stage_violation(d, k, XN(d, k), GK(d, k), w, viol);
   for (k = 0; k <= N; ++k) f += d->cost[k];
   *cost = f;
   return viol;
@@ -288,22 +292,18 @@ static double evaluate(driver *d, const double *x0, const double *par, double *w
  * stage functions' values alone; 1 when a value is not finite, else 0 */
 static int merit_at(driver *d, const double *x0, const double *par, double *w, double *cost,
                     double *viol) {
-  int N = d->N, nx = d->nx, k, i;
-  double c, f = 0.0, v = 0.0, sum = 0.0, *xn = d->tmp, *g = xn + nx;
+  int N = d->N, k;
+  double c, f = 0.0, v = 0.0, *xn = d->tmp, *g = xn + d->nx;
   for (k = 0; k < N; ++k) {
     d->arg[0] = k == 0 ? x0 : x_of(d, w, k), d->arg[1] = z_of(d, w, k), d->arg[2] = par;
     d->res[0] = xn, d->res[1] = g, d->res[2] = &c;
     if (call(d, k == 0 ? FIRST_V : STAGE_V)) return 1;
-    f += c;
-    const double *next = x_of(d, w, k + 1);
-    for (i = 0; i < nx; ++i) sum += xn[i], v = fmax(v, fabs(xn[i] - next[i]));
-    v = k == 0 ? excess(d->ng0, d->lbg0, d->ubg0, g, v) : excess(d->ng, d->lbg, d->ubg, g, v);
-    v = excess(d->nz, d->lbz, d->ubz, z_of(d, w, k), v);
+    f += c, v = stage_violation(d, k, xn, g, w, v);
   }
   d->arg[0] = x_of(d, w, N), d->arg[1] = par, d->res[0] = &c;
   if (call(d, TERMINAL_V)) return 1;
   *cost = f + c, *viol = v;
-  return !(isfinite(sum) && isfinite(*cost) && isfinite(v));
+  return !(isfinite(*cost) && isfinite(v));
 }
 
 /* The cost's directional derivative along dw at the evaluated iterate (q of evaluate()) */

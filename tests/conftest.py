@@ -53,13 +53,6 @@ def build_controller(name: str, *overrides: str):
     return make_controller(spec, s), s
 
 
-@pytest.fixture
-def portable(monkeypatch):
-    """The Python loops of the stage-wise backends (``AUVDP_DRIVER=0``) rather than the C
-    driver: what runs without a C compiler, and what the driver is checked against."""
-    monkeypatch.setenv("AUVDP_DRIVER", "0")
-
-
 # --- error states and the auxiliary law (5), by hand -------------------------------------
 
 TOL = 1e-6

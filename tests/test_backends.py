@@ -11,9 +11,10 @@ import pytest
 
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.control import make_controller
-from auvdp_cli.control.nlp import backends
+from auvdp_cli.control.nlp import backends, cache
 from auvdp_cli.control.nlp.backends import BACKENDS, DEFAULT_BACKEND
-from auvdp_cli.control.nlp.driver import DriverSolver
+from auvdp_cli.control.nlp.engine import Engine
+from auvdp_cli.control.nlp.ipopt import IpoptSolver
 from auvdp_cli.model.allocation import (
     ThrustBox,
     attainable_set,
@@ -161,10 +162,9 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
     before = len(backends.compiled_libraries())
     first, _ = build("inmpc", "sqp", "controllers.inmpc.horizon=1")
     built = backends.compiled_libraries()[before:]
-    # the stage code, whatever the horizon, and the C driver that loops over the stages
-    # (unless a casadi without HPIPM's headers leaves the Python loop)
-    names = sorted(p.name.split("-")[0] for p in built)
-    assert names == (["driver", "stages"] if isinstance(first.solver, DriverSolver) else ["stages"])
+    # the stage code, whatever the horizon, and the C engine that loops over the stages
+    assert isinstance(first.solver, Engine)
+    assert sorted(p.name.split("-")[0] for p in built) == ["engine", "stages"]
     assert sorted(tmp_path.glob("*.so")) == sorted(built)
     stamps = {p: p.stat().st_mtime_ns for p in built}
     ctrl, _ = build(
@@ -181,6 +181,21 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
     assert backends.compiled_libraries()[before:] == built
     assert {p: p.stat().st_mtime_ns for p in built} == stamps
     assert ctrl.step(STATES[1])[1].success
+
+
+@pytest.mark.parametrize("backend", FAST)
+def test_without_a_compiler_the_fast_backends_say_they_run_ipopt(
+    backend: str, tmp_path: Path, monkeypatch
+) -> None:
+    """No C compiler (and nothing cached): no sqp or rti, but IPOPT on the same NLP, with
+    one warning that says so, and steps that report the backend they ran."""
+    monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(cache, "COMPILER", "no-such-compiler")
+    with pytest.warns(UserWarning, match=f"no C compiler.*runs ipopt, not {backend}"):
+        ctrl, _ = build("inmpc", backend)
+    assert isinstance(ctrl.solver, IpoptSolver)
+    _, info = ctrl.step(STATES[1])
+    assert info.success and info.backend == "ipopt"
 
 
 def test_attainable_rows_describe_the_thrust_box() -> None:

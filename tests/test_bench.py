@@ -40,7 +40,6 @@ def test_report_of_every_backend_and_horizon() -> None:
             assert r.build_s > 0 and r.max_du > 0
             assert all(v <= 1e-6 for v in r.residuals.values()), (kind, r.residuals)
         assert runs["ipopt"].speedup == pytest.approx(1.0)
-        assert runs["ipopt"].rescues == 0  # a chain of one solver has nothing to rescue with
         scaling = result.scaling[kind]["sqp"]
         assert scaling.horizons == [2, 5] and len(scaling.median_ms) == 2
         assert len(scaling.build_s) == 2

@@ -158,8 +158,8 @@ def test_the_rollout_is_the_candidate_stepped_through_the_model(
     of (13)/(33) applied stage by stage through the prediction model, written out here as
     a loop: tau_a by hand, B+ allocation clipped into the box (nmpc) or the clip to
     tau_max (inmpc), a known force estimate turned into the body frame at each stage, in
-    the NLP's layout [z_k, x_(k+1)] (and tau_k with the rate term of smooth.yaml) and
-    scale; both forms (scaled for sqp, as written for ipopt)."""
+    the NLP's layout [z_k, x_(k+1)] (and tau_k with the rate term of smooth.yaml), forces
+    in input-scale units; the same for every backend (one NLP)."""
     s = load_scenario(
         str(CONFIGS / config),
         [f"controllers.{name}.solver={solver}", f"controllers.{name}.horizon=7"],
@@ -174,12 +174,12 @@ def test_the_rollout_is_the_candidate_stepped_through_the_model(
             w = np.array([[c, s_, 0.0], [-s_, c, 0.0], [0.0, 0.0, 1.0]]) @ w_hat  # R(psi)^T
             h = tau_a_hand(x) - w
             if name == "inmpc":
-                z = tau = np.clip(h, -ctrl.tau_max, ctrl.tau_max)
+                tau = np.clip(h, -ctrl.tau_max, ctrl.tau_max)
             else:
                 u = np.clip(np.linalg.pinv(FALCON.B_matrix) @ h, ctrl.box.lo, ctrl.box.hi)
                 tau = FALCON.B_matrix @ u
-                z = tau if solver == "sqp" else u
             x = np.asarray(ctrl.predict(x, tau, w)).ravel()
-            blocks += [z, x] + ([tau] if ctrl.rated else [])
-        expected = np.concatenate(blocks) / ctrl._problem.scale
+            z = tau / ctrl.unit
+            blocks += [z, x] + ([z] if ctrl.rated else [])
+        expected = np.concatenate(blocks)
         assert np.allclose(ctrl._rollout(e, w_hat), expected, rtol=1e-10, atol=1e-10)

@@ -227,12 +227,6 @@ def test_solve_time_median_p95_and_max() -> None:
     assert m["solve_time_max"] == 0.10
 
 
-def test_rescues_count_the_steps_a_rescue_solver_produced() -> None:
-    rescue = np.array([False, True, True, False, False])  # 2 steps
-    m = compute_metrics(make(states([(0.0, 0.0)] * 6), still(5), rescue=rescue))
-    assert m["rescues"] == 2
-
-
 def test_counts_are_ints_and_the_rest_floats() -> None:
     """The types the run files and summaries keep (ints stay ints in summary.csv)."""
     m = compute_metrics(make(states([(1.0, 0.0), (0.5, 0.0), (0.0, 0.0)]), still(2)))

@@ -98,7 +98,7 @@ def test_a_known_force_shifts_the_rest_the_nlp_predicts() -> None:
     guess = ctrl._rollout(e, w_hat)  # type: ignore[attr-defined]
     sol = ctrl.solver.solve(np.concatenate([e, w_hat]), guess)  # type: ignore[attr-defined]
     assert sol.success
-    tau0 = sol.x[:3] * ctrl._problem.scale[:3]  # type: ignore[attr-defined]
+    tau0 = sol.x[:3] * ctrl.unit  # type: ignore[attr-defined]
     assert np.allclose(tau0, -w_hat, atol=1e-3)
 
 

@@ -1,7 +1,8 @@
-"""The real-time iteration (`rti`) and its stage-wise QPs: the QP is the NLP's, stage by
-stage; converged, the iteration finds IPOPT's solution; every applied input satisfies the
-exact first-stage constraints; the compiled code depends on neither N nor dt. No timing
-here: timing lives in ``auvdp bench``."""
+"""The real-time iteration (`rti`): converged, it finds IPOPT's solution; every applied
+input satisfies the exact first-stage constraints, projected onto them when a QP stops at
+its cap; the softened rows are exact; the compiled code depends on neither N nor dt. One
+QP step against an oracle: tests/test_engine.py. No timing here: timing lives in
+``auvdp bench``."""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ import pytest
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.control import make_controller
 from auvdp_cli.control.nlp import backends
-from auvdp_cli.control.nlp.driver import DriverSolver
+from auvdp_cli.control.nlp.engine import Engine
+from auvdp_cli.control.nlp.ocp import transcription
 from auvdp_cli.model.allocation import scenario_box
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import FALCON
@@ -42,53 +44,6 @@ def test_prediction_with_dt_as_input_is_the_vehicles(method: str, substeps: int)
             x, tau, w = rng.normal(size=6), 100 * rng.normal(size=3), 10 * rng.normal(size=3)
             ours, theirs = F(x, tau, w, dt).full(), reference(x, tau, w).full()
             assert np.allclose(ours, theirs, rtol=1e-13, atol=1e-13)
-
-
-@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
-def test_qp_is_the_transcribed_nlps_linearization(name: str, portable) -> None:
-    """At a random iterate, the assembled QP's gradient and Jacobian are those of the whole
-    transcribed NLP (dynamics rows with the opposite sign: F - x_next), and its
-    Gauss-Newton Hessian is the exact Hessian of the NLP's cost (quadratic in (x, tau)
-    without a force estimate), on the variables and rows without slacks."""
-    ctrl, _ = build(name, f"controllers.{name}.horizon=4")
-    solver, problem = ctrl.solver, ctrl._problem
-    horizon = solver.horizon
-    rng = np.random.default_rng(2)
-    e = STATES[1]
-    w = horizon.from_problem(
-        ctrl._rollout(e, np.zeros(3)) + 0.05 * rng.normal(size=problem.lbx.size)
-    )
-    x0, par = solver.ocp.initial(np.concatenate([e, np.zeros(3)]), ca.DM(solver.ocp.theta))
-    H, g, A, *_ = horizon.assemble(w, np.zeros(horizon.rows), x0, par)
-    X, P = problem.nlp["x"], problem.nlp["p"]
-    full = ca.Function(
-        "full",
-        [X, P],
-        [
-            ca.hessian(problem.nlp["f"], X)[0],
-            ca.gradient(problem.nlp["f"], X),
-            ca.jacobian(problem.nlp["g"], X),
-        ],
-    )
-    He, ge, Je = (
-        np.asarray(ca.densify(v))
-        for v in full(w[horizon.keep], np.r_[e, np.zeros(3), problem.theta])
-    )
-    keep = horizon.keep
-    assert np.allclose(np.asarray(ca.densify(H))[np.ix_(keep, keep)], He, atol=1e-12)
-    assert np.allclose(np.asarray(g).ravel()[keep], ge.ravel(), atol=1e-12)
-    # rows: per stage, dynamics then the path rows in the transcription's order when no
-    # row is soft (nmpc); with soft rows the QP doubles them, checked on the dynamics only
-    A = np.asarray(ca.densify(A))[:, keep]
-    nx, n0, nk = solver.ocp.nx, horizon.rows0, horizon.rows_k
-    dyn_qp = [np.arange(nx)] + [n0 + k * nk + np.arange(nx) for k in range(horizon.N - 1)]
-    per = problem.stages.ng
-    starts = np.cumsum([0] + [nx + per[k] for k in range(horizon.N)])
-    dyn_nlp = [starts[k] + np.arange(nx) for k in range(horizon.N)]
-    for q, r in zip(dyn_qp, dyn_nlp, strict=True):
-        assert np.allclose(A[q], -Je[r], atol=1e-12)
-    if not solver.ocp.soft.any():
-        assert np.allclose(A[:n0][nx:], Je[nx : nx + per[0]], atol=1e-12)
 
 
 @pytest.mark.parametrize("k", range(len(STATES)))
@@ -120,7 +75,7 @@ def test_every_applied_input_satisfies_the_exact_stage0_constraints(
     rti applies satisfies (4c)-(4d) or (19c)-(19f) at the measured state, checked here
     against the model and the law written out by hand, and no step falls back: where an
     unfinished QP of the transient misses the first stage's rows (at N = 20), the step
-    applies the nearest point that holds them (StagewiseSolver.nearest_stage0)."""
+    applies the nearest point that holds them (the engine's projection)."""
     s = load_scenario(
         PAPER,
         ["duration=15", f"controllers.{name}.solver=rti", f"controllers.{name}.horizon={horizon}"],
@@ -143,38 +98,38 @@ def test_every_applied_input_satisfies_the_exact_stage0_constraints(
             assert np.max(np.abs(tau - tau_a_hand(e))) <= 100 / (2 * FALCON.b_plus) + TOL  # (19e)
 
 
-def test_softened_rows_are_exact_when_feasible(portable) -> None:
+def test_softened_rows_are_exact_when_feasible() -> None:
     """The L1 penalty of (19d) beyond stage 0 is exact: on the paper scenario no slack is
-    used (the softened NLP's solution is the hard one's). HPIPM may take 50 iterations a
-    QP here: the QPs of the transient finish, so that their slacks can be read."""
+    used, so every iterate that a finished QP leaves holds the softened rows of the NLP as
+    written within the linearization's error (the QP's rows are the NLP's linearized),
+    small once warm: 1e-6. HPIPM may take 50 iterations a QP here, so that the QPs of the
+    transient finish."""
     ctrl, s = build(
         "inmpc", "controllers.inmpc.horizon=10", "controllers.inmpc.solver_options.qp_iter_max=50"
     )
-    horizon = ctrl.solver.horizon
-    assert ctrl.solver.ocp.soft.all() and ctrl.solver.ocp.ns == 6  # (19d)'s six rows
-    e, finished = STATES[0], 0
-    for _ in range(30):
-        u, info = ctrl.step(e)
-        assert info.success
-        e = FALCON.discretize(s.dt)(e, B @ u, np.zeros(3)).full().ravel()
-        if ctrl.solver.warm:  # the QP finished: its iterate is kept, slacks included
+    solver = ctrl.solver
+    if not isinstance(solver, Engine):
+        pytest.skip("no C compiler: no engine")
+    assert solver.ocp.soft.all() and solver.ocp.ns == 6  # (19d)'s six rows
+    nlp = transcription(solver.ocp, 10)
+    rows = ca.Function("g", [nlp.nlp["x"], nlp.nlp["p"]], [nlp.nlp["g"]])
+    soft = np.zeros(nlp.lbg.size, dtype=bool)
+    per = solver.ocp.nx + solver.ocp.lbg.size
+    first = solver.ocp.nx + solver.ocp.lbg0.size
+    for k in range(1, 10):
+        soft[first + (k - 1) * per + solver.ocp.nx : first + k * per] = True
+    e, finished, worst = STATES[0], 0, 0.0
+    for step in range(30):
+        p = np.concatenate([e, np.zeros(3)])
+        sol = solver.solve(p, None if solver.warm else ctrl._rollout(e, np.zeros(3)))
+        assert sol.success
+        if solver.statistics.qp_status == 0 and step >= 5:  # a finished QP, warm
             finished += 1
-            slacks = ctrl.solver._w[~horizon.keep]
-            assert slacks.size == 6 * (horizon.N - 1) and np.max(slacks) <= 1e-6
-    assert finished >= 25
-
-
-def test_shift_moves_every_stage_one_back(portable) -> None:
-    ctrl, _ = build("inmpc", "controllers.inmpc.horizon=4")
-    horizon = ctrl.solver.horizon
-    nz, block = ctrl.solver.ocp.nz, horizon.block
-    w = np.arange(horizon.size, dtype=float)
-    shifted = horizon.shift(w)
-    mid = w[nz:-6].reshape(3, block)
-    assert np.array_equal(shifted[:nz], mid[0, 6 : 6 + nz])  # z_1 becomes z_0
-    assert np.array_equal(shifted[nz : nz + 2 * block], mid[1:].ravel())
-    assert np.array_equal(shifted[nz + 2 * block : nz + 2 * block + 6], w[-6:])  # x_N
-    assert np.array_equal(shifted[-6:], w[-6:])
+            g = rows(sol.x, p).full().ravel()
+            worst = max(worst, np.max(np.maximum(g - nlp.ubg, nlp.lbg - g)[soft]))
+        u = ctrl._thrusts(sol.x[:3] * ctrl.unit)
+        e = FALCON.discretize(s.dt)(e, B @ u, np.zeros(3)).full().ravel()
+    assert finished >= 20 and worst <= 1e-6
 
 
 def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, monkeypatch) -> None:
@@ -187,10 +142,9 @@ def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, mo
     before = len(backends.compiled_libraries())
     first, _ = build("inmpc", "controllers.inmpc.horizon=2")
     built = backends.compiled_libraries()[before:]
-    # the stage code, and the C driver that loops over the stages (driver.c), unless a
-    # casadi without HPIPM's headers leaves the Python loop
-    names = sorted(p.name.split("-")[0] for p in built)
-    assert names == (["driver", "stages"] if isinstance(first.solver, DriverSolver) else ["stages"])
+    # the stage code, and the C engine that loops over the stages (engine.c)
+    assert isinstance(first.solver, Engine)
+    assert sorted(p.name.split("-")[0] for p in built) == ["engine", "stages"]
     assert sorted(tmp_path.glob("*.so")) == sorted(built)
     stamp = built[0].stat().st_mtime_ns
     for overrides in (
@@ -225,32 +179,10 @@ def test_rated_cost_and_options() -> None:
     assert ctrl.step(STATES[1])[1].success
 
 
-def test_nearest_stage0_point_holds_the_rows_and_keeps_a_feasible_one() -> None:
-    """The projection onto the first stage's constraints: a point far outside comes back
-    inside, (19c)-(19f) checked by hand; a point inside stays where it is."""
-    ctrl, s = build("inmpc")
-    solver = ctrl.solver
-    e = STATES[1]
-    x0, par = solver.ocp.initial(np.concatenate([e, np.zeros(3)]), solver._theta)
-    unit = ctrl._problem.scale[:3]
-    outside = np.array([3.0, -3.0, 2.0])  # 3 tau_max and more: outside (19c) and (19e)
-    assert not solver.stage0_holds(outside, x0, par)
-    z0 = solver.nearest_stage0(outside, x0, par)
-    assert z0 is not None
-    tau = z0 * unit
-    law = AuxiliaryLaw(FALCON, s.auxiliary)
-    assert np.max(np.abs(tau)) <= 500 / FALCON.b_plus + TOL  # (19c)
-    assert np.max(np.abs(tau - tau_a_hand(e))) <= 100 / (2 * FALCON.b_plus) + TOL  # (19e)
-    assert law.lyapunov_rate(e, tau) <= law.lyapunov_rate(e, tau_a_hand(e)) + TOL  # (19f)
-    inside = tau_a_hand(e) / unit  # h(x) holds them all at this state
-    assert solver.stage0_holds(inside, x0, par)
-    np.testing.assert_allclose(solver.nearest_stage0(inside, x0, par), inside, atol=1e-9)
-
-
 def test_convexified_keeps_a_definite_block_and_mends_an_indefinite_one() -> None:
     """The per-stage convexification of the exact-Hessian option: H itself when its
     pivots are positive, a positive definite block when H is indefinite."""
-    from auvdp_cli.control.nlp.stagewise import convexified
+    from auvdp_cli.control.nlp.ocp import convexified
 
     definite = np.array([[4.0, 1.0], [1.0, 3.0]])
     np.testing.assert_allclose(np.array(ca.evalf(convexified(ca.SX(definite)))), definite)

@@ -2,7 +2,8 @@
 every dataset, flags as uint8, the config also as JSON, the reference in docs/run-format.md
 generated from the writer's own table; and its golden files, ``tests/data/smoke-{pd,inmpc}
 .auvdp-run-2.h5``, written by ``auvdp run configs/smoke.yaml --only pd --only inmpc`` (3 s,
-K = 30 samples). Do not regenerate them: a change that needs that is a change of the format.
+K = 30 samples), before ``rescue`` was retired: they also show that such files still read.
+Do not regenerate them: a change that needs that is a change of the format.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from auvdp_cli.errors import StoreError
 from auvdp_cli.experiment.arrays import ARRAYS, DIMS
 from auvdp_cli.experiment.trajectory import Trajectory
 from auvdp_cli.store import reference
-from auvdp_cli.store.runs import FORMAT, read_run, write_run
+from auvdp_cli.store.runs import FORMAT, RETIRED, read_run, write_run
 from tests.conftest import DATA, ROOT
 
 NAMES = ("pd", "inmpc")
@@ -62,7 +63,9 @@ def test_the_golden_files_are_of_the_format_and_read(stored: tuple[Path, Traject
     assert run.status == "ok" and run.config["name"] == "smoke"
     assert run.t.shape == (K + 1,) and run.x.shape == (K + 1, 6) and run.u.shape == (K, M)
     assert run.du.shape == (K - 1, M)
-    assert run.fallback.dtype == np.bool_ and run.success.all() and not run.rescue.any()
+    assert run.fallback.dtype == np.bool_ and run.success.all()
+    with h5py.File(path, "r") as f:  # written before the rescue went: still read
+        assert not f["rescue"][()].any()
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -103,7 +106,7 @@ def test_every_dataset_has_units_and_a_description(stored: tuple[Path, Trajector
     path, _ = stored
     found = datasets(path)
     expected = {a.name for a in ARRAYS} | set(DIMS)
-    assert set(found) == expected
+    assert set(found) == expected | {"rescue"}  # the golden files hold a retired dataset
     for key, attrs in found.items():
         assert attrs.get("long_name"), key
         if key not in {"state", "force", "pose"}:  # labels: text without units
@@ -117,7 +120,7 @@ def test_every_dataset_has_units_and_a_description(stored: tuple[Path, Trajector
 def test_flags_are_uint8_and_the_config_is_also_json(stored: tuple[Path, Trajectory]) -> None:
     path, run = stored
     with h5py.File(path, "r") as f:
-        for key in ("success", "fallback", "rescue"):
+        for key in ("success", "fallback"):
             assert f[key].dtype == np.uint8, key
             assert set(np.unique(f[key][()])) <= {0, 1}
         assert f["iterations"].dtype.kind == "i"
@@ -133,12 +136,14 @@ def test_a_round_trip_of_a_one_step_run(tmp_path: Path) -> None:
         **{f: getattr(base, f)[:1] for f in ("u", "tau", "w", "fallback", "solve_time")},
         **{f: getattr(base, f)[:1] for f in ("iterations", "success", "lyapunov_rate")},
         **{f: getattr(base, f)[:1] for f in ("lyapunov_rate_aux", "x_meas", "u_delivered")},
-        **{f: getattr(base, f)[:1] for f in ("w_hat", "h", "backend", "rescue")},
+        **{f: getattr(base, f)[:1] for f in ("w_hat", "h", "backend")},
         t=base.t[:2],
         x=base.x[:2],
         V=base.V[:2],
     )
     path = write_run(one, tmp_path / "one.h5")
+    assert set(datasets(path)) == {a.name for a in ARRAYS} | set(DIMS)  # nothing retired
+    assert not set(RETIRED) & set(datasets(path))
     back = read_run(path)
     assert back.du.shape == (0, M)
     np.testing.assert_array_equal(back.x, one.x)
@@ -172,13 +177,14 @@ def test_the_reference_table_is_current() -> None:
 
 
 def test_every_dataset_written_is_documented(stored: tuple[Path, Trajectory]) -> None:
-    """The documented names are the first cells of the doc's rows between the markers."""
+    """The documented names are the first cells of the doc's rows between the markers (the
+    golden files also hold the retired ``rescue``, which the reader ignores)."""
     text = DOC.read_text(encoding="utf-8")
     part = text[text.index(reference.BEGIN) : text.index(reference.END)]
     documented = set(re.findall(r"^\| `([^`]+)` \|", part, flags=re.MULTILINE))
     path, _ = stored
-    assert set(datasets(path)) <= documented
-    assert set(datasets(path)) == documented  # and nothing documented that is not written
+    written = set(datasets(path)) - set(RETIRED)
+    assert written == documented  # and nothing documented that is not written
 
 
 def test_the_reference_check_flags_a_stale_file(tmp_path: Path) -> None:

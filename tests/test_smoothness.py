@@ -113,37 +113,33 @@ RATE = [0.005, 0.005, 0.3]
 
 
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
-@pytest.mark.parametrize("backend", ["sqp", "ipopt"])
-def test_rate_cost_is_the_paper_cost_plus_the_weighted_increments(name: str, backend: str) -> None:
-    """The NLP's objective at a random point, against the cost written out by hand from
-    its own predicted states: J = dt sum (|x_k|_Q^2 + |tau_k|_R^2 + |tau_k - tau_k-1|_Rd^2)
-    + |x_N|_P^2 with tau_-1 the parameter, over the objective scale."""
+def test_rate_cost_is_the_paper_cost_plus_the_weighted_increments(name: str) -> None:
+    """The NLP's objective (the one every backend solves) at a random point, against the
+    cost written out by hand from its own predicted states: J = dt sum (|x_k|_Q^2 +
+    |tau_k|_R^2 + |tau_k - tau_k-1|_Rd^2) + |x_N|_P^2 with tau_-1 the parameter, times the
+    objective scale; forces in input-scale units."""
     import casadi as ca
 
-    ctrl, s = build_controller(
-        name, f"controllers.{name}.solver={backend}", f"controllers.{name}.R_delta={RATE}"
-    )
-    problem = ctrl._problem
+    from auvdp_cli.control.nlp.ocp import transcription
+
+    ctrl, s = build_controller(name, f"controllers.{name}.R_delta={RATE}")
+    nlp = transcription(ctrl.ocp, ctrl.horizon)
     rng = np.random.default_rng(1)
-    z = rng.uniform(-0.5, 0.5, problem.lbx.size)
+    z = rng.uniform(-0.5, 0.5, nlp.lbw.size)
     e, tau_prev = STATES[1], np.array([30.0, -20.0, 5.0])
-    p = np.concatenate([e, np.zeros(3), tau_prev, problem.theta])
-    f = float(ca.Function("f", [problem.nlp["x"], problem.nlp["p"]], [problem.nlp["f"]])(z, p))
+    p = np.concatenate([e, np.zeros(3), tau_prev])
+    f = float(ca.Function("f", [nlp.nlp["x"], nlp.nlp["p"]], [nlp.nlp["f"]])(z, p))
     spec = s.only([name]).controllers[0]
     Q, R, P, Rd = (np.diag(np.asarray(w, float)) for w in (spec.Q, spec.R, spec.P, RATE))
-    phys = z * problem.scale
-    B = vehicle_of(s).B_matrix
-    nz, stage = ctrl.nz, ctrl.nz + 6 + 3
+    stage = 3 + 6 + 3  # [z_k, x_k+1, p_k+1]
     x, prev, J = e, tau_prev, 0.0
     for k in range(ctrl.horizon):
-        block = phys[k * stage : (k + 1) * stage]
-        zk = block[:nz]
-        tau = zk if ctrl.scaled or name == "inmpc" else B @ zk
+        block = z[k * stage : (k + 1) * stage]
+        tau = block[:3] * ctrl.unit
         J += DT * (x @ Q @ x + tau @ R @ tau + (tau - prev) @ Rd @ (tau - prev))
-        x, prev = block[nz : nz + 6], block[nz + 6 :]  # the NLP's own states x_k+1, p_k+1
+        x, prev = block[3:9], block[9:] * ctrl.unit  # the NLP's own states x_k+1, p_k+1
     J += x @ P @ x
-    objective = problem.theta[0] if ctrl.scaled else 1.0
-    assert f == pytest.approx(objective * J, rel=1e-10)
+    assert f == pytest.approx(ctrl.ocp.theta[0] * J, rel=1e-10)
 
 
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])

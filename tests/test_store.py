@@ -103,7 +103,7 @@ def test_file_layout(traj: Trajectory, scenario: Scenario, tmp_path: Path) -> No
 
         for key in ("t", "V"):  # along t: K+1
             assert f[key].shape == (K + 1,), key
-        per_step = ("fallback", "solve_time", "iterations", "success", "rescue", "backend")
+        per_step = ("fallback", "solve_time", "iterations", "success", "backend")
         for key in (*per_step, "lyapunov_rate", "lyapunov_rate_aux"):  # along t_input: K
             assert f[key].shape == (K,), key
         assert f["x"].shape == (K + 1, 6) and f["target"].shape == (3,)
@@ -228,7 +228,7 @@ def test_run_files_and_read_runs(traj: Trajectory, inmpc: Trajectory, tmp_path: 
     assert run_files(tmp_path / "empty-does-not-exist") == []
 
 
-def test_each_step_logs_its_h_backend_and_rescue(
+def test_each_step_logs_its_h_and_backend(
     traj: Trajectory, inmpc: Trajectory, tmp_path: Path
 ) -> None:
     """The per-step record of what produced the command, written and read back."""
@@ -237,16 +237,13 @@ def test_each_step_logs_its_h_backend_and_rescue(
     with h5py.File(tmp_path / "inmpc.h5") as f:
         assert f["h"].shape == (K, 3)
         assert list(f["backend"].asstr()[()]) == list(inmpc.backend)
-        assert f["rescue"].shape == (K,)
+        assert "rescue" not in f  # retired: no rescue solver
     back = read_run(tmp_path / "inmpc.h5")
     np.testing.assert_array_equal(back.h, inmpc.h)
     np.testing.assert_array_equal(back.backend, inmpc.backend)
-    np.testing.assert_array_equal(back.rescue, inmpc.rescue)
-    assert set(inmpc.backend) <= {"sqp", "ipopt", "fallback"}
-    assert np.all(inmpc.rescue == (inmpc.backend == "ipopt"))  # sqp's rescue is IPOPT
+    assert set(inmpc.backend) <= {"sqp", "fallback"}
     assert np.all((inmpc.backend == "fallback") == inmpc.fallback)
-    assert inmpc.metrics["rescues"] == int(inmpc.rescue.sum())
-    assert set(traj.backend) == {"closed-form"} and not traj.rescue.any()
+    assert set(traj.backend) == {"closed-form"}
     # the contraction's right-hand side is the rate under the h(x) the step reported
     law = AuxiliaryLaw(FALCON, load_scenario(SMOKE).auxiliary)
     e = inmpc.error[:-1]

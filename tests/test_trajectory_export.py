@@ -41,7 +41,7 @@ def test_the_frame_is_indexed_by_t_with_named_columns(run: Trajectory, frame: pd
     states = ["x", "y", "psi", "u", "v", "r"]
     thrusts = [f"u{i}" for i in range(1, M + 1)]
     wanted = [*states, *thrusts, "tau_X", "tau_Y", "tau_N", "V", "solve_time", "iterations"]
-    wanted += ["success", "fallback", "rescue", "backend", "h_X", "w_hat_N", "x_meas"]
+    wanted += ["success", "fallback", "backend", "h_X", "w_hat_N", "x_meas"]
     wanted += [f"du{i}" for i in range(1, M + 1)]
     assert set(wanted) <= set(frame.columns)
     assert frame.columns.is_unique

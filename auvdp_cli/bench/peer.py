@@ -81,7 +81,6 @@ STEP_ARRAYS = (
     "success",
     "solve_time",
     "iterations",
-    "rescue",
     "backend",
 )
 
@@ -288,7 +287,6 @@ def trajectory_of(record: dict[str, Any], scenario: Scenario) -> Trajectory:
         w_hat=a["w_hat"].astype(float),
         h=h,
         backend=a["backend"].astype(str),
-        rescue=a["rescue"].astype(bool),
     )
 
 

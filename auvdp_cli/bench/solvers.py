@@ -69,9 +69,8 @@ class BenchRun:
         guess when it has no warm start (each the smallest of ``repeats`` identical loops).
     iterations_mean : float
         Mean solver iterations per step.
-    fallbacks, rescues : int
-        Steps that applied the auxiliary law, and steps whose command a rescue solver of
-        the backend produced (as the steps reported them).
+    fallbacks : int
+        Steps that applied the auxiliary law (as the steps reported them).
     closed_loop_cost : float
         (4a) over the run, without a terminal term (:func:`closed_loop_cost`).
     settling_time_s : float or None
@@ -103,7 +102,6 @@ class BenchRun:
     solve_ms: StepTimes
     iterations_mean: float
     fallbacks: int
-    rescues: int
     closed_loop_cost: float
     settling_time_s: float | None
     real_time_factor: float
@@ -129,7 +127,6 @@ class HorizonScaling:
     horizons: list[int]
     median_ms: list[float]
     fallbacks: list[int]
-    rescues: list[int]
     exponent: float | None
     build_s: list[float] = field(default_factory=list)
     runs: list[BenchRun] = field(default_factory=list)
@@ -282,7 +279,7 @@ def summarize(
     repeats: int = 1,
 ) -> BenchRun:
     """The bench row of one closed loop, whichever process ran it (a peer's too, see
-    :mod:`auvdp_cli.bench.peer`): step times, iterations, fallbacks and rescues as the
+    :mod:`auvdp_cli.bench.peer`): step times, iterations, and fallbacks as the
     steps reported them, and the cost, settling, residuals, stage-0 share and max |du|
     computed from the logged states and inputs.
 
@@ -310,7 +307,6 @@ def summarize(
         ),
         iterations_mean=float(traj.iterations.mean()),
         fallbacks=int(traj.fallback.sum()),
-        rescues=int(traj.rescue.sum()),
         closed_loop_cost=closed_loop_cost(traj, spec),
         settling_time_s=_number(metrics["settling_time"]),
         real_time_factor=float(scenario.duration / wall_s),
@@ -424,7 +420,6 @@ def scaling_of(horizons: Sequence[int], runs: Sequence[BenchRun]) -> HorizonScal
         horizons=list(horizons),
         median_ms=medians,
         fallbacks=[r.fallbacks for r in runs],
-        rescues=[r.rescues for r in runs],
         exponent=None if fit is None else float(fit[0]),
         build_s=[r.build_s for r in runs],
         runs=list(runs),
@@ -474,7 +469,7 @@ def _time_lines(result: BenchResult) -> list[str]:
     lines = [
         "solve time per step [ms] (first step apart), closed loop",
         f"{'ctrl':6} {'backend':10} {'median':>7} {'p95':>7} {'p99':>7} {'max':>7} {'first':>7}"
-        f" {'speedup':>8} {'iter':>5} {'fb':>3} {'resc':>4} {'cost J':>13} {'dJ/J_ref':>9}"
+        f" {'speedup':>8} {'iter':>5} {'fb':>3} {'cost J':>13} {'dJ/J_ref':>9}"
         f" {'RTF':>6} {'stage0':>7} {'max|du|':>8} {'settle':>7} {'build':>7}",
     ]
     for kind, runs in result.runs.items():
@@ -483,7 +478,7 @@ def _time_lines(result: BenchResult) -> list[str]:
             lines.append(
                 f"{kind:6} {backend:10} {t.median:7.3f} {t.p95:7.3f} {t.p99:7.3f}"
                 f" {t.max:7.2f} {t.first:7.2f} {_fmt(r.speedup, '8.1f', 'x')}"
-                f" {r.iterations_mean:5.2f} {r.fallbacks:3d} {r.rescues:4d}"
+                f" {r.iterations_mean:5.2f} {r.fallbacks:3d}"
                 f" {r.closed_loop_cost:13.1f} {_fmt(r.cost_change, '+9.2e')}"
                 f" {r.real_time_factor:6.0f} {100 * r.stage0_share:6.1f}% {r.max_du:8.1f}"
                 f" {_fmt(r.settling_time_s, '7.1f')} {r.build_s:6.2f}s"
@@ -507,8 +502,7 @@ def _scaling_lines(result: BenchResult) -> list[str]:
             cells = " ".join(
                 f"N={n}: {t:7.3f}" for n, t in zip(s.horizons, s.median_ms, strict=True)
             )
-            counts = {"fallbacks": s.fallbacks, "rescues": s.rescues}
-            notes = [f"{k} {v}" for k, v in counts.items() if any(v)]
+            notes = [f"fallbacks {s.fallbacks}"] if any(s.fallbacks) else []
             notes.append("build [s] " + ", ".join(f"{b:.2f}" for b in s.build_s))
             tail = f"  ({'; '.join(notes)})" if notes else ""
             lines.append(f"{kind:6} {backend:10} {cells}  exponent {_fmt(s.exponent, '.2f')}{tail}")
@@ -519,7 +513,7 @@ def _horizon_lines(result: BenchResult) -> list[str]:
     lines = [
         "per horizon: step time [ms], exact stage 0, cost against the reference at the same N",
         f"{'ctrl':6} {'backend':10} {'N':>3} {'median':>7} {'p99':>7} {'stage0':>7}"
-        f" {'dJ/J_ref':>9} {'settle':>7} {'max|du|':>8} {'fb':>3} {'resc':>4} {'iter':>5}",
+        f" {'dJ/J_ref':>9} {'settle':>7} {'max|du|':>8} {'fb':>3} {'iter':>5}",
     ]
     for kind, table in result.scaling.items():
         for backend, s in table.items():
@@ -528,7 +522,7 @@ def _horizon_lines(result: BenchResult) -> list[str]:
                     f"{kind:6} {backend:10} {n:3d} {r.solve_ms.median:7.3f} {r.solve_ms.p99:7.3f}"
                     f" {100 * r.stage0_share:6.1f}% {_fmt(r.cost_change, '+9.2%')}"
                     f" {_fmt(r.settling_time_s, '7.1f')} {r.max_du:8.1f} {r.fallbacks:3d}"
-                    f" {r.rescues:4d} {r.iterations_mean:5.2f}"
+                    f" {r.iterations_mean:5.2f}"
                 )
     return lines
 

@@ -30,12 +30,9 @@ class StepInfo:
         the force whose Lyapunov rate bounds the applied one in (4d)/(19f), and the centre
         of (19e). tau_a(x) of (5) for the PD law and for an NMPC without a force estimate.
     backend : str
-        What produced the command: the solver of the NLP backend's chain that solved the
-        step (``"sqp"``, ``"ipopt"``), ``"fallback"`` when the candidate was applied
-        instead, ``"closed-form"`` for a control law.
-    rescue : bool
-        Whether a rescue solver (a later one of the backend's chain than the first)
-        produced the command.
+        What produced the command: the NLP backend that solved the step (``"sqp"``,
+        ``"rti"``, ``"ipopt"``), ``"fallback"`` when the candidate was applied instead,
+        ``"closed-form"`` for a control law.
     w_hat : ndarray of shape (3,), optional
         The controller's estimate of a constant external force (target frame) this step
         used, when it has one.
@@ -48,7 +45,6 @@ class StepInfo:
     fallback: bool = False
     status: str = "closed-form"
     backend: str = "closed-form"
-    rescue: bool = False
     w_hat: np.ndarray | None = None
 
 

@@ -41,12 +41,6 @@ class IncrementalNMPC(NMPC):
         self.H = spec.H
         super().__init__(spec, scenario, vehicle)
 
-    def _input_size(self) -> int:
-        return NTAU
-
-    def _to_tau(self, z: Any) -> Any:
-        return z
-
     def _input_bound(self) -> tuple[np.ndarray, np.ndarray]:
         return np.full(NTAU, -self.tau_max), np.full(NTAU, self.tau_max)  # (19c)
 

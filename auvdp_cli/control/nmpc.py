@@ -14,19 +14,18 @@ paper's NLP exactly. With an estimate, the prediction model carries w_k, R weigh
 force beyond the one that holds the vehicle at rest (tau = -w), and h(x) of the
 contraction (4d)/(19f) and of (19e) is shifted to tau_a(x) - w: offset-free DP.
 
-The NLP comes in two forms with the same solutions (see :mod:`.backends`):
-
-- *as written*, for the ``ipopt`` backend: z in newtons, the weights as constants.
-- *scaled*, for the structure-exploiting ``sqp`` backend: z in units of an input scale,
-  the objective scaled to order one, the contraction row divided by |dV/dtau| (the same
-  half-space, but its coefficients vanish near the target), and the weights, scales and
-  gains of h(x) as parameters, so that one compiled code serves every weighting, every
-  gain and every limit (a sweep over kp, kd, du_max or Q compiles nothing new). In this
-  form (4) is solved over the forces tau = B u: (4) fixes only B u (u and u + s n cost the
-  same for n spanning the null space of B, which leaves the NLP without isolated
-  solutions), so the decision is tau within the attainable set {B u : u_min <= u <= u_max}
-  = {tau : g_lo <= G tau <= g_hi} (its facets, :func:`attainable_set`), and the applied
-  thrusts are the least-norm u with B u = tau*(0) within the box.
+The NLP is written once, stage by stage (:meth:`NMPC.stage_ocp`, a
+:class:`.nlp.ocp.StageOCP`), and every backend solves that one description
+(:mod:`.nlp.backends`). It is scaled: z in units of an input scale, the objective scaled
+to order one, the contraction row divided by |dV/dtau| (the same half-space, but its
+coefficients vanish near the target), and the weights, scales and gains of h(x) are
+parameters, so that one compiled code serves every weighting, every gain and every limit
+(a sweep over kp, kd, du_max or Q compiles nothing new). Problem (4) is solved over the
+forces tau = B u: (4) fixes only B u (u and u + s n cost the same for n spanning the null
+space of B, which leaves the NLP without isolated solutions), so the decision is tau
+within the attainable set {B u : u_min <= u <= u_max} = {tau : g_lo <= G tau <= g_hi}
+(its facets, :func:`attainable_set`), and the applied thrusts are the least-norm u with
+B u = tau*(0) within the box.
 """
 
 from __future__ import annotations
@@ -39,9 +38,8 @@ import casadi as ca
 import numpy as np
 
 from auvdp_cli.control.base import StepInfo
-from auvdp_cli.control.nlp.backends import STAGEWISE, Problem, Solver, Stages, make_solver
-from auvdp_cli.control.nlp.iteration import StagewiseSolver
-from auvdp_cli.control.nlp.stagewise import StageOCP
+from auvdp_cli.control.nlp.backends import NLPSolver, make_solver
+from auvdp_cli.control.nlp.ocp import StageOCP
 from auvdp_cli.control.observer import DisturbanceObserver, body_force
 from auvdp_cli.model.allocation import (
     attainable_set,
@@ -77,12 +75,12 @@ class _Constraints:
 
 
 class NMPC:
-    """Problem (4): the thrusts over the horizon decide, u_min <= u <= u_max (4c), the
-    contraction (4d).
+    """Problem (4): the forces over the horizon decide within the attainable set of the
+    thrusts u_min <= u <= u_max (4c), the contraction (4d).
 
-    Subclasses change what a stage's decision variable is (:meth:`_to_tau`), its bounds
-    (:meth:`_input_bound`), the stage constraints (:meth:`_stage_constraints`), how the
-    first input becomes thrusts (:meth:`_thrusts`), and the candidate solution.
+    Subclasses change the decisions' bounds (:meth:`_input_bound`) and scale
+    (:meth:`_input_scale`), the stage constraints (:meth:`_stage_constraints`), how the
+    first force becomes thrusts (:meth:`_thrusts`), and the candidate solution.
     """
 
     kind = "nmpc"
@@ -96,8 +94,7 @@ class NMPC:
         self.law = AuxiliaryLaw(vehicle, scenario.auxiliary)
         self.horizon = spec.horizon
         self.backend = spec.solver
-        self.scaled = self.backend != "ipopt"  # the scaled form, see the module docstring
-        self.nz = self._input_size()
+        self.nz = NTAU  # a stage decides the force tau, in input-scale units
         self.predict = vehicle.discretize(
             scenario.dt, spec.prediction.substeps, spec.prediction.method
         )
@@ -107,32 +104,21 @@ class NMPC:
             if estimate is None
             else DisturbanceObserver(estimate, vehicle, self.predict, scenario.dt)
         )
-        self.rated = spec.R_delta is not None  # the rate term, see :meth:`_transcribe`
+        self.rated = spec.R_delta is not None  # the rate term, see :meth:`stage_ocp`
         self._tau_prev = np.zeros(NTAU)
-        self._problem = self._transcribe()
+        self.unit = self._input_scale()  # newtons per unit of z
+        self.ocp = self.stage_ocp()
         self._roll = self._rollout_function()
-        stages = self._stage_ocp() if self.backend in STAGEWISE else None
-        self.solver: Solver | StagewiseSolver = make_solver(
-            self.backend, f"{self.kind}_{self.name}", self._problem, spec.solver_options, stages
+        self.solver: NLPSolver = make_solver(
+            self.backend, f"{self.kind}_{self.name}", self.ocp, self.horizon, spec.solver_options
         )
         self.reset()
 
     # --- the parts (19) changes ------------------------------------------------------
 
-    def _input_size(self) -> int:
-        """Thrusts u as written, forces tau in the scaled form."""
-        return NTAU if self.scaled else self.vehicle.n_thrusters
-
-    def _to_tau(self, z: Any) -> Any:
-        """Generalized force of a stage's decision variable (symbolic or DM)."""
-        return z if self.scaled else ca.mtimes(ca.DM(self.vehicle.B_matrix), z)
-
     def _input_bound(self) -> tuple[np.ndarray, np.ndarray]:
-        """Box of every decision input: u_min <= u <= u_max (4c); none on tau (rows
-        instead)."""
-        if self.scaled:
-            return np.full(NTAU, -np.inf), np.full(NTAU, np.inf)
-        return self.box.lo, self.box.hi
+        """Box of every decision force: none (the attainable set's rows instead)."""
+        return np.full(NTAU, -np.inf), np.full(NTAU, np.inf)
 
     def _input_scale(self) -> float:
         """Unit of the scaled inputs: u_bar / ||B+||_inf (u_bar the inner symmetric bound of
@@ -142,18 +128,17 @@ class NMPC:
     def _stage_constraints(
         self, k: int, x: Symbolic, tau: Symbolic, w: Symbolic, c: _Constraints
     ) -> None:
-        """Stage k's constraints beyond the dynamics: the contraction (4d) at k = 0, and in
-        the scaled form the attainable set of the forces (4c); w is the force estimate in
-        the body frame (zero without an estimate)."""
-        if self.scaled:
-            G, g_lo, g_hi = attainable_set(self.vehicle, self.box)
-            c.add(ca.mtimes(ca.DM(G), tau), g_lo, g_hi)
+        """Stage k's constraints beyond the dynamics: the attainable set of the forces (4c)
+        and the contraction (4d) at k = 0; w is the force estimate in the body frame (zero
+        without an estimate)."""
+        G, g_lo, g_hi = attainable_set(self.vehicle, self.box)
+        c.add(ca.mtimes(ca.DM(G), tau), g_lo, g_hi)
         if k == 0:
             self._contraction(x, tau, w, c)
 
     def _thrusts(self, z0: np.ndarray) -> np.ndarray:
-        """Thrusts to apply from the first decision input."""
-        return least_norm_thrusts(self.vehicle, z0, self.box) if self.scaled else z0
+        """Thrusts to apply from the first decision force (N)."""
+        return least_norm_thrusts(self.vehicle, z0, self.box)
 
     def _candidate_thrusts(self, x: Any, w: Any) -> Any:
         """The theorem's feasible candidate at x, h(x) = B+ (tau_a(x) - w) (13), as thrusts
@@ -163,9 +148,8 @@ class NMPC:
         return ca.fmin(ca.fmax(u, ca.DM(self.box.lo)), ca.DM(self.box.hi))
 
     def _candidate(self, x: Any, w: Any) -> Any:
-        """The candidate as a decision: its thrusts, or their force in the scaled form."""
-        u = self._candidate_thrusts(x, w)
-        return ca.mtimes(ca.DM(self.vehicle.B_matrix), u) if self.scaled else u
+        """The candidate as a decision: the force of its thrusts (N)."""
+        return ca.mtimes(ca.DM(self.vehicle.B_matrix), self._candidate_thrusts(x, w))
 
     def _candidate_input(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         """:meth:`_candidate` at numbers, as an array."""
@@ -181,13 +165,13 @@ class NMPC:
         """(4d)/(19f): dV/dx f(x(0), tau(0), w) <= dV/dx f(x(0), h(x(0)), w) with the shifted
         h(x) = tau_a(x) - w of an estimate w (the paper's (4d) for w = 0). The force enters f
         as tau + w, so the right-hand side is dV/dx f(x(0), tau_a(x(0)), 0)."""
-        gap = self._rate(x0, tau0 + w0) - self._rate(x0, self._tau_a(x0))
-        if self.scaled:  # gap is affine in tau(0): divide by its gradient's norm
-            x, tau = ca.SX.sym("x", NX), ca.SX.sym("tau", NTAU)
-            slope = ca.Function("slope", [x, tau], [ca.jacobian(self.law.rate(x, tau), tau)])
-            grad = slope(x0, ca.DM.zeros(NTAU))  # v^T M M^-1 = v^T: free of the gains
-            gap = gap / ca.sqrt(ca.sumsqr(grad) + 1e-12)
-        c.add(gap, -ca.inf, 0.0)
+        kp = self._gains[0]
+        gap = self.law.rate_of(x0, tau0 + w0, kp) - self.law.rate_of(x0, self._tau_a(x0), kp)
+        # gap is affine in tau(0): divided by its gradient's norm
+        x, tau = ca.SX.sym("x", NX), ca.SX.sym("tau", NTAU)
+        slope = ca.Function("slope", [x, tau], [ca.jacobian(self.law.rate(x, tau), tau)])
+        grad = slope(x0, ca.DM.zeros(NTAU))  # v^T M M^-1 = v^T: free of the gains
+        c.add(gap / ca.sqrt(ca.sumsqr(grad) + 1e-12), -ca.inf, 0.0)
 
     def _weights(self) -> list[np.ndarray]:
         """Q, R, P, and R_delta when the cost has the rate term, as matrices."""
@@ -210,92 +194,32 @@ class NMPC:
         return np.concatenate([[objective, self._input_scale()], *flat, self.law.gains])
 
     def _tau_a(self, x: Symbolic) -> Symbolic:
-        """tau_a(x) of (5) in the NLP: with the gains as parameters in the scaled form."""
-        if self._gains is None:
-            return self.law.tau_a(x)
+        """tau_a(x) of (5) in the NLP, the gains parameters (:meth:`stage_ocp`)."""
         return self.law.tau_a_of(x, *self._gains)
 
-    def _rate(self, x: Symbolic, tau: Symbolic) -> Symbolic:
-        """dV/dx f(x, tau) in the NLP: with K_p as a parameter in the scaled form."""
-        if self._gains is None:
-            return self.law.rate(x, tau)
-        return self.law.rate_of(x, tau, self._gains[0])
-
     def _symbolic_weights(self, theta: Symbolic) -> list[Symbolic]:
-        """Q, R, P (and R_delta): constants as written, slices of theta when scaled."""
-        if not self.scaled:
-            return [ca.DM(m) for m in self._weights()]
+        """Q, R, P (and R_delta): slices of theta."""
         out, start = [], 2
         for n in (NX, NTAU, NX, NTAU)[: 4 if self.rated else 3]:
             out.append(ca.reshape(theta[start : start + n * n], n, n))
             start += n * n
         return out
 
-    def _transcribe(self) -> Problem:
-        """The NLP in this backend's form (see the module docstring).
+    def stage_ocp(self) -> StageOCP:
+        """The scaled NLP as one generic stage, a first stage and the terminal cost: the
+        one description every backend solves (:mod:`.nlp.ocp`).
 
-        With the rate term (``R_delta`` set), the cost gains dt sum_k |tau_k - tau_k-1|^2
-        weighted by R_delta, tau_-1 the previously applied force (a parameter). To keep
-        the cost stage-wise, as HPIPM needs, each predicted state carries the previous
-        stage's force: x_k+1 is followed by p_k+1 = tau_k (in input-scale units), and
-        p_0 = tau_-1. No constraint of (4)/(19) changes.
-        """
-        sym: Any = ca.SX if self.scaled else ca.MX
-        values = self._theta() if self.scaled else np.zeros(0)
-        x0, w_hat = sym.sym("x0", NX), sym.sym("w_hat", NTAU)
-        tau_prev = sym.sym("tau_prev", NTAU if self.rated else 0)
-        theta = sym.sym("theta", values.size)
-        Q, R, P, *rate = self._symbolic_weights(theta)
-        self._gains = (theta[-6:-3], theta[-3:]) if self.scaled else None
-        f_scale, z_scale = (theta[0], theta[1]) if self.scaled else (1.0, 1.0)
-        z_unit = float(values[1]) if self.scaled else 1.0
-        lo, hi = (b / z_unit for b in self._input_bound())
-        n_p = NTAU if self.rated else 0
-        variables, lbx, ubx, scale, ng = [], [], [], [], []
-        c = _Constraints()
-        cost: Symbolic = 0
-        xk, pk = x0, tau_prev / z_scale
-        for k in range(self.horizon):
-            zk, x_next = sym.sym(f"z{k}", self.nz), sym.sym(f"x{k + 1}", NX)
-            p_next = sym.sym(f"p{k + 1}", n_p)
-            variables += [zk, x_next, p_next]
-            lbx += [*lo, *[-np.inf] * (NX + n_p)]
-            ubx += [*hi, *[np.inf] * (NX + n_p)]
-            scale += [z_unit] * self.nz + [1.0] * NX + [z_unit] * n_p
-            tau = self._to_tau(z_scale * zk)
-            w = body_force(w_hat, xk[2])  # rest needs tau = -w: R weighs tau + w
-            cost += self.dt * (ca.bilin(Q, xk, xk) + ca.bilin(R, tau + w, tau + w))
-            c.add(x_next - self.predict(xk, tau, w), 0.0, 0.0)
-            if self.rated:
-                step = tau - z_scale * pk
-                cost += self.dt * ca.bilin(rate[0], step, step)
-                c.add(p_next - tau / z_scale, 0.0, 0.0)
-            rows = len(c.lb)
-            self._stage_constraints(k, xk, tau, w, c)
-            ng.append(len(c.lb) - rows)
-            xk, pk = x_next, p_next
-        cost += ca.bilin(P, xk, xk)
-        nlp = {
-            "x": ca.vertcat(*variables),
-            "p": ca.vertcat(x0, w_hat, tau_prev, theta),
-            "f": f_scale * cost,
-            "g": ca.vertcat(*c.g),
-        }
-        N = self.horizon
-        stages = Stages(nx=(0, *[NX + n_p] * N), nu=(*[self.nz] * N, 0), ng=(*ng, 0))
-        lbx_, ubx_, lbg, ubg = (np.array(a, dtype=float) for a in (lbx, ubx, c.lb, c.ub))
-        return Problem(nlp, lbx_, ubx_, lbg, ubg, stages, values, np.array(scale))
+        The stage functions take x_k = [x; p], z_k, and the parameters [w_hat, theta, dt]:
+        dt and every weight, gain and scale are parameters, so that the compiled code
+        depends on neither the horizon nor the sampling period. The cost integral (4a)
+        discretized with the rectangle rule is the least-squares sum f_scale dt (|x|_Q^2 +
+        |tau + w|_R^2 + |tau - tau_prev|_R_delta^2) + f_scale |x_N|_P^2; the first stage
+        carries (4d) or (19e)-(19f), and (19d) beyond it is soft.
 
-    def _stage_ocp(self) -> StageOCP:
-        """The scaled NLP of :meth:`_transcribe` as one generic stage, a first stage and
-        the terminal cost, for the stage-wise backends (:mod:`.nlp.stagewise`).
-
-        The stage functions take x_k = [x; p] (p = tau_k-1 in input units, when the cost
-        has the rate term), z_k, and the parameters [w_hat, theta, dt]: dt and every
-        weight, gain and scale are parameters, so that the compiled code depends on
-        neither the horizon nor the sampling period. The cost is the least-squares sum
-        f_scale dt (|x|_Q^2 + |tau + w|_R^2 + |tau - tau_prev|_R_delta^2) + f_scale |x_N|_P^2;
-        the first stage carries (4d) or (19e)-(19f), and (19d) beyond it is soft.
+        With the rate term (``R_delta`` set), tau_-1 is the previously applied force (a
+        parameter); to keep the cost stage-wise, as HPIPM needs, each predicted state
+        carries the previous stage's force: x_k+1 is followed by p_k+1 = tau_k (in
+        input-scale units), and p_0 = tau_-1. No constraint of (4)/(19) changes.
         """
         values = self._theta()
         n_p = NTAU if self.rated else 0
@@ -308,7 +232,7 @@ class NMPC:
         prediction = self.spec.prediction
         F = self.vehicle.sampled(prediction.substeps, prediction.method)
         xk, pk = x[:NX], x[NX:]
-        tau = self._to_tau(z_scale * z)
+        tau = z_scale * z
         w = body_force(w_hat, xk[2])
         x_next = ca.vertcat(F(xk, tau, w, dt), tau / z_scale if self.rated else ca.SX(0, 1))
         residual, weights = [xk, tau + w], [Q, R]
@@ -324,7 +248,7 @@ class NMPC:
             functions.append(ca.Function(f"stage{k}", [x, z, par], [x_next, r, W, g]))
             bounds.append((np.array(c.lb), np.array(c.ub), np.array(c.soft, dtype=bool)))
         terminal = ca.Function("terminal", [x, par], [xk, f_scale * P])
-        lo, hi = (b / values[1] for b in self._input_bound())
+        lo, hi = (b / self.unit for b in self._input_bound())
         p = ca.SX.sym("p", NX + NTAU + n_p)
         constants = ca.SX.sym("constants", values.size + 1)
         x0 = ca.vertcat(p[:NX], p[NX + NTAU :] / constants[1])
@@ -369,14 +293,14 @@ class NMPC:
         (evaluated by CasADi's virtual machine: nothing compiled, the same graph at any N)."""
         x, w_hat = ca.SX.sym("x", NX), ca.SX.sym("w_hat", NTAU)
         w = body_force(w_hat, x[2])
-        z = self._candidate(x, w)
-        tau = self._to_tau(z)
+        tau = self._candidate(x, w)
         x_next = self.predict(x, tau, w)
-        block = ca.vertcat(z, x_next, tau) if self.rated else ca.vertcat(z, x_next)
+        z = tau / self.unit
+        block = ca.vertcat(z, x_next, z) if self.rated else ca.vertcat(z, x_next)
         stage = ca.Function("candidate_stage", [x, w_hat], [x_next, block])
         x0, w0 = ca.MX.sym("x", NX), ca.MX.sym("w_hat", NTAU)
         _, blocks = stage.mapaccum(self.horizon)(x0, ca.repmat(w0, 1, self.horizon))
-        guess = ca.vec(blocks) / ca.DM(self._problem.scale)
+        guess = ca.vec(blocks)
         return ca.Function("candidate_rollout", [x0, w0], [guess])
 
     def step(self, e: np.ndarray) -> tuple[np.ndarray, StepInfo]:
@@ -398,10 +322,7 @@ class NMPC:
             status = f"over the time budget ({elapsed:.3g} s > {budget:g} s)"
         fallback = late or not sol.success
         w = body_force(w_hat, e[2])
-        if fallback:
-            u = self._fallback_thrusts(e, w)
-        else:
-            u = self._thrusts(sol.x[: self.nz] * self._problem.scale[: self.nz])
+        u = self._fallback_thrusts(e, w) if fallback else self._thrusts(sol.x[:NTAU] * self.unit)
         self._tau_prev = self.vehicle.B_matrix @ u
         if self.observer is not None:
             self.observer.applied(e, self._tau_prev)
@@ -413,7 +334,6 @@ class NMPC:
             fallback=fallback,
             status=status,
             backend="fallback" if fallback else sol.solver,
-            rescue=sol.rescue and not fallback,
             w_hat=None if self.observer is None else w_hat,
         )
         return u, info

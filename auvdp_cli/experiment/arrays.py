@@ -123,7 +123,6 @@ ARRAYS = (
     Array("success", ("t_input",), "solver success (true for pd)", "1"),
     Array("fallback", ("t_input",), "the step applied the auxiliary law: the solve failed "
           "or took longer than max_solve_time", "1"),
-    Array("rescue", ("t_input",), "the command came from a rescue solver (IPOPT of sqp)", "1"),
     Array("backend", ("t_input",), "what produced the applied command: the solver that "
           "solved the step (sqp, ipopt), fallback (the auxiliary law), closed-form (pd)"),
     Array("du", ("t_increment", "thruster"), "thrust increments u_k - u_(k-1) (derived from "
@@ -131,7 +130,7 @@ ARRAYS = (
     Array("target", ("pose",), "DP target pose"),
 )  # fmt: skip
 #: the arrays that are flags (stored as uint8 in the run file)
-FLAGS = ("success", "fallback", "rescue")
+FLAGS = ("success", "fallback")
 
 
 class RunArrays(Protocol):

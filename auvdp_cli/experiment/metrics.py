@@ -38,7 +38,6 @@ def compute_metrics(traj: Trajectory) -> dict[str, float]:
         ``final_position_error`` (m), ``steady_state_error`` (mean position error over the
         last ``metrics.steady_window`` seconds, m), ``max_abs_u`` (N), ``max_abs_du`` (N, between
         consecutive samples), ``control_energy`` (dt sum_k |u_k|^2, N^2 s), ``fallbacks``,
-        ``rescues`` (steps whose command a rescue solver produced),
         ``u_violations`` (samples with some u_i outside [u_min_i, u_max_i]),
         ``du_violations`` (increments with some |Delta u_i| > du_max),
         ``contraction_violations`` (non-fallback steps where dV/dx f(x, tau) exceeds
@@ -65,7 +64,6 @@ def compute_metrics(traj: Trajectory) -> dict[str, float]:
         "max_abs_du": float(du.max(initial=0.0)),
         "control_energy": float(traj.dt * np.sum(traj.u**2)),
         "fallbacks": int(traj.fallback.sum()),
-        "rescues": int(traj.rescue.sum()),
         "u_violations": int(np.any(outside, axis=1).sum()),
         "du_violations": int(np.any(du > traj.du_max * (1 + TOLERANCE), axis=1).sum()),
         "contraction_violations": int(np.sum(solved & (residual > slack))),

@@ -75,7 +75,7 @@ def simulate(
             log.h[k] = info.h  # the controller's own h(x)
             log.rate_aux[k] = law.lyapunov_rate(e, info.h)
             log.fallback[k], log.success[k] = info.fallback, info.success
-            log.backend[k], log.rescue[k] = info.backend, info.rescue
+            log.backend[k] = info.backend
             log.solve_time[k], log.iterations[k] = info.solve_time, info.iterations
             log.u_delivered[k] = plant.delivered(t, log.u[k])
             log.w[k] = plant.external_force(t, log.x[k])
@@ -111,7 +111,6 @@ class _Log:
         self.w_hat = np.zeros((K, NTAU))
         self.h = np.zeros((K, NTAU))
         self.backend = np.full(K, "", dtype=object)
-        self.rescue = np.zeros(K, dtype=bool)
         self.fallback = np.zeros(K, dtype=bool)
         self.success = np.ones(K, dtype=bool)
         self.solve_time = np.zeros(K)
@@ -147,5 +146,4 @@ class _Log:
             w_hat=self.w_hat[:n],
             h=self.h[:n],
             backend=self.backend[:n].astype(str),
-            rescue=self.rescue[:n],
         )

@@ -81,8 +81,6 @@ class Trajectory:
     backend : ndarray of str, shape (K,)
         What produced each command: ``sqp``, ``ipopt``, ``fallback`` or ``closed-form``
         (``""`` when not given).
-    rescue : ndarray of bool, shape (K,)
-        Where a rescue solver produced the command (False when not given).
     """
 
     name: str
@@ -108,7 +106,6 @@ class Trajectory:
     w_hat: np.ndarray = None  # type: ignore[assignment]
     h: np.ndarray = None  # type: ignore[assignment]
     backend: np.ndarray = None  # type: ignore[assignment]
-    rescue: np.ndarray = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         if self.x_meas is None:
@@ -120,7 +117,6 @@ class Trajectory:
             "w_hat": lambda: np.zeros((K, 3)),
             "h": lambda: np.full((K, 3), np.nan),
             "backend": lambda: np.full(K, "", dtype=str),
-            "rescue": lambda: np.zeros(K, dtype=bool),
         }
         for name, default in defaults.items():
             if getattr(self, name) is None:
@@ -147,7 +143,7 @@ class Trajectory:
             the t_k their period starts from, NaN or <NA> in the last row) ``u1..um``,
             ``u1_delivered..``, ``tau_X, tau_Y, tau_N``, ``w_*``, ``w_hat_*``, ``h_*``,
             ``x_meas..r_meas``, ``lyapunov_rate``, ``lyapunov_rate_aux``, ``solve_time``,
-            ``iterations`` (Int64), ``success``, ``fallback``, ``rescue`` (boolean),
+            ``iterations`` (Int64), ``success``, ``fallback`` (boolean),
             ``backend`` (string); the increments ``du1..dum`` (K-1 of them, at the row of
             their later sample t_k, k = 1..K-1: <NA> in the first and last rows).
             ``attrs``: ``name``, ``controller``, ``status``, ``units`` (column -> units)

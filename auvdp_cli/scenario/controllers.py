@@ -88,23 +88,25 @@ class NMPCSpec(ControllerSpec):
     prediction: Prediction = Field(Prediction(), description="the NMPC's own discretization of (3)")
     solver: Literal["sqp", "rti", "ipopt"] = Field(
         "sqp",
-        description="NLP backend: `sqp` (SQP with the exact Hessian and HPIPM, on the scaled "
-        "NLP, no rescue), `rti` (real-time iteration: one Gauss-Newton QP a sample with HPIPM "
-        "from the shifted previous solution, the rows a linearization can make infeasible "
-        "softened) or `ipopt` (the NLP as written); `sqp` and `rti` run stage code compiled "
-        "once whatever the horizon and dt, and check the first stage's constraints exactly "
-        "before a step is applied, with fallback to h(x); see auvdp_cli/control/nlp/backends.py",
+        description="NLP backend: `sqp` (SQP with the exact Hessian and HPIPM), `rti` "
+        "(real-time iteration: one Gauss-Newton QP a sample with HPIPM from the shifted "
+        "previous solution, the rows a linearization can make infeasible softened), both on "
+        "the C engine, or `ipopt` (the reference, every row hard); all three solve the one "
+        "stage-wise NLP. `sqp` and `rti` run stage code compiled once whatever the horizon "
+        "and dt, and check the first stage's constraints exactly before a step is applied, "
+        "with fallback to h(x); without a C compiler they run `ipopt`, with a warning. See "
+        "auvdp_cli/control/nlp/backends.py",
     )
     solver_options: dict[str, Union[bool, int, float, str]] = Field(
         default_factory=dict,
         description="options of the backend's solver, e.g. for `ipopt` `{max_iter: 50, tol: "
         "1e-6}`; for `sqp` `max_iter` (iterations a sample, default 4), `max_iter_cold` "
         "(those of a sample without a warm start, with a line search, default 20), `tol`, "
-        "`tol_stage0`, `qp_iter_max`, `hessian` (`exact`, `convexified` or `gauss-newton`) "
-        "(auvdp_cli/control/nlp/sqp.py); "
+        "`tol_stage0`, `qp_iter_max`, `hessian` (`exact`, `convexified` or `gauss-newton`); "
         "for `rti` `max_iter` (K, the QPs a sample, default 1), `penalty` (the exact L1 weight "
-        "of the softened rows, such as (19d) beyond the first stage), `tol_stage0`, `hessian` "
-        "(`gauss-newton` or `exact`) (auvdp_cli/control/nlp/iteration.py)",
+        "of the softened rows, such as (19d) beyond the first stage), `tol_stage0`, "
+        "`qp_iter_max`, `hessian` (`gauss-newton` or `exact`) (SQPOptions and RTIOptions in "
+        "auvdp_cli/control/nlp/engine.py)",
     )
     disturbance_estimate: DisturbanceEstimate | None = Field(
         None,

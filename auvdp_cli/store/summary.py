@@ -47,7 +47,6 @@ SUMMARY_METRICS = (
     "r_sign_flips",
     "r_total_variation",
     "fallbacks",
-    "rescues",
     "u_violations",
     "du_violations",
     "contraction_violations",

@@ -39,13 +39,13 @@ def build(
 
     The controller is auvdp's own (its candidate, its fallback, its allocation of the
     thrusts, its time budget); it is built for the ``rti`` backend, whose stage-wise OCP
-    (:meth:`~auvdp_cli.control.nmpc.NMPC._stage_ocp`) becomes the acados OCP, and the solver
+    (:meth:`~auvdp_cli.control.nmpc.NMPC.stage_ocp`) becomes the acados OCP, and the solver
     factory is replaced for the build, so that no auvdp solver is compiled.
     """
     made: dict[str, AcadosSolver] = {}
 
-    def factory(backend: str, label: str, problem: Any, opts: Any, stages: Any = None) -> Any:
-        made["solver"] = AcadosSolver(stages, problem.stages.N, mode, folder, options)
+    def factory(backend: str, label: str, ocp: Any, N: int, opts: Any) -> Any:
+        made["solver"] = AcadosSolver(ocp, N, mode, folder, options)
         return made["solver"]
 
     (spec,) = scenario.controllers

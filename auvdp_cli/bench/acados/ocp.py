@@ -3,7 +3,7 @@ step (the peer side of ``auvdp bench --peer``; it imports acados, so it runs onl
 ``.venv-acados``, never in the core's process).
 
 The OCP is the one the ``rti`` backend solves, taken from the controller itself
-(:meth:`auvdp_cli.control.nmpc.NMPC._stage_ocp`, a :class:`StageOCP`): the same scaled
+(:meth:`auvdp_cli.control.nmpc.NMPC.stage_ocp`, a :class:`StageOCP`): the same scaled
 decision z, the same parameters ``par = [w_hat, theta, dt]``, the same discrete dynamics
 (the prediction model's integrator), the same least-squares cost and the same rows.
 Nothing of the vehicle is typed again here. The mapping:
@@ -48,8 +48,8 @@ import numpy as np
 from acados.acados_template import AcadosModel, AcadosOcp, AcadosOcpSolver
 
 from auvdp_cli.bench.peer import OPTIONS
+from auvdp_cli.control.nlp.ocp import StageOCP
 from auvdp_cli.control.nlp.solution import Solution
-from auvdp_cli.control.nlp.stagewise import StageOCP
 
 #: The bound of a row at the stages where it does not apply (acados has no mask).
 WIDE = 1e5
@@ -138,7 +138,7 @@ def classify_rows(ocp: StageOCP, seed: int = 0) -> Rows:
 @dataclass
 class AcadosSolver:
     """One controller's acados solver, with the interface of the NMPC backends' solvers
-    (:meth:`solve`, :attr:`warm`, :meth:`reset`, :attr:`rescues`).
+    (:meth:`solve`, :attr:`warm`, :meth:`reset`).
 
     Parameters
     ----------
@@ -159,7 +159,6 @@ class AcadosSolver:
     mode: str
     folder: Path
     options: dict[str, Any] = field(default_factory=dict)
-    rescues: int = 0
     statuses: Counter[int] = field(default_factory=Counter)
     acados_ms: list[float] = field(default_factory=list)
     stage0_misses: int = 0

@@ -11,9 +11,8 @@ import numpy as np
 class Solution:
     """What one solve returns: the primal solution and how the solver ended.
 
-    ``x`` is the decision vector in the problem's (scaled) units, NaN after a failure.
-    ``solver`` names the solver of the chain that found it (``""`` after a failure), and
-    ``rescue`` tells whether that was a later one than the first.
+    ``x`` is the decision vector in the problem's (scaled) units, NaN after a failure;
+    ``solver`` names the backend that found it (``""`` after a failure).
     """
 
     x: np.ndarray
@@ -21,4 +20,3 @@ class Solution:
     iterations: int
     status: str
     solver: str = ""
-    rescue: bool = False

@@ -1,9 +1,11 @@
-/* The stage-wise SQP iteration of auvdp, in C: the loop over the stages that evaluates the
- * compiled stage functions (casadi code, called through function pointers), fills HPIPM's
- * OCP QP stage by stage, solves it and takes the step, all in one call a sample.
+/* The NLP engine of auvdp, in C: the stage-wise SQP iteration of the sqp and rti backends.
+ * One call a sample loops over the stages, evaluates the compiled stage functions (casadi
+ * code, called through function pointers), fills HPIPM's OCP QP stage by stage, solves it
+ * and takes the step.
  *
  * Nothing here depends on the horizon or on the controller: N, the sizes and the stage
- * functions are given at run time (driver.py), so this file is compiled once.
+ * functions are given at run time (engine.py, whose ctypes records mirror the structs
+ * below), so this file is compiled once.
  *
  * The iterate w is ordered [z_0, x_1, z_1, ..., x_{N-1}, z_{N-1}, x_N] (x_0 is the measured
  * state). HPIPM's stage k has the state step dx_k (none at k = 0) and the input step dz_k
@@ -26,6 +28,50 @@
 #include "hpipm_d_ocp_qp_sol.h"
 
 typedef long long cint;
+
+/* What never changes for one horizon (auvdp_create). Bounds may be infinite. */
+typedef struct {
+  int N, nx, nz, ng0, ng, ns, npar; /* horizon, sizes; ns soft rows of a generic stage */
+  void **functions;                 /* the stage functions, in the order of ocp.CODE_FIELDS */
+  const double *lbz, *ubz;          /* every stage's decision (nz each) */
+  const double *lbg0, *ubg0, *lbg, *ubg; /* the first stage's rows (ng0), a generic one's (ng) */
+  const int *soft;                  /* the soft rows' indices in a generic stage's g (ns) */
+  double penalty, slack_regularization; /* the soft rows' L1 and quadratic weights */
+  const cint *work;                 /* the stage functions' largest work sizes (4) */
+  int qp_mode, qp_iter_max;         /* HPIPM: enum hpipm_mode, iterations a QP */
+  double qp_tol;                    /* HPIPM's tolerance on each of its residuals */
+  int riccati;                      /* HPIPM's recursion: 1 square-root, 0 classical */
+} auvdp_config;
+
+/* The Hessian of each QP */
+enum { GAUSS_NEWTON = 0, EXACT_CONVEXIFIED = 1, EXACT = 2 };
+/* The step taken along a QP's direction */
+enum { FULL_STEPS = 0, FINITE_STEPS = 1, FILTER = 2 };
+
+/* One sample's iteration (auvdp_solve) */
+typedef struct {
+  int hessian;       /* GAUSS_NEWTON, EXACT_CONVEXIFIED (with the last QP's multipliers), EXACT */
+  int max_iter;      /* QPs at most */
+  double tol;        /* > 0: stop when the violation and the Lagrangian gradient are below */
+  int line_search;   /* FULL_STEPS, FINITE_STEPS, FILTER */
+  double tol_stage0; /* the first stage's rows hold within it */
+} auvdp_options;
+
+/* What auvdp_solve reports */
+typedef struct {
+  int iterations;    /* QPs solved */
+  int qp_status;     /* HPIPM's status of the last QP (0 solved, 1 at its cap, 3 failed) */
+  int qp_iterations; /* HPIPM's iterations in all */
+  int converged;     /* the convergence test passed (tol > 0) */
+  double violation, stationarity, cost; /* at the last iterate evaluated (inf-norms) */
+  double stage0_excess; /* the largest excess of z_0 over the first stage's bounds and rows */
+  int convexified;   /* QPs whose exact Hessian failed the Riccati test (convex()) */
+  int projected;     /* z_0 was moved onto the first stage's rows (project()) */
+  int bad_stage, bad_input; /* where the last such test failed, -1 when none did */
+} auvdp_stats;
+
+/* auvdp_solve's outcome */
+enum { SOLVED = 0, NOT_FINITE = 1, FIRST_QP_FAILED = 2 };
 
 /* the most pairs the filter of a solve keeps (a longer cold start adds no more) */
 #define FILTER_SIZE 64
@@ -87,9 +133,14 @@ static double *x_of(driver *d, double *w, int k) {
   return w + d->nz + (size_t)(k - 1) * (d->nx + d->nz);
 }
 
-static void *take(char **p, size_t bytes) {
-  void *out = *p;
-  *p += (bytes + 63) / 64 * 64;
+/* a block of the engine's one allocation: measured first (base NULL), then carved */
+typedef struct {
+  char *base;
+  size_t used;
+} arena;
+static void *take(arena *a, size_t bytes) {
+  void *out = a->base ? a->base + a->used : NULL;
+  a->used += (bytes + 63) / 64 * 64;
   return out;
 }
 
@@ -98,115 +149,113 @@ static int call(driver *d, int f) { return d->fn[f](d->arg, d->res, d->iw, d->cw
 void auvdp_free(driver *d);
 void auvdp_reset_multipliers(driver *d);
 
-/* The driver of one horizon. HPIPM: mode (enum hpipm_mode), iter_max iterations a QP,
- * residual tolerance tol, and its Riccati recursion: square_root 1 factorizes each
- * cost-to-go P_k by Cholesky, which needs P_k positive definite; 0 the classical
- * recursion, which needs only R + B'PB positive definite (what convex() tests) and so
- * takes the exact Hessian of the Lagrangian, whose P_k need not be. */
-driver *auvdp_create(int N, int nx, int nz, int ng0, int ng, int ns, int npar, void **fns,
-                     const double *bounds, const int *soft, double penalty, double slack_reg,
-                     const cint *work, int mode, int iter_max, double tol, int square_root) {
+/* The engine's arrays in the arena (HPIPM's memory first), the same layout both passes */
+static void carve(driver *d, arena *a, const cint *work, size_t *hpipm) {
+  int N = d->N, nx = d->nx, nz = d->nz, ng0 = d->ng0, ng = d->ng, ngm = imax(ng0, ng);
+  int nv = nx + nz, np = 2 * (nz + ng0);
+  void *qp = take(a, hpipm[0]), *sol = take(a, hpipm[1]);
+  d->ws_mem = take(a, hpipm[2]);
+  if (a->base) {
+    d_ocp_qp_create(&d->dim, &d->qp, qp);
+    d_ocp_qp_sol_create(&d->dim, &d->sol, sol);
+  }
+  d->arg = take(a, sizeof(double *) * work[0]);
+  d->res = take(a, sizeof(double *) * work[1]);
+  d->iw = take(a, sizeof(cint) * work[2]);
+  d->cw = take(a, sizeof(double) * work[3]);
+  d->xn = take(a, sizeof(double) * N * nx);
+  d->A = take(a, sizeof(double) * N * nx * nx);
+  d->B = take(a, sizeof(double) * N * nx * nz);
+  d->g = take(a, sizeof(double) * N * ngm);
+  d->C = take(a, sizeof(double) * N * ngm * nx);
+  d->D = take(a, sizeof(double) * N * ngm * nz);
+  d->q = take(a, sizeof(double) * (N + 1) * nv);
+  d->H = take(a, sizeof(double) * (N + 1) * nv * nv);
+  d->cost = take(a, sizeof(double) * (N + 1));
+  d->tmp = take(a, sizeof(double) * 8 * (nv + ngm) * (nv + 1));
+  d->pi = take(a, sizeof(double) * N * nx);
+  d->lam_g = take(a, sizeof(double) * (d->rows + 1));
+  d->lam_z = take(a, sizeof(double) * N * 2 * nz);
+  d->w_trial = take(a, sizeof(double) * d->size);
+  d->ptmp = take(a, sizeof(double) * (np * (nz + 1) + 5 * nz + nz * nz + 8));
+  d->pactive = take(a, sizeof(int) * (np + 1));
+  d->lbz = take(a, sizeof(double) * nz);
+  d->ubz = take(a, sizeof(double) * nz);
+  d->lbg0 = take(a, sizeof(double) * (ng0 + 1));
+  d->ubg0 = take(a, sizeof(double) * (ng0 + 1));
+  d->lbg = take(a, sizeof(double) * (ng + 1));
+  d->ubg = take(a, sizeof(double) * (ng + 1));
+  d->soft = take(a, sizeof(int) * (d->ns + 1));
+}
+
+/* The engine of one horizon, NULL when memory runs out. HPIPM's Riccati recursion:
+ * square-root factorizes each cost-to-go P_k by Cholesky, which needs P_k positive definite;
+ * the classical recursion needs only R + B'PB positive definite (what convex() tests) and
+ * so takes the exact Hessian of the Lagrangian, whose P_k need not be. */
+driver *auvdp_create(const auvdp_config *c) {
+  int N = c->N, nx = c->nx, nz = c->nz, ng0 = c->ng0, ng = c->ng, ns = c->ns, k, i;
   driver *d = calloc(1, sizeof(driver));
-  int k, i, ngm = imax(ng0, ng), nv = nx + nz;
   if (!d) return NULL;
-  d->N = N, d->nx = nx, d->nz = nz, d->ng0 = ng0, d->ng = ng, d->ns = ns, d->npar = npar;
-  for (i = 0; i < NFN; ++i) d->fn[i] = (stage_fn)fns[i];
-  d->penalty = penalty, d->slack_reg = slack_reg;
-  d->size = nz + (N - 1) * nv + nx;
+  d->N = N, d->nx = nx, d->nz = nz, d->ng0 = ng0, d->ng = ng, d->ns = ns, d->npar = c->npar;
+  for (i = 0; i < NFN; ++i) d->fn[i] = (stage_fn)c->functions[i];
+  d->penalty = c->penalty, d->slack_reg = c->slack_regularization;
+  d->size = nz + (N - 1) * (nx + nz) + nx;
   d->rows = ng0 + (N - 1) * ng;
 
-  int *nxs = calloc(N + 1, sizeof(int)), *nus = calloc(N + 1, sizeof(int));
-  int *nbx = calloc(N + 1, sizeof(int)), *nbu = calloc(N + 1, sizeof(int));
-  int *ngs = calloc(N + 1, sizeof(int)), *nss = calloc(N + 1, sizeof(int));
-  for (k = 0; k <= N; ++k) {
-    nxs[k] = k == 0 ? 0 : nx;
-    nus[k] = k == N ? 0 : nz;
-    nbu[k] = nus[k];
-    ngs[k] = k == 0 ? ng0 : (k == N ? 0 : ng);
-    nss[k] = (k == 0 || k == N) ? 0 : ns;
-  }
-  size_t bytes = d_ocp_qp_dim_memsize(N) + 64;
-  d->dim_mem = malloc(bytes);
-  if (!d->dim_mem || !nxs || !nus || !nbx || !nbu || !ngs || !nss) {
-    free(nxs), free(nus), free(nbx), free(nbu), free(ngs), free(nss);
+  int *dims = calloc(6 * (N + 1), sizeof(int)); /* nx, nu, nbx, nbu, ng, ns per stage */
+  d->dim_mem = malloc(d_ocp_qp_dim_memsize(N) + 64);
+  if (!d->dim_mem || !dims) {
+    free(dims);
     auvdp_free(d);
     return NULL;
   }
+  int *nxs = dims, *nus = nxs + N + 1, *nbx = nus + N + 1, *nbu = nbx + N + 1;
+  int *ngs = nbu + N + 1, *nss = ngs + N + 1;
+  for (k = 0; k <= N; ++k) {
+    nxs[k] = k == 0 ? 0 : nx;
+    nus[k] = nbu[k] = k == N ? 0 : nz;
+    ngs[k] = k == 0 ? ng0 : (k == N ? 0 : ng);
+    nss[k] = (k == 0 || k == N) ? 0 : ns;
+  }
   d_ocp_qp_dim_create(N, &d->dim, d->dim_mem);
   d_ocp_qp_dim_set_all(nxs, nus, nbx, nbu, ngs, nss, &d->dim);
-  free(nxs), free(nus), free(nbx), free(nbu), free(ngs), free(nss);
+  free(dims);
 
-  size_t sizes[4] = {d_ocp_qp_memsize(&d->dim), d_ocp_qp_sol_memsize(&d->dim),
-                     d_ocp_qp_ipm_arg_memsize(&d->dim), 0};
-  size_t values = sizeof(double) * ((size_t)N * nx + (size_t)N * nx * nx + (size_t)N * nx * nz +
-                                    (size_t)N * ngm * (1 + nx + nz) + (size_t)N * nv +
-                                    (size_t)N * nv * nv + N + 8 * (size_t)(nv + ngm) * (nv + 1) +
-                                    (size_t)N * nx + d->rows + (size_t)N * 2 * nz + d->size);
-  size_t cbytes = sizeof(double *) * (work[0] + work[1]) + sizeof(cint) * work[2] +
-                  sizeof(double) * work[3];
-  size_t fixed = sizeof(double) * (2 * nz + 2 * ng0 + 2 * ng) + sizeof(int) * (ns + 1) +
-                 sizeof(double) * (2 * (nz + ng0) * (nz + 1) + 5 * nz + nz * nz + 8) +
-                 sizeof(int) * (2 * (nz + ng0) + 1);
   /* the workspace's size needs the arguments set first */
-  d->arg_mem = malloc(sizes[2] + 64);
+  d->arg_mem = malloc(d_ocp_qp_ipm_arg_memsize(&d->dim) + 64);
   if (!d->arg_mem) {
     auvdp_free(d);
     return NULL;
   }
+  int iter_max = c->qp_iter_max, riccati = c->riccati;
+  double tol = c->qp_tol;
   d_ocp_qp_ipm_arg_create(&d->dim, &d->ipm, d->arg_mem);
-  d_ocp_qp_ipm_arg_set_default((enum hpipm_mode)mode, &d->ipm);
+  d_ocp_qp_ipm_arg_set_default((enum hpipm_mode)c->qp_mode, &d->ipm);
   d_ocp_qp_ipm_arg_set_iter_max(&iter_max, &d->ipm);
   d_ocp_qp_ipm_arg_set_tol_stat(&tol, &d->ipm);
   d_ocp_qp_ipm_arg_set_tol_eq(&tol, &d->ipm);
   d_ocp_qp_ipm_arg_set_tol_ineq(&tol, &d->ipm);
   d_ocp_qp_ipm_arg_set_tol_comp(&tol, &d->ipm);
-  d_ocp_qp_ipm_arg_set_ric_alg(&square_root, &d->ipm);
-  sizes[3] = d_ocp_qp_ipm_ws_memsize(&d->dim, &d->ipm);
-  bytes = sizes[0] + sizes[1] + sizes[3] + values + cbytes + fixed + 64 * 40;
-  d->mem = calloc(1, bytes);
+  d_ocp_qp_ipm_arg_set_ric_alg(&riccati, &d->ipm);
+  size_t hpipm[3] = {d_ocp_qp_memsize(&d->dim), d_ocp_qp_sol_memsize(&d->dim),
+                     d_ocp_qp_ipm_ws_memsize(&d->dim, &d->ipm)};
+  arena a = {NULL, 0};
+  carve(d, &a, c->work, hpipm);
+  a.base = d->mem = calloc(1, a.used + 64);
   if (!d->mem) {
     auvdp_free(d);
     return NULL;
   }
-  char *p = d->mem;
-  d_ocp_qp_create(&d->dim, &d->qp, take(&p, sizes[0]));
-  d_ocp_qp_sol_create(&d->dim, &d->sol, take(&p, sizes[1]));
-  d->ws_mem = take(&p, sizes[3]);
+  a.used = 0;
+  carve(d, &a, c->work, hpipm);
   d_ocp_qp_ipm_ws_create(&d->dim, &d->ipm, &d->ws, d->ws_mem);
-  d->arg = take(&p, sizeof(double *) * work[0]);
-  d->res = take(&p, sizeof(double *) * work[1]);
-  d->iw = take(&p, sizeof(cint) * work[2]);
-  d->cw = take(&p, sizeof(double) * work[3]);
-  d->xn = take(&p, sizeof(double) * N * nx);
-  d->A = take(&p, sizeof(double) * N * nx * nx);
-  d->B = take(&p, sizeof(double) * N * nx * nz);
-  d->g = take(&p, sizeof(double) * N * ngm);
-  d->C = take(&p, sizeof(double) * N * ngm * nx);
-  d->D = take(&p, sizeof(double) * N * ngm * nz);
-  d->q = take(&p, sizeof(double) * (N + 1) * nv);
-  d->H = take(&p, sizeof(double) * (N + 1) * nv * nv);
-  d->cost = take(&p, sizeof(double) * (N + 1));
-  d->tmp = take(&p, sizeof(double) * 8 * (nv + ngm) * (nv + 1));
-  d->pi = take(&p, sizeof(double) * N * nx);
-  d->lam_g = take(&p, sizeof(double) * (d->rows + 1));
-  d->lam_z = take(&p, sizeof(double) * N * 2 * nz);
-  d->w_trial = take(&p, sizeof(double) * d->size);
-  d->ptmp = take(&p, sizeof(double) * (2 * (nz + ng0) * (nz + 1) + 5 * nz + nz * nz + 8));
-  d->pactive = take(&p, sizeof(int) * (2 * (nz + ng0) + 1));
-  d->lbz = take(&p, sizeof(double) * nz);
-  d->ubz = take(&p, sizeof(double) * nz);
-  d->lbg0 = take(&p, sizeof(double) * (ng0 + 1));
-  d->ubg0 = take(&p, sizeof(double) * (ng0 + 1));
-  d->lbg = take(&p, sizeof(double) * (ng + 1));
-  d->ubg = take(&p, sizeof(double) * (ng + 1));
-  d->soft = take(&p, sizeof(int) * (ns + 1));
-  memcpy(d->lbz, bounds, sizeof(double) * nz);
-  memcpy(d->ubz, bounds + nz, sizeof(double) * nz);
-  memcpy(d->lbg0, bounds + 2 * nz, sizeof(double) * ng0);
-  memcpy(d->ubg0, bounds + 2 * nz + ng0, sizeof(double) * ng0);
-  memcpy(d->lbg, bounds + 2 * nz + 2 * ng0, sizeof(double) * ng);
-  memcpy(d->ubg, bounds + 2 * nz + 2 * ng0 + ng, sizeof(double) * ng);
-  memcpy(d->soft, soft, sizeof(int) * ns);
+  memcpy(d->lbz, c->lbz, sizeof(double) * nz);
+  memcpy(d->ubz, c->ubz, sizeof(double) * nz);
+  memcpy(d->lbg0, c->lbg0, sizeof(double) * ng0);
+  memcpy(d->ubg0, c->ubg0, sizeof(double) * ng0);
+  memcpy(d->lbg, c->lbg, sizeof(double) * ng);
+  memcpy(d->ubg, c->ubg, sizeof(double) * ng);
+  memcpy(d->soft, c->soft, sizeof(int) * ns);
 
   /* the structure that never changes: box indices, soft rows, their penalty */
   int *idx = (int *)d->tmp;
@@ -214,7 +263,8 @@ driver *auvdp_create(int N, int nx, int nz, int ng0, int ng, int ns, int npar, v
   for (k = 0; k < N; ++k) d_ocp_qp_set_idxbu(k, idx, &d->qp);
   double *zl = d->tmp + nz, *Zl = zl + ns + 1, *zero = Zl + ns + 1;
   int *sidx = (int *)(zero + ns + 1);
-  for (i = 0; i < ns; ++i) zl[i] = penalty, Zl[i] = slack_reg, zero[i] = 0.0, sidx[i] = nz + soft[i];
+  for (i = 0; i < ns; ++i)
+    zl[i] = d->penalty, Zl[i] = d->slack_reg, zero[i] = 0.0, sidx[i] = nz + c->soft[i];
   for (k = 1; k < N && ns > 0; ++k) {
     d_ocp_qp_set_idxs(k, sidx, &d->qp);
     d_ocp_qp_set_Zl(k, Zl, &d->qp), d_ocp_qp_set_Zu(k, Zl, &d->qp);
@@ -676,54 +726,50 @@ static int project(driver *d, const double *x0, const double *par, double *w) {
   return 0;
 }
 
-/* Up to max_iter SQP iterations from w (updated in place).
+/* Up to o->max_iter SQP iterations from w (updated in place), reported in *s.
  *
- * hessian: 0 Gauss-Newton (the cost's, convexified), 1 exact with the multipliers,
- * convexified, 2 exact as it is. tol > 0: stop when the constraint violation and the
+ * hessian: GAUSS_NEWTON (the cost's, convexified), EXACT_CONVEXIFIED (the Lagrangian's with
+ * the multipliers, convexified), EXACT (as it is, convexified only where it fails the
+ * Riccati test of convex()). tol > 0: stop when the constraint violation and the
  * Lagrangian gradient are below it (both inf-norms, as CasADi's sqpmethod tests them),
- * checked before each QP (the first included: a shifted solution may already be one);
- * backtrack: 0 full steps (rti); 1 the step halved while the functions at the trial point
- * are not finite (a full step otherwise: from a warm start the SQP is a local method; an
- * exact-penalty merit with the multipliers of an unfinished QP, as large as 1e8 on the
- * paper's first step, blocked every step); 2 the filter line search (filter_step), for a
- * start that is no warm start, from which full steps can diverge, and the loop stops when
- * it accepts no step.
- * stats (out): [iterations (QPs), HPIPM status of the last QP, HPIPM iterations in all,
- * converged (1/0), violation, stationarity, cost, stage-0 excess, QPs whose exact Hessian was
- * not convex and was convexified, projected (1/0): a z_0 whose excess is above tol_stage0
- * is moved to the nearest point that holds the first stage (project), the excess then
- * z_0's after; the stage and the input at which the recursion of the last convexified QP
- * found its exact Hessian not convex (-1 when none was)]. Returns 0 (w the last iterate,
- * which a failed later QP or non-finite derivatives end the loop at), 1 when the functions
- * are not finite at the start, 2 when the first QP fails (HPIPM status 3, or a step that is
- * not finite). */
-int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int hessian,
-                int max_iter, double tol, int backtrack, double tol_stage0, double *dw,
-                double *stats) {
-  int it, status = -1, qp_iters = 0, converged = 0, i;
+ * checked before each QP (the first included: a shifted solution may already be one).
+ * line_search: FULL_STEPS (rti); FINITE_STEPS, the step halved while the functions at the
+ * trial point are not finite (a full step otherwise: from a warm start the SQP is a local
+ * method; an exact-penalty merit with the multipliers of an unfinished QP, as large as 1e8
+ * on the paper's first step, blocked every step); FILTER (filter_step), for a start that
+ * is no warm start, from which full steps can diverge: the loop stops when it accepts none.
+ * At the end, a z_0 whose excess over the first stage's rows is above tol_stage0 is moved to
+ * the nearest point that holds them (project()), s->stage0_excess then z_0's after.
+ * Returns SOLVED (w the last iterate, which a failed later QP or non-finite derivatives end
+ * the loop at), NOT_FINITE when the functions are not finite at the start, FIRST_QP_FAILED
+ * when the first QP fails (HPIPM status 3, or a step that is not finite): w is then the
+ * start, projected. */
+int auvdp_solve(driver *d, const double *x0, const double *par, double *w,
+                const auvdp_options *o, double *dw, auvdp_stats *s) {
+  int it, status = -1, qp_iters = 0, converged = 0, outcome = SOLVED, i;
   double cost = 0.0, viol = 0.0, du = INFINITY, last = 0.0;
-  memset(stats, 0, sizeof(double) * 12);
-  stats[10] = stats[11] = -1;
-  for (it = 0; it < max_iter; ++it) {
+  memset(s, 0, sizeof(auvdp_stats));
+  s->bad_stage = s->bad_input = -1;
+  for (it = 0; it < o->max_iter; ++it) {
     viol = evaluate(d, x0, par, w, &cost);
     if (!isfinite(viol) || !isfinite(cost)) {
-      if (it == 0) return 1;
+      if (it == 0) return NOT_FINITE;
       /* derivatives not finite where the values were: back to the last iterate, whose
          were, and stop there unconverged */
       for (i = 0; i < d->size; ++i) w[i] -= last * dw[i];
       break;
     }
-    if (tol > 0.0) {
+    if (o->tol > 0.0) {
       du = stationarity(d);
-      if (viol <= tol && du <= tol) {
+      if (viol <= o->tol && du <= o->tol) {
         converged = 1;
         break;
       }
     }
-    if (hessians(d, x0, par, w, hessian == 2, hessian > 0)) return 1;
-    if (hessian == 2 && !convex(d)) { /* an exact Hessian that HPIPM cannot take */
-      if (hessians(d, x0, par, w, 0, 1)) return 1;
-      stats[8] += 1, stats[10] = d->bad_stage, stats[11] = d->bad_input;
+    if (hessians(d, x0, par, w, o->hessian == EXACT, o->hessian != GAUSS_NEWTON)) return NOT_FINITE;
+    if (o->hessian == EXACT && !convex(d)) { /* an exact Hessian that HPIPM cannot take */
+      if (hessians(d, x0, par, w, 0, 1)) return NOT_FINITE;
+      s->convexified += 1, s->bad_stage = d->bad_stage, s->bad_input = d->bad_input;
     }
     fill(d, w);
     if (d->failed) { /* a failed QP leaves NaN behind in HPIPM's solution and workspace,
@@ -741,18 +787,18 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int h
     if (!isfinite(big) || status == 3) { /* HPIPM failed (NaN): no step from this QP */
       d->failed = 1;
       auvdp_reset_multipliers(d); /* its multipliers are not finite either */
-      stats[0] = it + 1, stats[1] = status, stats[2] = qp_iters;
-      if (it == 0) return 2;
+      if (it == 0) outcome = FIRST_QP_FAILED;
+      ++it; /* this iteration's QP was solved */
       break;
     }
     double alpha = 1.0, f_trial, v_trial;
-    if (backtrack == 2) { /* the filter line search; none accepted: stop at w */
+    if (o->line_search == FILTER) { /* none accepted: stop at w */
       alpha = filter_step(d, x0, par, w, dw, cost, viol, it);
       if (alpha == 0.0) {
-        ++it; /* this iteration's QP was solved */
+        ++it;
         break;
       }
-    } else if (backtrack) { /* the step halved while the trial point's functions are not finite */
+    } else if (o->line_search == FINITE_STEPS) {
       for (int ls = 0; ls < 8; ++ls) {
         for (i = 0; i < d->size; ++i) d->w_trial[i] = w[i] + alpha * dw[i];
         if (!merit_at(d, x0, par, d->w_trial, &f_trial, &v_trial)) break;
@@ -762,14 +808,15 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w, int h
     for (i = 0; i < d->size; ++i) w[i] += alpha * dw[i];
     last = alpha;
   }
-  if (stats[0] == 0) stats[0] = it; /* the QPs solved (set already when one failed) */
-  stats[1] = status, stats[2] = qp_iters, stats[3] = converged;
-  stats[4] = viol, stats[5] = du, stats[6] = cost, stats[7] = stage0_excess(d, x0, par, w);
-  if (!(stats[7] <= tol_stage0) && isfinite(stats[7]) && project(d, x0, par, w) == 0) {
-    stats[7] = stage0_excess(d, x0, par, w);
-    stats[9] = 1;
+  s->iterations = it, s->qp_status = status, s->qp_iterations = qp_iters;
+  s->converged = converged, s->violation = viol, s->stationarity = du, s->cost = cost;
+  s->stage0_excess = stage0_excess(d, x0, par, w);
+  if (!(s->stage0_excess <= o->tol_stage0) && isfinite(s->stage0_excess) &&
+      project(d, x0, par, w) == 0) {
+    s->stage0_excess = stage0_excess(d, x0, par, w);
+    s->projected = 1;
   }
-  return 0;
+  return outcome;
 }
 
 /* The iterate w and the multipliers one stage later, the last stage's repeated (the first

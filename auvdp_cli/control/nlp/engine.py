@@ -1,0 +1,432 @@
+"""The NLP engine of the ``sqp`` and ``rti`` backends: the stage-wise SQP iteration in C
+(``engine.c``), behind a typed façade.
+
+One C call a sample: the loop over the stages evaluates the compiled stage functions of
+:mod:`.ocp` (through their C symbols), fills HPIPM's OCP QP stage by stage, solves it and
+takes the step. HPIPM is the one CasADi ships (its library and headers in the casadi
+package). Nothing of it depends on the horizon or the controller: ``engine.c`` is compiled
+once into the cache of :mod:`.cache` and serves every controller, horizon and dt.
+
+The two algorithms are options of the one iteration (:class:`RTIOptions`,
+:class:`SQPOptions`): ``rti``, the real-time iteration, takes ``max_iter`` full
+Gauss-Newton QP steps a sample (default one) with the rows that ``StageOCP.soft`` marks
+softened; ``sqp`` iterates with the exact Hessian until the violation and the Lagrangian
+gradient are below ``tol``, every row hard. Both check the first stage's constraints
+exactly at the iterate before it is applied (at the measured state they are linear in
+z_0, docs/theory.md, "Real-time iteration"), and move a z_0 that misses them to the
+nearest point that holds them; only when none exists does the step fail, and the
+controller fall back to h(x).
+
+The C records (``auvdp_config``, ``auvdp_options``, ``auvdp_stats``) are mirrored here as
+ctypes structures, field for field.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import enum
+import weakref
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, ClassVar
+
+import casadi as ca
+import numpy as np
+
+from auvdp_cli.control.nlp import cache
+from auvdp_cli.control.nlp.ocp import SLACK_REGULARIZATION, StageCode, StageOCP, compile_stages
+from auvdp_cli.control.nlp.solution import Solution
+
+SOURCE = Path(__file__).with_name("engine.c")
+
+
+class Hessian(enum.IntEnum):
+    """The QP's Hessian: the cost's (Gauss-Newton); the Lagrangian's with the last QP's
+    multipliers, made positive definite stage by stage (``ocp.convexified``); or the
+    Lagrangian's as it is, convexified only where the Riccati test of ``engine.c`` finds it
+    not positive definite on the dynamics' null space."""
+
+    GAUSS_NEWTON = 0
+    EXACT_CONVEXIFIED = 1
+    EXACT = 2
+
+
+class LineSearch(enum.IntEnum):
+    """The step along a QP's direction: full, halved into finite values, or the filter line
+    search of Waechter and Biegler (without restoration)."""
+
+    FULL_STEPS = 0
+    FINITE_STEPS = 1
+    FILTER = 2
+
+
+class Outcome(enum.IntEnum):
+    """What ``auvdp_solve`` returns: solved; the stage functions not finite at the start;
+    the first QP failed (the iterate is then the start, projected onto the first stage)."""
+
+    SOLVED = 0
+    NOT_FINITE = 1
+    FIRST_QP_FAILED = 2
+
+
+class QPMode(enum.IntEnum):
+    """HPIPM's modes (its enum hpipm_mode)."""
+
+    SPEED_ABS = 0
+    SPEED = 1
+    BALANCE = 2
+    ROBUST = 3
+
+
+@dataclass(frozen=True)
+class RTIOptions:
+    """The ``rti`` backend's options (``solver_options`` of a scenario entry): ``max_iter``
+    full QP steps a sample; ``penalty`` rho of the L1 penalty of the softened rows (in the
+    scaled objective's units; an exact penalty above the rows' multipliers); ``tol_stage0``
+    the tolerance of the first-stage check (in the rows' own units); ``qp_iter_max``
+    HPIPM's iterations a QP (a QP stopped there is applied when its first stage holds, else
+    projected onto it, and gives no warm start; 8 bounds the step's time in the transient,
+    where HPIPM takes 15 to 50); ``qp_tol`` HPIPM's tolerance on each of its residuals
+    (stationarity, equalities, inequalities, complementarity); ``hessian`` ``gauss-newton``
+    or ``exact`` (convexified).
+
+    HPIPM runs in ``speed`` mode: the iteration uses the QP's primal step and, with the
+    exact Hessian only, its multipliers as estimates for the next QP; its square-root
+    Riccati recursion needs every cost-to-go positive definite, which these Hessians keep.
+    """
+
+    max_iter: int = 1
+    penalty: float = 1e3
+    tol_stage0: float = 1e-7
+    qp_iter_max: int = 8
+    qp_tol: float = 1e-8
+    hessian: str = "gauss-newton"
+
+    backend: ClassVar[str] = "rti"
+    hessians: ClassVar[dict[str, Hessian]] = {
+        "gauss-newton": Hessian.GAUSS_NEWTON,
+        "exact": Hessian.EXACT_CONVEXIFIED,
+    }
+    softened: ClassVar[bool] = True  # the rows StageOCP.soft marks
+    tol: ClassVar[float] = 0.0  # no convergence test
+    line_search: ClassVar[LineSearch] = LineSearch.FULL_STEPS
+    cold_line_search: ClassVar[LineSearch] = LineSearch.FULL_STEPS
+    qp_mode: ClassVar[QPMode] = QPMode.SPEED
+    riccati: ClassVar[int] = 1  # square-root
+
+    @property
+    def max_iter_cold(self) -> int:
+        """The iterations of a sample without a warm start: ``max_iter``."""
+        return self.max_iter
+
+
+@dataclass(frozen=True)
+class SQPOptions:
+    """The ``sqp`` backend's options (``solver_options`` of a scenario entry): ``max_iter``
+    SQP iterations a sample (full steps, halved only into points where the stage functions
+    are not finite); ``max_iter_cold`` those of a sample without a warm start (the first,
+    and after a reset: from the roll-out of the candidate, with the filter line search; at
+    least ``max_iter``); ``tol`` the tolerance on the scaled NLP's violation and Lagrangian
+    gradient (inf-norms); ``tol_stage0`` that of the first-stage check (in the rows' own
+    units); ``qp_iter_max`` HPIPM's iterations a QP and ``qp_tol`` its tolerance;
+    ``hessian`` ``exact``, ``convexified`` or ``gauss-newton``. Converged or not, the
+    iterate warm-starts the next sample.
+
+    HPIPM runs in ``balance`` mode (the convergence test needs the QP's multipliers; in
+    ``speed`` mode they stayed inexact on a few steps of the paper scenario's transient,
+    which then never converged) with the classical Riccati recursion: the square-root one
+    factorizes each cost-to-go P_k by Cholesky, which the exact Hessian does not keep
+    positive definite, and its QPs stalled in the transient.
+    """
+
+    max_iter: int = 4
+    max_iter_cold: int = 20
+    tol: float = 1e-6
+    tol_stage0: float = 1e-7
+    qp_iter_max: int = 30
+    qp_tol: float = 1e-8
+    hessian: str = "exact"
+
+    backend: ClassVar[str] = "sqp"
+    hessians: ClassVar[dict[str, Hessian]] = {
+        "exact": Hessian.EXACT,
+        "convexified": Hessian.EXACT_CONVEXIFIED,
+        "gauss-newton": Hessian.GAUSS_NEWTON,
+    }
+    softened: ClassVar[bool] = False  # the NLP as written
+    penalty: ClassVar[float] = 0.0
+    line_search: ClassVar[LineSearch] = LineSearch.FINITE_STEPS
+    cold_line_search: ClassVar[LineSearch] = LineSearch.FILTER
+    qp_mode: ClassVar[QPMode] = QPMode.BALANCE
+    riccati: ClassVar[int] = 0  # classical
+
+
+Options = RTIOptions | SQPOptions
+OPTIONS: dict[str, type[RTIOptions] | type[SQPOptions]] = {"rti": RTIOptions, "sqp": SQPOptions}
+
+
+def options_of(backend: str, given: Mapping[str, object]) -> Options:
+    """The backend's options from a scenario's ``solver_options``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown option, a value of the wrong type or an unknown Hessian.
+    """
+    kind = OPTIONS[backend]
+    names = [f.name for f in fields(kind)]
+    unknown = sorted(set(given) - set(names))
+    if unknown:
+        raise ValueError(f"unknown {backend} options {unknown}; known: {', '.join(names)}")
+    values: dict[str, Any] = {}
+    for name, value in given.items():
+        default = getattr(kind, name)
+        if isinstance(default, str):
+            values[name] = str(value)
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            values[name] = type(default)(value)
+        else:
+            raise ValueError(f"{backend} option {name}: a number, not {value!r}")
+    options = kind(**values)
+    if options.hessian not in kind.hessians:
+        raise ValueError(f"hessian {options.hessian!r}: use one of {', '.join(kind.hessians)}")
+    return options
+
+
+# --- the C records, field for field ---------------------------------------------------------
+
+_vp, _int, _dbl = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+_dp, _ip, _lp = ctypes.POINTER(_dbl), ctypes.POINTER(_int), ctypes.POINTER(ctypes.c_longlong)
+
+
+class _Config(ctypes.Structure):
+    _fields_ = [
+        *[(n, _int) for n in ("N", "nx", "nz", "ng0", "ng", "ns", "npar")],
+        ("functions", _vp),
+        *[(n, _dp) for n in ("lbz", "ubz", "lbg0", "ubg0", "lbg", "ubg")],
+        ("soft", _ip),
+        *[(n, _dbl) for n in ("penalty", "slack_regularization")],
+        ("work", _lp),
+        *[(n, _int) for n in ("qp_mode", "qp_iter_max")],
+        ("qp_tol", _dbl),
+        ("riccati", _int),
+    ]
+
+
+class _Iteration(ctypes.Structure):
+    _fields_ = [
+        *[(n, _int) for n in ("hessian", "max_iter")],
+        ("tol", _dbl),
+        ("line_search", _int),
+        ("tol_stage0", _dbl),
+    ]
+
+
+class Statistics(ctypes.Structure):
+    """What one sample's iteration reports (``auvdp_stats``): ``iterations`` QPs solved,
+    HPIPM's ``qp_status`` of the last (0 solved, 1 at its cap, 3 failed) and its
+    ``qp_iterations`` in all; ``converged`` (the convergence test passed); the
+    ``violation``, ``stationarity`` and ``cost`` at the last iterate evaluated; the
+    ``stage0_excess`` of the applied z_0 over the first stage's bounds and rows (<= 0:
+    they hold); ``convexified`` QPs whose exact Hessian failed the Riccati test;
+    ``projected`` whether z_0 was moved onto the first stage's rows; ``bad_stage`` and
+    ``bad_input`` where the last Riccati test failed (-1 when none did)."""
+
+    _fields_ = [
+        *[(n, _int) for n in ("iterations", "qp_status", "qp_iterations", "converged")],
+        *[(n, _dbl) for n in ("violation", "stationarity", "cost", "stage0_excess")],
+        *[(n, _int) for n in ("convexified", "projected", "bad_stage", "bad_input")],
+    ]
+
+
+_libraries: dict[Path, tuple[ctypes.CDLL | None, str]] = {}  # per cache folder
+
+
+def library() -> tuple[ctypes.CDLL | None, str]:
+    """The compiled engine (from the cache or compiled now), or None and why."""
+    key = cache.cache_dir()
+    if key not in _libraries:
+        folder = Path(ca.__file__).parent
+        flags = (
+            f"-I{folder / 'include'}",
+            f"-L{folder}",
+            f"-Wl,-rpath,{folder}",
+            "-lhpipm",
+            "-lblasfeo",
+        )
+        path, problem = cache.library(SOURCE.read_text(), "engine", flags)
+        lib = None if path is None else _declare(ctypes.CDLL(str(path)))
+        _libraries[key] = (lib, problem)
+    return _libraries[key]
+
+
+def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
+    lib.auvdp_create.restype = _vp
+    lib.auvdp_create.argtypes = [ctypes.POINTER(_Config)]
+    lib.auvdp_solve.restype = _int
+    lib.auvdp_solve.argtypes = [_vp, _vp, _vp, _vp, ctypes.POINTER(_Iteration), _vp, _vp]
+    lib.auvdp_shift.argtypes = [_vp, _vp]
+    lib.auvdp_reset_multipliers.argtypes = [_vp]
+    lib.auvdp_free.argtypes = [_vp]
+    lib.auvdp_nearest.argtypes = [_int, _int, _vp, _vp, _vp]
+    return lib
+
+
+class Engine:
+    """The ``rti`` or ``sqp`` backend of one controller, horizon N, on the C engine.
+
+    :meth:`solve` runs one sample from the warm start (the previous iterate shifted by one
+    stage, with its multipliers) or, after :meth:`reset`, from a given initial guess, in
+    the layout of :class:`.ocp.Transcription`. :attr:`statistics` are the last sample's.
+    """
+
+    def __init__(
+        self, ocp: StageOCP, code: StageCode, N: int, options: Options, lib: ctypes.CDLL
+    ) -> None:
+        self.backend, self.ocp, self.N, self.options = options.backend, ocp, N, options
+        self.size = ocp.nz + (N - 1) * (ocp.nx + ocp.nz) + ocp.nx
+        self._lib, self._initial, self._theta = lib, ocp.initial, ca.DM(ocp.theta)
+        self._code = ctypes.CDLL(str(code.library))  # kept open: the engine calls into it
+        symbols = [getattr(self._code, name) for name in code.names]
+        functions = (_vp * len(symbols))(*[ctypes.cast(s, _vp) for s in symbols])
+        work = np.zeros(4, dtype=np.int64)
+        for name in code.names:
+            sizes = [ctypes.c_longlong() for _ in range(4)]
+            getattr(self._code, f"{name}_work")(*map(ctypes.byref, sizes))
+            work = np.maximum(work, [s.value for s in sizes])
+        # auvdp_create copies what the arrays hold
+        lbz, ubz, lbg0, ubg0, lbg, ubg = (
+            np.ascontiguousarray(b, dtype=float)
+            for b in (ocp.lbz, ocp.ubz, ocp.lbg0, ocp.ubg0, ocp.lbg, ocp.ubg)
+        )
+        soft = np.flatnonzero(ocp.soft & options.softened).astype(np.int32)
+        work = np.ascontiguousarray(work + 1, dtype=np.int64)
+        config = _Config(
+            N=N, nx=ocp.nx, nz=ocp.nz, ng0=lbg0.size, ng=lbg.size, ns=soft.size,
+            npar=ocp.first.size1_in(2), functions=ctypes.cast(functions, _vp),
+            lbz=_dp_of(lbz), ubz=_dp_of(ubz), lbg0=_dp_of(lbg0), ubg0=_dp_of(ubg0),
+            lbg=_dp_of(lbg), ubg=_dp_of(ubg), soft=soft.ctypes.data_as(_ip),
+            penalty=options.penalty, slack_regularization=SLACK_REGULARIZATION,
+            work=work.ctypes.data_as(_lp), qp_mode=options.qp_mode,
+            qp_iter_max=options.qp_iter_max, qp_tol=options.qp_tol, riccati=options.riccati,
+        )  # fmt: skip
+        pointer = lib.auvdp_create(ctypes.byref(config))
+        if not pointer:
+            raise RuntimeError("the C engine could not allocate its memory")
+        self._pointer = pointer
+        weakref.finalize(self, lib.auvdp_free, pointer)
+        hessian, tol = options.hessians[options.hessian], options.tol
+        self._warm_iteration = _Iteration(
+            hessian, options.max_iter, tol, options.line_search, options.tol_stage0
+        )
+        cold = max(options.max_iter, options.max_iter_cold) if options.max_iter > 0 else 0
+        self._cold_iteration = _Iteration(
+            hessian, cold, tol, options.cold_line_search, options.tol_stage0
+        )
+        self._w: np.ndarray | None = None
+        self._dw = np.zeros(self.size)
+        self.statistics = Statistics()
+
+    @property
+    def warm(self) -> bool:
+        """Whether the next solve starts from the previous solution."""
+        return self._w is not None
+
+    @property
+    def start(self) -> np.ndarray | None:
+        """The iterate the next solve starts from (a copy), None without a warm start."""
+        return None if self._w is None else self._w.copy()
+
+    def reset(self) -> None:
+        """Forget the warm start and the multipliers."""
+        self._w = None
+        self._lib.auvdp_reset_multipliers(self._pointer)
+
+    def solve(self, p: np.ndarray, guess: np.ndarray | None = None) -> Solution:
+        """One sample at the step's parameters p, from the warm start or else from
+        ``guess``."""
+        iteration = self._warm_iteration
+        if self._w is None:
+            if guess is None:
+                raise ValueError("no warm start: an initial guess is needed")
+            self._w, iteration = np.array(guess, dtype=float), self._cold_iteration
+        w, stats = self._w, self.statistics
+        x0_dm, par_dm = self._initial(p, self._theta)
+        x0, par = x0_dm.full().ravel(), par_dm.full().ravel()
+        outcome = Outcome(
+            self._lib.auvdp_solve(
+                self._pointer,
+                x0.ctypes.data,
+                par.ctypes.data,
+                w.ctypes.data,
+                ctypes.byref(iteration),
+                self._dw.ctypes.data,
+                ctypes.byref(stats),
+            )
+        )
+        status = self._status(outcome)
+        if outcome is Outcome.NOT_FINITE:
+            self.reset()
+            return self._failure(stats.iterations, status)
+        if iteration.max_iter == 0:  # nothing solved
+            self.reset()
+            return self._failure(0, f"{status} (no iteration)")
+        if not stats.stage0_excess <= iteration.tol_stage0:  # NaN fails this test
+            self.reset()
+            return self._failure(stats.iterations, f"{status}: the first stage's rows fail")
+        z = w.copy()
+        # sqp: converged or not, the iterate warm-starts the next sample, which goes on
+        # from it; rti: an unfinished QP gives no warm start; a projected z_0 or a failed
+        # first QP: the next sample starts from a roll-out
+        keep = self.backend == "sqp" or stats.qp_status == 0
+        if outcome is Outcome.SOLVED and not stats.projected and keep:
+            self._lib.auvdp_shift(self._pointer, w.ctypes.data)
+        else:
+            self.reset()
+        return Solution(z, True, stats.iterations, status, self.backend)
+
+    def _status(self, outcome: Outcome) -> str:
+        stats = self.statistics
+        if outcome is Outcome.NOT_FINITE:
+            return "stage functions not finite"
+        if outcome is Outcome.FIRST_QP_FAILED:
+            status = f"QP failed: HPIPM {stats.qp_status}, the start"
+        elif self.backend == "sqp":
+            status = (
+                "converged" if stats.converged else f"max_iter reached (HPIPM {stats.qp_status})"
+            )
+        else:
+            status = f"HPIPM {stats.qp_status}"
+        return f"{status}, projected" if stats.projected else status
+
+    def _failure(self, iterations: int, status: str) -> Solution:
+        return Solution(np.full(self.size, np.nan), False, iterations, status)
+
+
+def _dp_of(values: np.ndarray) -> Any:
+    return values.ctypes.data_as(_dp)
+
+
+def make(ocp: StageOCP, N: int, options: Options) -> tuple[Engine | None, str]:
+    """The backend's solver on the C engine, or None and why not (no compiler, the
+    compiler's message)."""
+    code, problem = compile_stages(ocp)
+    lib, problem = library() if code is not None else (None, problem)
+    if code is None or lib is None:
+        return None, problem
+    return Engine(ocp, code, N, options, lib), ""
+
+
+__all__ = [
+    "Engine",
+    "Hessian",
+    "LineSearch",
+    "Outcome",
+    "RTIOptions",
+    "SQPOptions",
+    "Statistics",
+    "library",
+    "make",
+    "options_of",
+]

@@ -5,6 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
 .PHONY: install run smoke test test-fast lint bench plot figures docs smoothness clean acados bench-acados
+.PHONY: results results-docs results-paper results-bluerov2 results-sweep results-sea results-bench results-smoothness
 
 # The acados peer of `auvdp bench` (docs/acados.md): a virtual environment of its own, since
 # the wheel vendors a casadi 3.6.7 of its own and its libraries crash the core's casadi.
@@ -37,7 +38,7 @@ test-fast: $(STAMP) ## all but the tests marked slow: long loops, minimum-time s
 lint: $(STAMP)      ## ruff, mypy and the import layers (import-linter)
 	$(BIN)/ruff check auvdp_cli tests tools
 	$(BIN)/ruff format --check auvdp_cli tests tools
-	$(BIN)/mypy auvdp_cli
+	$(BIN)/mypy auvdp_cli tools
 	$(BIN)/lint-imports
 
 bench: $(STAMP)     ## solver backends side by side, horizon scaling, sweep parallel speed-up
@@ -56,9 +57,57 @@ bench-acados: $(STAMP) $(ACADOS_STAMP)  ## rti and ipopt against acados SQP_RTI 
 	$(BIN)/auvdp bench configs/paper.yaml --backend rti --backend ipopt \
 		--peer acados-rti --peer acados-sqp --horizons 5,10,20,40 --repeat 3
 
-docs: $(STAMP)      ## regenerate docs/configuration.md and the dataset table of docs/run-format.md
+docs: $(STAMP)      ## regenerate docs/reference/configuration.md and run-format.md's dataset table
 	$(BIN)/python -m auvdp_cli.scenario.reference
 	$(BIN)/python -m auvdp_cli.store.reference
+
+# The docs' numbers: each study writes its JSON under docs/data/ and re-renders the blocks
+# of README.md and docs/ made from it (python -m auvdp_cli.docgen; tests/test_docgen.py
+# fails when a block no longer matches its file). `make results` does every study.
+DATA       := docs/data
+STAMP_JSON := $(BIN)/python -m auvdp_cli.docgen stamp
+SEA        := current waves mismatch fault noise offset-free
+BENCH_ARGS ?= --sweep --repeat 3
+
+results: results-paper results-bluerov2 results-sweep results-sea results-smoothness results-bench  ## every study below
+
+results-docs: $(STAMP)  ## re-render the generated blocks from docs/data/ (no runs)
+	$(BIN)/python -m auvdp_cli.docgen
+
+results-paper: $(STAMP)  ## docs/results/paper.md and the README's table: make run, as JSON
+	$(BIN)/auvdp run configs/paper.yaml --force --json > $(DATA)/paper.json
+	$(STAMP_JSON) $(DATA)/paper.json
+	$(BIN)/python -m auvdp_cli.docgen
+
+results-bluerov2: $(STAMP)  ## docs/results/bluerov2.md
+	$(BIN)/auvdp run configs/bluerov2.yaml --force --json > $(DATA)/bluerov2.json
+	$(STAMP_JSON) $(DATA)/bluerov2.json
+	$(BIN)/python -m auvdp_cli.docgen
+
+results-sweep: $(STAMP)  ## docs/results/sweep.md: configs/paper-sweep.yaml
+	$(BIN)/auvdp sweep configs/paper-sweep.yaml --force --json > $(DATA)/paper-sweep.json
+	$(STAMP_JSON) $(DATA)/paper-sweep.json
+	$(BIN)/python -m auvdp_cli.docgen
+
+results-sea: $(STAMP)  ## docs/results/at-sea.md: the scenarios at sea and offset-free DP
+	mkdir -p $(DATA)/sea
+	for s in $(SEA); do \
+		$(BIN)/auvdp run configs/$$s.yaml --force --json > $(DATA)/sea/$$s.json || exit 1; \
+		$(STAMP_JSON) $(DATA)/sea/$$s.json || exit 1; done
+	$(BIN)/python -m auvdp_cli.docgen
+
+results-smoothness: $(STAMP)  ## docs/explanation/smoothness.md: its tables and two figures
+	$(BIN)/auvdp sweep configs/smooth-sweep.yaml --force --no-plots --json > $(DATA)/smooth-sweep.json
+	$(STAMP_JSON) $(DATA)/smooth-sweep.json
+	$(BIN)/python -m auvdp_cli.viz.smoothness --json $(DATA)/smoothness.json \
+		--figures docs/figures --sweep $(DATA)/smooth-sweep.json
+	$(STAMP_JSON) $(DATA)/smoothness.json
+	$(BIN)/python -m auvdp_cli.docgen
+
+results-bench: $(STAMP)  ## docs/results/bench.md: auvdp bench $(BENCH_ARGS) (long)
+	$(BIN)/auvdp bench configs/paper.yaml $(BENCH_ARGS) --json > $(DATA)/bench.json
+	$(STAMP_JSON) $(DATA)/bench.json
+	$(BIN)/python -m auvdp_cli.docgen
 
 plot: $(STAMP)      ## redraw every figure under results/
 	$(BIN)/auvdp plot results
@@ -75,15 +124,7 @@ figures: run       ## refresh the README's figures from fresh runs
 	cp results/paper-sweep/sweep_*.png docs/figures/
 	for f in results/bluerov2/fig*.png; do cp $$f docs/figures/bluerov2_$$(basename $$f); done
 
-smoothness: run    ## the evidence of docs/smoothness.md: runs, sweep, ablations, replay, figures, start
-	$(BIN)/auvdp run configs/smooth.yaml --force
-	$(BIN)/auvdp sweep configs/smooth-sweep.yaml --force
-	$(BIN)/python tools/smoothness_evidence.py compare
-	$(BIN)/python tools/smoothness_evidence.py replay
-	$(BIN)/python tools/smoothness_evidence.py ablations
-	$(BIN)/python tools/smoothness_evidence.py bluerov2
-	$(BIN)/python tools/smoothness_evidence.py figures
-	$(BIN)/python tools/smoothness_evidence.py start
+smoothness: results-smoothness  ## the evidence of docs/explanation/smoothness.md (= results-smoothness)
 
 clean:
 	rm -rf $(VENV) $(ACADOS_VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -295,4 +295,4 @@ def test_no_warning_when_every_condition_holds(
     ],
 )
 def test_a_cell_holds_three_digits_in_six_characters_where_it_can(value: float, cell: str) -> None:
-    assert tables._fmt(value) == cell
+    assert tables.cell(value) == cell

@@ -1,5 +1,5 @@
-"""Tests of :mod:`auvdp_cli.scenario.reference`: ``docs/configuration.md`` is current, every
-key has a description, and the documented defaults are the models'."""
+"""Tests of :mod:`auvdp_cli.scenario.reference`: ``docs/reference/configuration.md`` is
+current, every key has a description, and the documented defaults are the models'."""
 
 from __future__ import annotations
 
@@ -16,13 +16,13 @@ from auvdp_cli.scenario.schema import Auxiliary, Limits, Metrics, Scenario
 from auvdp_cli.scenario.values import Record
 
 ROOT = Path(__file__).resolve().parents[1]
-DOC = ROOT / "docs" / "configuration.md"
+DOC = ROOT / "docs" / "reference" / "configuration.md"
 
 
 def test_committed_reference_is_current() -> None:
-    assert DOC.exists(), "docs/configuration.md is missing: run `make docs`"
+    assert DOC.exists(), "docs/reference/configuration.md is missing: run `make docs`"
     assert DOC.read_text(encoding="utf-8") == configuration_markdown(), (
-        "docs/configuration.md is stale: run `make docs`"
+        "docs/reference/configuration.md is stale: run `make docs`"
     )
 
 

@@ -1,7 +1,7 @@
 """Figures for a paper: vector formats and a resolution (``--format``, ``--dpi``), the
 paper styles (column widths, no text under 8 pt, no titles), Fig. 3 readable (a panel row
 per run), legends outside the data and in the config's order in every command, and the
-guide's example (docs/figures.md). Runs from the golden files, and one made from them."""
+guide's example (docs/how-to/figures.md). Runs from the golden files, and one made from them."""
 
 from __future__ import annotations
 
@@ -325,20 +325,20 @@ def test_run_and_plot_draw_the_runs_in_the_config_order(
 
 
 def test_the_guide_lists_every_figure_function() -> None:
-    guide = (ROOT / "docs" / "figures.md").read_text(encoding="utf-8")
+    guide = (ROOT / "docs" / "how-to" / "figures.md").read_text(encoding="utf-8")
     public = [n for n in figures.__all__ if callable(getattr(figures, n))]
     public += ["plot_sweep", "sweep_figure", "FigureOptions"]
     assert [n for n in public if f"`{n}" not in guide] == []
 
 
 def test_the_guide_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    guide = (ROOT / "docs" / "figures.md").read_text(encoding="utf-8")
+    guide = (ROOT / "docs" / "how-to" / "figures.md").read_text(encoding="utf-8")
     (code,) = re.findall(r"```python\n(.*?)```", guide, flags=re.DOTALL)
     for name in ("inmpc", "pd"):  # a folder sorted otherwise than the legend order
         write_run(golden(name), tmp_path / "results" / "smoke" / f"{name}.h5")
     monkeypatch.chdir(tmp_path)
     scope: dict[str, Any] = {}
-    exec(compile(code, "docs/figures.md", "exec"), scope)
+    exec(compile(code, "docs/how-to/figures.md", "exec"), scope)
     assert [p.name for p in scope["written"]] == [f"{s}.{f}" for s in STEMS for f in ("pdf", "png")]
     assert [r.name for r in scope["runs"]] == ["pd", "inmpc"]
     assert png_size(tmp_path / "paper-figures" / "fig1_footprints.png")[0] == 3.5 * 600

@@ -1,8 +1,9 @@
 """The run format ``auvdp-run/2``: named dimensions for xarray, units and descriptions on
-every dataset, flags as uint8, the config also as JSON, the reference in docs/run-format.md
-generated from the writer's own table; and its golden files, ``tests/data/smoke-{pd,inmpc}
-.auvdp-run-2.h5``, written by ``auvdp run configs/smoke.yaml --only pd --only inmpc`` (3 s,
-K = 30 samples). Do not regenerate them: a change that needs that is a change of the format.
+every dataset, flags as uint8, the config also as JSON, the reference in
+docs/reference/run-format.md generated from the writer's own table; and its golden files,
+``tests/data/smoke-{pd,inmpc}.auvdp-run-2.h5``, written by ``auvdp run configs/smoke.yaml
+--only pd --only inmpc`` (3 s, K = 30 samples). Do not regenerate them: a change that needs
+that is a change of the format.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from tests.conftest import DATA, ROOT
 
 NAMES = ("pd", "inmpc")
 K, M = 30, 4
-DOC = ROOT / "docs" / "run-format.md"
+DOC = ROOT / "docs" / "reference" / "run-format.md"
 DIM_SIZES = {"t": K + 1, "t_input": K, "t_increment": K - 1, "state": 6, "thruster": M}
 DIM_SIZES |= {"force": 3, "pose": 3}
 

@@ -213,7 +213,7 @@ def test_smooth_scenario_meets_the_targets_of_the_issue(name: str) -> None:
     """configs/smooth.yaml against configs/paper.yaml, 60 s each: at least 10x fewer
     increment sign flips, at most 5% of the power above half Nyquist, at most 30% of the
     total variation, settling within 10%, |u_i| <= u_max, |Delta u_i| <= du_max (inmpc), the
-    contraction at every solved step, no fallback (docs/smoothness.md)."""
+    contraction at every solved step, no fallback (docs/explanation/smoothness.md)."""
     smooth = load_scenario(str(CONFIGS / "smooth.yaml"))
     a, b = run_controller(smooth, name).metrics, run_controller(paper_scenario(), name).metrics
     assert a["fallbacks"] == 0 and a["u_violations"] == 0 and a["contraction_violations"] == 0

@@ -31,7 +31,7 @@ from auvdp_cli.store.runs import read_run, write_run
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 SMOKE = CONFIGS / "smoke.yaml"
 
-# von Benzon et al. 2022, Table A1 (docs/vehicles/bluerov2-heavy.md), written out here
+# von Benzon et al. 2022, Table A1 (docs/reference/vehicles/bluerov2-heavy.md), written out here
 m, I_z = 13.5, 0.37
 X_udot, Y_vdot, N_rdot = -6.36, -7.12, -0.222
 ROV_M = np.array([m - X_udot, m - Y_vdot, I_z - N_rdot])

@@ -332,7 +332,7 @@ def bench(
             "--peer-option",
             metavar="KEY=VALUE",
             help="An option of the acados peer, e.g. shift=true, cond_N=5, max_iter=50 "
-            "(repeatable; see docs/acados.md).",
+            "(repeatable; see docs/how-to/acados-peer.md).",
             show_default=False,
         ),
     ] = None,

@@ -66,7 +66,7 @@ def runs_check_table(rows: Sequence[RunCheck]) -> Table:
             *(
                 ("yes" if v else "NO")
                 if isinstance(v, bool)
-                else _fmt(v)
+                else cell(v)
                 if isinstance(v, float)
                 else str(v)
                 for v in (getattr(r, k) for _, k in columns)
@@ -75,21 +75,25 @@ def runs_check_table(rows: Sequence[RunCheck]) -> Table:
     return table
 
 
+#: the metrics of a sweep's table, by their headers
+SWEEP_COLUMNS = {
+    "settling_time": "settle s",
+    "max_abs_u": "max|u|",
+    "max_abs_du": "max|Δu|",
+    "u_violations": "u>max",
+    "du_violations": "Δu>max",
+    "contraction_violations": "(4d)✗",
+    "fallbacks": "fb",
+    "solve_time_median": "solve ms",
+}
+
+
 def sweep_table(rows: Sequence[dict[str, Any]], limit: int = 40) -> Table:
     """The sweep's rows (at most ``limit``): the swept values, the status, the main metrics
     and the violation counts (increments over du_max, thrusts over u_max, contraction)."""
     keys = list(rows[0]) if rows else ["kind", "status"]
     swept = keys[keys.index("kind") + 1 : keys.index("status")]  # the summary's schema
-    shown = {
-        "settling_time": "settle s",
-        "max_abs_u": "max|u|",
-        "max_abs_du": "max|Δu|",
-        "u_violations": "u>max",
-        "du_violations": "Δu>max",
-        "contraction_violations": "(4d)✗",
-        "fallbacks": "fb",
-        "solve_time_median": "solve ms",
-    }
+    shown = SWEEP_COLUMNS
     title = f"{len(rows)} runs" + (f" (first {limit})" if len(rows) > limit else "")
     table = _narrow(title)
     for header in ["run", "name", *(k.split(".")[-1] for k in swept), "status"]:
@@ -98,7 +102,7 @@ def sweep_table(rows: Sequence[dict[str, Any]], limit: int = 40) -> Table:
         table.add_column(header, justify="right")
     for r in rows[:limit]:
         cells = [_short(r[k]) for k in ("run_id", "name", *swept, "status")]
-        cells += [_fmt(r[k] * (1e3 if k == "solve_time_median" else 1)) for k in shown]
+        cells += [cell(r[k] * (1e3 if k == "solve_time_median" else 1)) for k in shown]
         table.add_row(*cells)
     return table
 
@@ -140,7 +144,7 @@ def summary_table(runs: Sequence[Trajectory], title: str = "") -> Group:
         cells = [r.name, r.status.split(":")[0]]
         for _, key, _ in SUMMARY_COLUMNS:
             value = r.metrics.get(key, float("nan"))
-            cells.append(_fmt(1e3 * value if key == "solve_time_median" else value))
+            cells.append(cell(1e3 * value if key == "solve_time_median" else value))
         table.add_row(*cells)
     legend = "; ".join(f"{header}: {meaning}" for header, _, meaning in SUMMARY_COLUMNS)
     ended = [Text(f"{r.name}: {r.status}") for r in runs if r.status != "ok"]
@@ -154,7 +158,7 @@ def _narrow(title: str) -> Table:
     )
 
 
-def _fmt(value: float) -> str:
+def cell(value: float) -> str:
     """A cell: 3 significant digits in at most 6 characters where they fit, else 2, else 1
     and an exponent (0.00406 is 0.0041, 0.000406 is 4e-04); whole numbers from 1000."""
     if isinstance(value, int):

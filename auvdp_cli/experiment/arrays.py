@@ -1,6 +1,6 @@
 """The named arrays of a run: their dimensions, units and meaning, in one table
 (:data:`ARRAYS`) that the run file (``auvdp-run/2``, :mod:`auvdp_cli.store.runs`), its
-reference (``docs/run-format.md``) and the tables of :class:`Trajectory` (``to_pandas``,
+reference (``docs/reference/run-format.md``) and the tables of :class:`Trajectory` (``to_pandas``,
 ``to_xarray``) all read.
 
 Three time axes, as the arrays have three lengths:

@@ -1,4 +1,4 @@
-"""Smoothness of a sampled command: how much it chatters (see docs/smoothness.md).
+"""Smoothness of a sampled command: how much it chatters (see docs/explanation/smoothness.md).
 
 Three measures, each of a signal s_k sampled every dt (a thrust u_i, the yaw rate r):
 

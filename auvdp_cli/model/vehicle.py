@@ -4,7 +4,7 @@ This module is the single source of truth for the vehicle model. One symbolic Ca
 function of the dynamics, :func:`dynamics`, drives the plant integrator, the NMPC
 predictions and the theory checks. A :class:`Vehicle` is built from a scenario's
 ``vehicle`` section (:func:`vehicle_of`); the presets' numbers are in
-:mod:`auvdp_cli.scenario.vehicle`, their sources in ``docs/vehicles/``.
+:mod:`auvdp_cli.scenario.vehicle`, their sources in ``docs/reference/vehicles/``.
 
 The state is ``x = [x, y, psi, u, v, r]`` (m, m, rad, m/s, m/s, rad/s), the generalized
 force ``tau = [F_u, F_v, F_r]`` (N, N, N m), the thrusts ``u`` (m horizontal thrusters, N).

@@ -82,8 +82,8 @@ class NMPCSpec(ControllerSpec):
         description="rate weight: adds dt sum_k |tau_k - tau_k-1|^2 to the cost, over the "
         "horizon, with tau_-1 the force applied at the previous sample (3 diagonal entries or "
         "3x3, may be zero); a remedy for chattering that changes no constraint and no "
-        "guarantee (docs/smoothness.md); a parameter of the compiled code; none: the paper's "
-        "cost",
+        "guarantee (docs/explanation/smoothness.md); a parameter of the compiled code; "
+        "none: the paper's cost",
     )
     prediction: Prediction = Field(Prediction(), description="the NMPC's own discretization of (3)")
     solver: Literal["sqp", "rti", "ipopt"] = Field(

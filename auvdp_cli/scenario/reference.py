@@ -1,4 +1,4 @@
-"""The configuration reference ``docs/configuration.md``, generated from the models.
+"""The configuration reference ``docs/reference/configuration.md``, generated from the models.
 
 Every key's meaning is its field's ``description`` in :mod:`auvdp_cli.scenario.schema`; the
 type and the default are read off the field. ``python -m auvdp_cli.scenario.reference``
@@ -25,7 +25,7 @@ from auvdp_cli.scenario.schema import Scenario
 from auvdp_cli.scenario.values import P6, Q6, R3, Gain, PerThruster, SafeName
 
 #: The file this module writes, from the repository root.
-DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "configuration.md"
+DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "reference" / "configuration.md"
 
 #: Placeholders of a dotted path: a list entry's index, a controller entry's name (or index).
 INDEX = "<i>"
@@ -294,7 +294,7 @@ def _controller_sections() -> Iterator[str]:
 
 
 def configuration_markdown() -> str:
-    """The text of ``docs/configuration.md``: deterministic, from the models alone."""
+    """The text of ``docs/reference/configuration.md``: deterministic, from the models alone."""
     return "\n".join([INTRO, *_sections(), _ceilings()])
 
 

@@ -5,7 +5,7 @@ mass), diagonal linear and quadratic damping, C(v) built from M, and tau = B u f
 number m >= 3 of thrusters with rank B = 3. ``B`` is given as a 3 x m matrix, or computed
 from ``thrusters`` geometry: column i is [cos a_i, sin a_i, x_i sin a_i - y_i cos a_i].
 
-The presets' numbers live here and nowhere else (``docs/vehicles/`` gives their sources).
+The presets' numbers live here and nowhere else (``docs/reference/vehicles/`` gives their sources).
 A loaded scenario carries the resolved vehicle: a run file reruns from its own config.
 """
 
@@ -21,7 +21,7 @@ from auvdp_cli.scenario.values import Finite, NonNegative, Positive
 #: The presets, by name: mass (diag of M), linear and quadratic damping (surge, sway, yaw,
 #: as positive numbers) and the thrust configuration matrix B (3 x m).
 PRESETS: dict[str, dict[str, Any]] = {
-    "falcon": {  # Saab SeaEye Falcon: docs/vehicles/falcon.md
+    "falcon": {  # Saab SeaEye Falcon: docs/reference/vehicles/falcon.md
         "mass": [283.6, 593.2, 29.0],
         "linear_damping": [26.9, 35.8, 3.5],
         "quadratic_damping": [241.3, 503.8, 76.9],
@@ -31,7 +31,8 @@ PRESETS: dict[str, dict[str, Any]] = {
             [0.2945, -0.3302, -0.2847, 0.3505],
         ],
     },
-    "bluerov2-heavy": {  # von Benzon et al. 2022, Table A1: docs/vehicles/bluerov2-heavy.md
+    # von Benzon et al. 2022, Table A1: docs/reference/vehicles/bluerov2-heavy.md
+    "bluerov2-heavy": {
         "mass": [19.86, 20.62, 0.592],
         "linear_damping": [13.7, 0.0, 0.0],
         "quadratic_damping": [141.0, 217.0, 1.5],

@@ -8,7 +8,7 @@ Runs under an external force get a fourth: the force and the NMPCs' estimates of
 Each figure function takes a ``style`` (:data:`auvdp_cli.viz.options.STYLES`: ``default``,
 ``paper``, ``paper-wide``) and returns a pyplot-free Agg :class:`~matplotlib.figure.Figure`,
 so nothing is shown and nothing is kept alive by a global registry; :func:`plot_runs`
-writes them all, in any of the formats png, pdf and svg. ``docs/figures.md`` is the guide.
+writes them all, in any of the formats png, pdf and svg. ``docs/how-to/figures.md`` is the guide.
 """
 
 from __future__ import annotations

@@ -1,0 +1,88 @@
+"""Tests of :mod:`auvdp_cli.docgen`: every generated block of README.md and docs/ is what
+its JSON file gives (so a documented number that no longer matches its source fails here),
+every JSON file under docs/data/ has its make target, and the renderers are those of the
+command line."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from auvdp_cli.cli.tables import cell
+from auvdp_cli.docgen.__main__ import main
+from auvdp_cli.docgen.blocks import ROOT, blocks, documents, render_text, stale
+from auvdp_cli.docgen.data import DocgenError, lookup
+from auvdp_cli.docgen.tables import RENDERERS, markdown_table
+
+
+def test_every_generated_block_matches_its_file() -> None:
+    assert stale() == [], "generated blocks are stale: run `make results-docs`"
+
+
+def test_readme_and_every_results_page_have_blocks() -> None:
+    assert any(True for _ in blocks((ROOT / "README.md").read_text(encoding="utf-8")))
+    for page in sorted((ROOT / "docs" / "results").glob("*.md")):
+        assert any(True for _ in blocks(page.read_text(encoding="utf-8"))), page
+
+
+def test_every_data_file_is_used_and_written_by_a_make_target() -> None:
+    used = set()
+    for doc in documents():
+        for m in blocks(doc.read_text(encoding="utf-8")):
+            used.add((doc.parent / m["source"]).resolve())
+    makefile = (ROOT / "Makefile").read_text(encoding="utf-8")
+    for data in (ROOT / "docs" / "data").rglob("*.json"):
+        assert data.resolve() in used, f"{data} is not shown by any doc"
+        stem = data.relative_to(ROOT / "docs" / "data").parts[0].removesuffix(".json")
+        assert stem in makefile, f"no make target writes {data}"
+
+
+def test_a_changed_number_makes_its_block_stale(tmp_path: Path) -> None:
+    (tmp_path / "docs" / "data").mkdir(parents=True)
+    data = {"runs": [{"name": "nmpc", "settling_time": 28.7}]}
+    source = tmp_path / "docs" / "data" / "x.json"
+    source.write_text(json.dumps(data), encoding="utf-8")
+    block = "<!-- generated from docs/data/x.json: value runs.nmpc.settling_time .1f -->"
+    readme = tmp_path / "README.md"
+    readme.write_text(f"settles in {block}28.7<!-- end generated --> s\n", encoding="utf-8")
+    assert stale(tmp_path) == []
+    data["runs"][0]["settling_time"] = 30.1
+    source.write_text(json.dumps(data), encoding="utf-8")
+    assert stale(tmp_path) == [readme]
+    assert main(["--check", "--root", str(tmp_path)]) == 1
+    assert main(["--root", str(tmp_path)]) == 0
+    assert "30.1<!-- end generated -->" in readme.read_text(encoding="utf-8")
+    assert main(["--check", "--root", str(tmp_path)]) == 0
+
+
+def test_run_table_has_the_command_lines_columns_and_cells() -> None:
+    data = {"runs": [{"name": "pd", "status": "ok", "settling_time": 57.5, "max_abs_du": 0.00406}]}
+    text = RENDERERS["runs"](data, [])
+    header, rule, row = text.splitlines()[:3]
+    assert header.startswith("| run | status | settle | steady |")
+    assert "max\\|Δu\\|" in header  # escaped for Markdown
+    assert rule.startswith("| --- | --- | --: |")
+    assert f"| {cell(57.5)} |" in row and f"| {cell(0.00406)} |" in row
+    assert "| - |" in row  # a metric the file lacks
+
+
+def test_lookup_names_records_and_says_what_is_missing() -> None:
+    data = {"runs": [{"name": "pd", "iae": 1.0}, {"name": "nmpc", "iae": 2.0}]}
+    assert lookup(data, "runs.nmpc.iae") == 2.0
+    assert lookup(data, "runs.0.iae") == 1.0
+    with pytest.raises(DocgenError, match="no entry 'inmpc'"):
+        lookup(data, "runs.inmpc.iae")
+    with pytest.raises(DocgenError, match="no key 'x'"):
+        lookup(data, "x")
+
+
+def test_unknown_renderer_is_an_error(tmp_path: Path) -> None:
+    (tmp_path / "d.json").write_text("{}", encoding="utf-8")
+    with pytest.raises(DocgenError, match="unknown renderer"):
+        render_text("<!-- generated from d.json: nope -->\n<!-- end generated -->", tmp_path)
+
+
+def test_markdown_table_aligns_and_escapes() -> None:
+    assert markdown_table(["a", "b|c"], [["x", "1"]]) == "| a | b\\|c |\n| --- | --: |\n| x | 1 |"

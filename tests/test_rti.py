@@ -71,8 +71,8 @@ def load_and_build(name: str, backend: str):
 def test_every_applied_input_satisfies_the_exact_stage0_constraints(
     name: str, horizon: int
 ) -> None:
-    """The claim of docs/theory.md (real-time iteration): one QP a sample, and every input
-    rti applies satisfies (4c)-(4d) or (19c)-(19f) at the measured state, checked here
+    """The claim of docs/explanation/theory.md (real-time iteration): one QP a sample, and
+    every input rti applies satisfies (4c)-(4d) or (19c)-(19f) at the measured state, checked here
     against the model and the law written out by hand, and no step falls back: where an
     unfinished QP of the transient misses the first stage's rows (at N = 20), the step
     applies the nearest point that holds them (the engine's projection)."""

@@ -31,7 +31,7 @@ def build(name: str, *overrides: str):
 def test_every_applied_sqp_input_satisfies_the_exact_stage0_constraints(
     name: str, horizon: int, options: list[str]
 ) -> None:
-    """docs/theory.md: converged or not (one SQP iteration a sample in the K1 case, the
+    """docs/explanation/theory.md: converged or not (one SQP iteration a sample in the K1 case, the
     first included), every input sqp applies satisfies (4c)-(4d) or (19c)-(19f) at the
     measured state, checked against the model and the law written out by hand; no step
     falls back."""

@@ -699,7 +699,7 @@ static int nearest(int n, int m, const double *A, const double *b, double *x, do
 }
 
 /* z_0 moved to the nearest point that satisfies the first stage's bounds and rows: they
- * are linear in z_0 at the measured state (docs/theory.md), so the QP min |dz|^2 / 2 s.t.
+ * are linear in z_0 at the measured state (docs/explanation/theory.md), so the QP min |dz|^2 / 2 s.t.
  * lbz <= z_0 + dz <= ubz, lbg0 <= g0 + D0 dz <= ubg0 is exact (nearest). Returns 0 with
  * z_0 moved, 1 when there is none (the caller checks the rows again either way). */
 static int project(driver *d, const double *x0, const double *par, double *w) {

@@ -13,7 +13,7 @@ Gauss-Newton QP steps a sample (default one) with the rows that ``StageOCP.soft`
 softened; ``sqp`` iterates with the exact Hessian until the violation and the Lagrangian
 gradient are below ``tol``, every row hard. Both check the first stage's constraints
 exactly at the iterate before it is applied (at the measured state they are linear in
-z_0, docs/theory.md, "Real-time iteration"), and move a z_0 that misses them to the
+z_0, docs/explanation/theory.md, "Real-time iteration"), and move a z_0 that misses them to the
 nearest point that holds them; only when none exists does the step fail, and the
 controller fall back to h(x).
 

@@ -1,24 +1,8 @@
-"""The NLP backends of the NMPCs, all built from one :class:`.ocp.StageOCP`.
-
-``sqp`` (the default)
-    SQP with the exact Hessian of the Lagrangian and HPIPM, on the C engine
-    (:mod:`.engine`). Warm-started, it converges in one to three iterations; a step it does
-    not finish within ``max_iter`` is applied when its first stage holds the first stage's
-    constraints exactly (or projected onto them).
-``rti``
-    The real-time iteration on the same engine: one Gauss-Newton QP a sample from the
-    shifted previous solution, with the rows that a linearization can make infeasible
-    softened, the first stage checked (and projected) as for ``sqp``.
-``ipopt``
-    IPOPT on the NLP chained from the same stage functions (:mod:`.ipopt`): the reference.
-
-``sqp`` and ``rti`` evaluate C code compiled with the system compiler: the stage
-functions and their derivatives, once per controller kind and cached on disk
-(:func:`cache_dir`), keyed by a hash of the generated source, which depends on neither
-the horizon nor dt; a second horizon, sampling period or sweep point compiles nothing.
-The engine itself is compiled once for every controller. Without a working C compiler
-there is no ``sqp`` or ``rti``: the controller runs ``ipopt`` instead, with a warning, and
-its steps report the backend ``ipopt``.
+"""The NLP backends of the NMPCs, all built from one :class:`.ocp.StageOCP`: ``sqp`` (the
+default: SQP with the exact Hessian and HPIPM) and ``rti`` (the real-time iteration), both
+on the C engine of :mod:`.engine`, and ``ipopt``, the reference (:mod:`.ipopt`). Without
+a working C compiler there is no ``sqp`` or ``rti``: the controller runs ``ipopt``, with a
+warning, and its steps report that backend. docs/explanation/solvers.md tells more.
 """
 
 from __future__ import annotations
@@ -63,20 +47,9 @@ class NLPSolver(Protocol):
 def make_solver(
     backend: str, name: str, ocp: StageOCP, N: int, options: Mapping[str, object]
 ) -> NLPSolver:
-    """The backend's solver of the OCP over horizon N.
-
-    Parameters
-    ----------
-    backend : {"sqp", "rti", "ipopt"}
-    name : str
-        Name of the CasADi functions.
-    ocp : StageOCP
-        The problem, stage by stage.
-    N : int
-        The horizon.
-    options : mapping
-        The backend's options: IPOPT's, or those of :class:`.engine.SQPOptions` and
-        :class:`.engine.RTIOptions`.
+    """The backend's solver of the OCP over horizon N, its CasADi functions named ``name``;
+    ``options`` IPOPT's, or those of :class:`.engine.SQPOptions` or
+    :class:`.engine.RTIOptions`.
 
     Raises
     ------

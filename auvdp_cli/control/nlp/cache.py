@@ -2,8 +2,8 @@
 compiler once, and kept on disk under :func:`cache_dir`, keyed by a hash of the source.
 
 A second build of the same functions, in this process or another, loads the cached
-library. Without a working C compiler the callers run their functions in CasADi's
-virtual machine instead.
+library. Without a working C compiler there is no library, and the callers say why (the
+NMPCs' ``sqp`` and ``rti`` then run as ``ipopt``).
 """
 
 from __future__ import annotations

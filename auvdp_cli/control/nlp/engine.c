@@ -598,20 +598,11 @@ static double stationarity(driver *d) {
 /* The largest excess of z_0 over the first stage's bounds and rows (<= 0: they hold), NaN
  * when it cannot be evaluated */
 static double stage0_excess(driver *d, const double *x0, const double *par, double *w) {
-  double *xn = d->tmp, *g = xn + d->nx, c, worst = -INFINITY, *z = w;
-  int i;
-  d->arg[0] = x0, d->arg[1] = z, d->arg[2] = par;
+  double *xn = d->tmp, *g = xn + d->nx, c;
+  d->arg[0] = x0, d->arg[1] = w, d->arg[2] = par;
   d->res[0] = xn, d->res[1] = g, d->res[2] = &c;
   if (call(d, FIRST_V)) return NAN;
-  for (i = 0; i < d->nz; ++i) {
-    if (!isfinite(z[i])) return NAN;
-    worst = fmax(worst, fmax(d->lbz[i] - z[i], z[i] - d->ubz[i]));
-  }
-  for (i = 0; i < d->ng0; ++i) {
-    if (!isfinite(g[i])) return NAN;
-    worst = fmax(worst, fmax(d->lbg0[i] - g[i], g[i] - d->ubg0[i]));
-  }
-  return worst;
+  return excess(d->ng0, d->lbg0, d->ubg0, g, excess(d->nz, d->lbz, d->ubz, w, -INFINITY));
 }
 
 /* min |x|^2 / 2 subject to a_i^T x >= b_i, i < m (a_i the rows of the m x n row-major A),

@@ -1,24 +1,14 @@
 """The NLP engine of the ``sqp`` and ``rti`` backends: the stage-wise SQP iteration in C
-(``engine.c``), behind a typed façade.
+(``engine.c``, compiled once into the cache of :mod:`.cache` for every controller, horizon
+and dt), behind a typed façade: options records, the C records mirrored as ctypes
+structures field for field, named statistics, enums for the codes.
 
-One C call a sample: the loop over the stages evaluates the compiled stage functions of
-:mod:`.ocp` (through their C symbols), fills HPIPM's OCP QP stage by stage, solves it and
-takes the step. HPIPM is the one CasADi ships (its library and headers in the casadi
-package). Nothing of it depends on the horizon or the controller: ``engine.c`` is compiled
-once into the cache of :mod:`.cache` and serves every controller, horizon and dt.
-
-The two algorithms are options of the one iteration (:class:`RTIOptions`,
-:class:`SQPOptions`): ``rti``, the real-time iteration, takes ``max_iter`` full
-Gauss-Newton QP steps a sample (default one) with the rows that ``StageOCP.soft`` marks
-softened; ``sqp`` iterates with the exact Hessian until the violation and the Lagrangian
-gradient are below ``tol``, every row hard. Both check the first stage's constraints
-exactly at the iterate before it is applied (at the measured state they are linear in
-z_0, docs/explanation/theory.md, "Real-time iteration"), and move a z_0 that misses them to the
-nearest point that holds them; only when none exists does the step fail, and the
-controller fall back to h(x).
-
-The C records (``auvdp_config``, ``auvdp_options``, ``auvdp_stats``) are mirrored here as
-ctypes structures, field for field.
+One C call a sample loops over the stages, evaluates the compiled stage functions of
+:mod:`.ocp` through their C symbols, fills HPIPM's OCP QP stage by stage (the HPIPM of the
+casadi package), solves it and takes the step. Before the iterate is applied, its z_0 is
+checked against the first stage's exact constraints (linear in z_0 at the measured state,
+docs/explanation/theory.md), and moved to the nearest point that holds them if it misses
+them; only when none exists does the step fail and the controller fall back to h(x).
 """
 
 from __future__ import annotations
@@ -42,10 +32,8 @@ SOURCE = Path(__file__).with_name("engine.c")
 
 
 class Hessian(enum.IntEnum):
-    """The QP's Hessian: the cost's (Gauss-Newton); the Lagrangian's with the last QP's
-    multipliers, made positive definite stage by stage (``ocp.convexified``); or the
-    Lagrangian's as it is, convexified only where the Riccati test of ``engine.c`` finds it
-    not positive definite on the dynamics' null space."""
+    """The QP's Hessian: the cost's; the Lagrangian's made positive definite stage by stage
+    (``ocp.convexified``); the Lagrangian's, convexified where it fails a Riccati test."""
 
     GAUSS_NEWTON = 0
     EXACT_CONVEXIFIED = 1
@@ -53,8 +41,7 @@ class Hessian(enum.IntEnum):
 
 
 class LineSearch(enum.IntEnum):
-    """The step along a QP's direction: full, halved into finite values, or the filter line
-    search of Waechter and Biegler (without restoration)."""
+    """The step along a QP's direction: full, halved into finite values, or a filter."""
 
     FULL_STEPS = 0
     FINITE_STEPS = 1
@@ -62,8 +49,7 @@ class LineSearch(enum.IntEnum):
 
 
 class Outcome(enum.IntEnum):
-    """What ``auvdp_solve`` returns: solved; the stage functions not finite at the start;
-    the first QP failed (the iterate is then the start, projected onto the first stage)."""
+    """What ``auvdp_solve`` returns (``engine.c``)."""
 
     SOLVED = 0
     NOT_FINITE = 1
@@ -224,14 +210,10 @@ class _Iteration(ctypes.Structure):
 
 
 class Statistics(ctypes.Structure):
-    """What one sample's iteration reports (``auvdp_stats``): ``iterations`` QPs solved,
-    HPIPM's ``qp_status`` of the last (0 solved, 1 at its cap, 3 failed) and its
-    ``qp_iterations`` in all; ``converged`` (the convergence test passed); the
-    ``violation``, ``stationarity`` and ``cost`` at the last iterate evaluated; the
-    ``stage0_excess`` of the applied z_0 over the first stage's bounds and rows (<= 0:
-    they hold); ``convexified`` QPs whose exact Hessian failed the Riccati test;
-    ``projected`` whether z_0 was moved onto the first stage's rows; ``bad_stage`` and
-    ``bad_input`` where the last Riccati test failed (-1 when none did)."""
+    """What one sample's iteration reports: the fields of ``auvdp_stats`` (``engine.c``
+    says what each is): QPs solved, HPIPM's status and iterations, convergence, the
+    violation, stationarity and cost, the first stage's excess, convexified QPs, whether
+    z_0 was projected, where the Riccati test last failed."""
 
     _fields_ = [
         *[(n, _int) for n in ("iterations", "qp_status", "qp_iterations", "converged")],

@@ -28,11 +28,18 @@ run: $(STAMP)       ## the paper scenario, end to end
 smoke: $(STAMP)     ## a 3-second run of the three controllers
 	$(BIN)/auvdp run configs/smoke.yaml --out results/smoke --force
 
-test: $(STAMP)      ## the whole test suite
-	MPLBACKEND=Agg $(BIN)/python -m pytest
+# The suite runs on every core (pytest-xdist; `make test JOBS=1` runs it in one process),
+# each test module on one worker, so that a module's shared fixtures (stored runs, built
+# controllers, minimum-time solves) are made once and not once per worker.
+JOBS   ?= auto
+DIST   ?= loadscope
+PYTEST  = MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) --dist $(DIST)
 
-test-fast: $(STAMP) ## all but the tests marked slow: long loops, minimum-time solves, pools, Dask
-	MPLBACKEND=Agg $(BIN)/python -m pytest -m "not slow"
+test: $(STAMP)      ## the whole test suite
+	$(PYTEST)
+
+test-fast: $(STAMP) ## what to run before each commit: all but the tests marked slow
+	$(PYTEST) -m "not slow"
 
 lint: $(STAMP)      ## ruff, mypy and the import layers (import-linter)
 	$(BIN)/ruff check auvdp_cli tests tools

@@ -29,6 +29,12 @@ settings.register_profile("auvdp", deadline=None, derandomize=True)
 settings.register_profile("explore", deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "auvdp"))
 
+# The command line's tables are as wide as $COLUMNS, else 120 columns (logs and pipes): the
+# tests read the 120-column text, or pass COLUMNS themselves, whatever terminal runs them.
+# pytest-xdist's workers, for one, inherit COLUMNS=80 from their start-up.
+for _name in ("COLUMNS", "LINES"):
+    os.environ.pop(_name, None)
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 DATA = Path(__file__).resolve().parent / "data"

@@ -113,8 +113,10 @@ RUN_FIGURES: list[Callable[..., Figure]] = [
 # --- formats and resolution -------------------------------------------------------------
 
 
+@pytest.mark.slow  # the run figures written again (fast: test_plots.py's three PNGs)
 def test_plot_runs_writes_each_format(runs: list[Trajectory], tmp_path: Path) -> None:
-    paths = figures.plot_runs(runs, tmp_path, formats=("png", "pdf", "svg"), dpi=60)
+    # one run: the files' formats do not depend on how many runs each figure draws
+    paths = figures.plot_runs(runs[2:], tmp_path, formats=("png", "pdf", "svg"), dpi=30)
     assert [p.name for p in paths] == [f"{s}.{f}" for s in STEMS for f in ("png", "pdf", "svg")]
     for path in paths:
         data = path.read_bytes()
@@ -127,6 +129,7 @@ def test_plot_runs_writes_each_format(runs: list[Trajectory], tmp_path: Path) ->
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in paths)
 
 
+@pytest.mark.slow  # draws the three figures three times
 def test_dpi_sets_the_pixels_of_a_png(runs: list[Trajectory], tmp_path: Path) -> None:
     figures.plot_runs(runs, tmp_path / "a", dpi=40)
     figures.plot_runs(runs, tmp_path / "b", dpi=80)
@@ -165,6 +168,7 @@ def test_format_options_split_at_commas_and_name_the_flag() -> None:
     assert [p for p, _ in info.value.problems] == ["--format", "--dpi", "--style"]
 
 
+@pytest.mark.slow  # a second test that writes the sweep's figures (fast: test_sweep_figures.py)
 def test_sweep_figures_in_vector_formats(tmp_path: Path) -> None:
     paths = sweep_figures.plot_sweep(sweep_rows(), [KP, DU], tmp_path, formats=("svg", "pdf"))
     names = [p.name for p in paths]
@@ -189,7 +193,8 @@ def test_the_default_sweep_heatmap_is_readable(tmp_path: Path) -> None:
 # --- the paper styles ---------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("style", ["paper", "paper-wide"])
+# paper-wide is the same rules at another width: the slow tier draws it
+@pytest.mark.parametrize("style", ["paper", pytest.param("paper-wide", marks=pytest.mark.slow)])
 def test_paper_styles_fix_the_width_fonts_and_drop_titles(
     runs: list[Trajectory], forced: Trajectory, style: str
 ) -> None:
@@ -230,7 +235,7 @@ def test_fig3_gives_each_run_its_own_row_and_scale(runs: list[Trajectory]) -> No
     assert rows[1][0].get_ylim()[0] < -900.0  # nmpc's spike stays in its own row
 
 
-@pytest.mark.parametrize("style", ["default", "paper"])
+@pytest.mark.parametrize("style", ["default", pytest.param("paper", marks=pytest.mark.slow)])
 def test_legends_stand_outside_the_data(
     runs: list[Trajectory], forced: Trajectory, style: str
 ) -> None:
@@ -263,6 +268,7 @@ def run_folder(tmp_path: Path) -> Path:
     return folder
 
 
+@pytest.mark.slow  # the formats are test_plot_runs_writes_each_format's; the command's flags here
 def test_plot_writes_vector_files(run_folder: Path) -> None:
     result = invoke("plot", run_folder, "--format", "pdf", "--format", "svg", "--style", "paper")
     assert result.exit_code == 0, result.output
@@ -302,11 +308,10 @@ def test_run_and_plot_draw_the_runs_in_the_config_order(
     entries = "".join(f"  - {{kind: pd, name: {n}}}\n" for n in names)
     config.write_text(f"{text}controllers:\n{entries}", encoding="utf-8")
     drawn: list[list[str]] = []
-    real = figures.plot_runs
 
     def spy(runs: list[Trajectory], *args: Any, **kwargs: Any) -> list[Path]:
-        drawn.append([r.name for r in runs])
-        return real(runs, *args, **kwargs)
+        drawn.append([r.name for r in runs])  # the order given; the legends keep it (above)
+        return []
 
     monkeypatch.setattr(figures, "plot_runs", spy)
     out = tmp_path / "out"
@@ -331,6 +336,7 @@ def test_the_guide_lists_every_figure_function() -> None:
     assert [n for n in public if f"`{n}" not in guide] == []
 
 
+@pytest.mark.slow  # docs/figures.md's example, at 600 dpi
 def test_the_guide_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     guide = (ROOT / "docs" / "figures.md").read_text(encoding="utf-8")
     (code,) = re.findall(r"```python\n(.*?)```", guide, flags=re.DOTALL)

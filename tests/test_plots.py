@@ -180,8 +180,7 @@ def test_no_pyplot_figures_leak(runs: list[Trajectory], tmp_path: Path) -> None:
     import matplotlib.pyplot as plt
 
     before = len(plt.get_fignums())
-    for _ in range(3):
-        plots.plot_runs(runs, tmp_path)
+    plots.plot_runs(runs[:1], tmp_path, dpi=30)  # a leak would leave at least one figure
     assert isinstance(plots.footprints_figure(runs), Figure)
     assert len(plt.get_fignums()) == before
 

@@ -58,7 +58,8 @@ def replay(sol: MinimumTime, substeps: int = 4) -> np.ndarray:
     )
 
 
-@pytest.mark.parametrize("name", ["free", "stepped"])
+# the manoeuvre with increments is the longer minimum-time solve (some 5 s): the slow tier's
+@pytest.mark.parametrize("name", ["free", pytest.param("stepped", marks=pytest.mark.slow)])
 def test_manoeuvre_reaches_rest_within_the_thrust_limits(
     name: str, request: pytest.FixtureRequest
 ) -> None:
@@ -70,6 +71,7 @@ def test_manoeuvre_reaches_rest_within_the_thrust_limits(
     assert sol.t[-1] == pytest.approx(sol.time)
 
 
+@pytest.mark.slow
 def test_stepped_manoeuvre_respects_the_increments_and_can_hold(stepped: MinimumTime) -> None:
     assert np.max(np.abs(np.diff(stepped.u, axis=0))) <= DU_MAX * (1 + 1e-6)
     # after t_K a command in the null space of B holds the vehicle at rest, reached

@@ -294,6 +294,7 @@ def test_plot_redraws_from_the_run_files_alone(run_dir: Path) -> None:
     assert f"{run_dir}/: fig1_footprints.png, fig2_states.png, fig3_increments.png" in flat(result)
 
 
+@pytest.mark.slow  # the figures of two folders (fast: the redraw of one, above)
 def test_plot_parent_redraws_every_run_folder(run_dir: Path, tmp_path: Path) -> None:
     parent = tmp_path / "results"
     a = Path(shutil.move(run_dir, parent / "a"))

@@ -191,6 +191,7 @@ def test_quiet_prints_only_the_warning(tmp_path: Path) -> None:
     assert (tmp_path / "pd.h5").exists()
 
 
+@pytest.mark.slow  # a run that draws its figures, for the names of the phases
 def test_verbose_prints_the_wall_time_of_each_phase(tmp_path: Path) -> None:
     result = invoke("run", SMOKE, *SHORT, "--only", "pd", "--only", "inmpc", "-v",
                     "--out", str(tmp_path))  # fmt: skip

@@ -175,6 +175,7 @@ def test_a_larger_rate_weight_moves_the_first_force_towards_the_previous() -> No
     assert gaps[0] > gaps[1] > gaps[2]
 
 
+@pytest.mark.slow  # compiles the stage code afresh in an empty cache
 def test_a_sweep_over_the_rate_weight_compiles_nothing_new(tmp_path, monkeypatch) -> None:
     if not shutil.which(backends.COMPILER):
         pytest.skip("no C compiler")

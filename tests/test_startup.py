@@ -51,6 +51,7 @@ def test_shell_completion_imports_nothing_heavy(tmp_path: Path) -> None:
     assert imported(tmp_path, env=env) == []
 
 
+@pytest.mark.slow  # two runs in fresh interpreters, a start-up cost and not the science
 def test_a_run_without_figures_imports_no_matplotlib(tmp_path: Path) -> None:
     args = ["run", str(CONFIGS / "smoke.yaml"), "--set", "duration=0.2", "--only", "pd", "-q"]
     args += ["--out", str(tmp_path / "out")]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -79,15 +80,19 @@ def test_bench_cli_json_and_bad_input() -> None:
 
 
 @pytest.mark.slow
-def test_bench_cold_cache_compiles_afresh() -> None:
+def test_bench_cold_cache_compiles_afresh(tmp_path: Path) -> None:
     """--cold-cache builds on an empty cache: the stage code of rti is compiled again even
     though the cache of this process already holds it."""
     from auvdp_cli.control.nlp import backends
 
     if not shutil.which(backends.COMPILER):
         pytest.skip("no C compiler")
+    # the smoke scenario's inmpc alone, 3 steps: one controller's code to compile
+    text = Path(SMOKE).read_text(encoding="utf-8").replace("duration: 3.0", "duration: 0.3")
+    one = tmp_path / "one.yaml"
+    one.write_text(text.split("controllers:")[0] + "controllers:\n  - kind: inmpc\n")
     runner = CliRunner()
-    args = ["bench", SMOKE, "--backend", "rti", "--horizons", "2", "--json"]
+    args = ["bench", str(one), "--backend", "rti", "--horizons", "2", "--json"]
     assert runner.invoke(app, args).exit_code == 0  # warm: whatever the cache holds
     before = len(backends.compiled_libraries())
     done = runner.invoke(app, [*args, "--cold-cache"])

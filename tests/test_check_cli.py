@@ -68,7 +68,8 @@ def test_check_table_and_bad_input() -> None:
 
 
 def test_check_of_a_run_folder_measures_the_runs(tmp_path: Path) -> None:
-    ran = runner.invoke(app, ["run", SMOKE, "--out", str(tmp_path), "--no-plots"])
+    short = ["--set", "duration=0.5"]  # 5 steps: nmpc's first increment already breaks du_max
+    ran = runner.invoke(app, ["run", SMOKE, "--out", str(tmp_path), "--no-plots", *short])
     assert ran.exit_code == 0, ran.output
     warnings = [line for line in ran.stderr.splitlines() if line.startswith("warning:")]
     assert len(warnings) == 1 and "(21)" in warnings[0]  # run warns before running, once

@@ -131,11 +131,12 @@ def test_plot_runs_writes_each_format(runs: list[Trajectory], tmp_path: Path) ->
 
 @pytest.mark.slow  # draws the three figures three times
 def test_dpi_sets_the_pixels_of_a_png(runs: list[Trajectory], tmp_path: Path) -> None:
-    figures.plot_runs(runs, tmp_path / "a", dpi=40)
-    figures.plot_runs(runs, tmp_path / "b", dpi=80)
+    one = runs[2:]  # the figures' sizes do not depend on how many runs they draw
+    figures.plot_runs(one, tmp_path / "a", dpi=40)
+    figures.plot_runs(one, tmp_path / "b", dpi=80)
     assert png_size(tmp_path / "a" / "fig2_states.png") == (400, 300)  # 10 x 7.5 in
     assert png_size(tmp_path / "b" / "fig2_states.png") == (800, 600)
-    paper = figures.plot_runs(runs, tmp_path / "c", style="paper")  # 300 dpi by default
+    paper = figures.plot_runs(one, tmp_path / "c", style="paper")  # 300 dpi by default
     assert png_size(paper[1])[0] == 1050  # 3.5 in
 
 

@@ -326,7 +326,7 @@ def test_ctrl_c_keeps_finished_runs_and_a_rerun_completes_them(tmp_path: Path) -
         "sweep",
         SWEEP,
         "--set",
-        "duration=2",  # the interruption does not need a long run to fall into (see below)
+        "duration=0.5",  # the interruption does not need a long run to fall into (see below)
         "--workers",
         "1",
         "--no-plots",

@@ -330,6 +330,8 @@ def test_ctrl_c_keeps_finished_runs_and_a_rerun_completes_them(tmp_path: Path) -
         "--workers",
         "1",
         "--no-plots",
+        "--only",
+        "inmpc",  # 4 runs: enough to cut between the first and the last
         "--grid",
         "limits.du_max=50,100",
         "--zip",
@@ -361,7 +363,7 @@ def test_ctrl_c_keeps_finished_runs_and_a_rerun_completes_them(tmp_path: Path) -
     assert proc.returncode == 130, err
     assert "Traceback" not in err + out and "interrupted" in err
     kept = list(runs.glob("*.h5"))
-    assert 1 <= len(kept) < 8 and not list(runs.glob(".*.tmp"))
+    assert 1 <= len(kept) < 4 and not list(runs.glob(".*.tmp"))
     assert all(read_run(p).status == "ok" for p in kept)
     rerun = subprocess.run([*args, "--out", tmp_path / "cut"], capture_output=True, text=True)
     whole = subprocess.run([*args, "--out", tmp_path / "whole"], capture_output=True, text=True)

@@ -1,6 +1,6 @@
 """The C engine of the ``rti`` and ``sqp`` backends against independent oracles built from
 the same stage-wise OCP: one rti step is the QP of the NLP (linearized here from the whole
-transcription and solved by qpOASES, an active-set method), converged sqp is IPOPT's
+transcription and solved by DAQP, a dual active-set method), converged sqp is IPOPT's
 solution, on states replayed from the paper scenario's closed loop; and the engine's parts
 (the violation it tests, its shift, its projection, its failed QPs, its cold start).
 No timing here: timing lives in ``auvdp bench``."""
@@ -102,11 +102,13 @@ class QPOracle:
 def test_one_rti_step_is_the_qp_of_the_nlp(name: str, horizon: int) -> None:
     """Replaying the paper scenario's transient, each step of the engine's rti (its warm
     start as it is: the previous step shifted) takes the step of the oracle's QP within
-    1e-8 (relative to 1 + |dw|), and applies the oracle's thrusts within 1e-6 N. HPIPM's
+    1e-7 (relative to 1 + |dw|), and applies the oracle's thrusts within 1e-6 N. HPIPM's
     tolerance is 1e-12 here (at its default 1e-8 the steps differ by up to 6e-5: HPIPM's
     own accuracy, not the QP's), and only the QPs it finishes at that tolerance (status 0;
     the cold first one stops at its cap of 200 iterations) and the oracle solves are
-    compared: most of them."""
+    compared: most of them. The bound is DAQP's accuracy: most steps agree within 1e-10,
+    but at step 7 of nmpc with N=20 DAQP's step breaks a dynamics row by 4e-8 (HPIPM's by
+    1e-13, at a lower cost) and the two differ by 2.5e-8."""
     ctrl, solver = engine_of(
         name,
         "rti",
@@ -126,7 +128,7 @@ def test_one_rti_step_is_the_qp_of_the_nlp(name: str, horizon: int) -> None:
         if solver.statistics.qp_status != 0 or dw is None:
             continue
         compared += 1
-        assert np.abs(sol.x - start - dw).max() < 1e-8 * (1 + np.abs(dw).max())
+        assert np.abs(sol.x - start - dw).max() < 1e-7 * (1 + np.abs(dw).max())
         u, u_oracle = (ctrl._thrusts(z[:3] * ctrl.unit) for z in (sol.x, start + dw))
         assert np.abs(u - u_oracle).max() < 1e-6
     assert compared >= 0.8 * len(states)

@@ -11,7 +11,7 @@ import pytest
 
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.control import make_controller
-from auvdp_cli.control.nlp import backends, cache
+from auvdp_cli.control.nlp import cache
 from auvdp_cli.control.nlp.backends import BACKENDS, DEFAULT_BACKEND
 from auvdp_cli.control.nlp.engine import Engine
 from auvdp_cli.control.nlp.ipopt import IpoptSolver
@@ -156,12 +156,12 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
     """The first build compiles into the cache, the second (another horizon and sampling
     period, other limits, weights and gains: a sweep's next point) only loads: no new
     compilation, the library files untouched."""
-    if not shutil.which(backends.COMPILER):
+    if not shutil.which(cache.COMPILER):
         pytest.skip("no C compiler")
     monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
-    before = len(backends.compiled_libraries())
+    before = len(cache.compiled_libraries())
     first, _ = build("inmpc", "sqp", "controllers.inmpc.horizon=1")
-    built = backends.compiled_libraries()[before:]
+    built = cache.compiled_libraries()[before:]
     # the stage code, whatever the horizon, and the C engine that loops over the stages
     assert isinstance(first.solver, Engine)
     assert sorted(p.name.split("-")[0] for p in built) == ["engine", "stages"]
@@ -178,7 +178,7 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
         "auxiliary.kp=[5, 6, 7]",
         "auxiliary.kd=3",
     )
-    assert backends.compiled_libraries()[before:] == built
+    assert cache.compiled_libraries()[before:] == built
     assert {p: p.stat().st_mtime_ns for p in built} == stamps
     assert ctrl.step(STATES[1])[1].success
 

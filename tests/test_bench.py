@@ -82,9 +82,9 @@ def test_bench_cli_json_and_bad_input() -> None:
 def test_bench_cold_cache_compiles_afresh(tmp_path: Path) -> None:
     """--cold-cache builds on an empty cache: the stage code of rti is compiled again even
     though the cache of this process already holds it."""
-    from auvdp_cli.control.nlp import backends
+    from auvdp_cli.control.nlp import cache
 
-    if not shutil.which(backends.COMPILER):
+    if not shutil.which(cache.COMPILER):
         pytest.skip("no C compiler")
     # the smoke scenario's inmpc alone, 3 steps: one controller's code to compile
     text = Path(SMOKE).read_text(encoding="utf-8").replace("duration: 3.0", "duration: 0.3")
@@ -93,10 +93,10 @@ def test_bench_cold_cache_compiles_afresh(tmp_path: Path) -> None:
     runner = CliRunner()
     args = ["bench", str(one), "--backend", "rti", "--horizons", "2", "--json"]
     assert runner.invoke(app, args).exit_code == 0  # warm: whatever the cache holds
-    before = len(backends.compiled_libraries())
+    before = len(cache.compiled_libraries())
     done = runner.invoke(app, [*args, "--cold-cache"])
     assert done.exit_code == 0, done.output
-    assert len(backends.compiled_libraries()) > before
+    assert len(cache.compiled_libraries()) > before
 
 
 @pytest.mark.slow

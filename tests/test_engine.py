@@ -7,6 +7,8 @@ No timing here: timing lives in ``auvdp bench``."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -85,16 +87,34 @@ class QPOracle:
         Hs = np.zeros((self.n + 2 * ns,) * 2)
         Hs[: self.n, : self.n] = H
         Hs[self.n :, self.n :] = np.eye(2 * ns) * SLACK_REGULARIZATION
-        out = self.qp(
-            h=Hs,
-            g=np.concatenate([q.ravel(), np.full(2 * ns, self.penalty)]),
-            a=np.hstack([J, self.E]),
-            lba=self.nlp.lbg - g,
-            uba=self.nlp.ubg - g,
-            lbx=np.concatenate([self.nlp.lbw - w, np.zeros(2 * ns)]),
-            ubx=np.concatenate([self.nlp.ubw - w, np.full(2 * ns, np.inf)]),
-        )
-        return out["x"].full().ravel()[: self.n] if self.qp.stats()["success"] else None
+        data = {
+            "h": Hs,
+            "g": np.concatenate([q.ravel(), np.full(2 * ns, self.penalty)]),
+            "a": np.hstack([J, self.E]),
+            "lba": self.nlp.lbg - g,
+            "uba": self.nlp.ubg - g,
+            "lbx": np.concatenate([self.nlp.lbw - w, np.zeros(2 * ns)]),
+            "ubx": np.concatenate([self.nlp.ubw - w, np.full(2 * ns, np.inf)]),
+        }
+        out = self.qp(**data)
+        if not self.qp.stats()["success"]:
+            return None
+        return polished(data, out)[: self.n]
+
+
+def polished(qp: dict, out: dict) -> np.ndarray:
+    """The solution of the QP's KKT system on the active set that DAQP found (its nonzero
+    multipliers, with the equality rows): exact to rounding where DAQP's own solution is
+    within its tolerances (some 1e-8 on these QPs, whose rows are of order 100)."""
+    A = np.vstack([qp["a"], np.eye(qp["h"].shape[0])])
+    lo, up = (np.concatenate([qp[f"{s}a"], qp[f"{s}x"]]) for s in ("lb", "ub"))
+    lam = np.concatenate([out["lam_a"].full().ravel(), out["lam_x"].full().ravel()])
+    active = (lam != 0) | (lo == up)
+    target = np.where(lam > 0, up, lo)[active]
+    C, n = A[active], qp["h"].shape[0]
+    K = np.block([[qp["h"], C.T], [C, np.zeros((C.shape[0],) * 2)]])
+    rhs = np.concatenate([-qp["g"], target])
+    return np.linalg.lstsq(K, rhs, rcond=None)[0][:n]
 
 
 @pytest.mark.parametrize("horizon", [5, pytest.param(20, marks=pytest.mark.slow)])
@@ -102,13 +122,13 @@ class QPOracle:
 def test_one_rti_step_is_the_qp_of_the_nlp(name: str, horizon: int) -> None:
     """Replaying the paper scenario's transient, each step of the engine's rti (its warm
     start as it is: the previous step shifted) takes the step of the oracle's QP within
-    1e-7 (relative to 1 + |dw|), and applies the oracle's thrusts within 1e-6 N. HPIPM's
+    1e-8 (relative to 1 + |dw|), and applies the oracle's thrusts within 1e-6 N. HPIPM's
     tolerance is 1e-12 here (at its default 1e-8 the steps differ by up to 6e-5: HPIPM's
     own accuracy, not the QP's), and only the QPs it finishes at that tolerance (status 0;
     the cold first one stops at its cap of 200 iterations) and the oracle solves are
-    compared: most of them. The bound is DAQP's accuracy: most steps agree within 1e-10,
-    but at step 7 of nmpc with N=20 DAQP's step breaks a dynamics row by 4e-8 (HPIPM's by
-    1e-13, at a lower cost) and the two differ by 2.5e-8."""
+    compared: most of them. DAQP's own step is polished on its active set (:func:`polished`):
+    unpolished, it broke a dynamics row of step 7 of nmpc at N=20 by 4e-8, where HPIPM's
+    broke it by 1e-13 at a lower cost; polished, the two agree within 1e-9 on every step."""
     ctrl, solver = engine_of(
         name,
         "rti",
@@ -128,7 +148,7 @@ def test_one_rti_step_is_the_qp_of_the_nlp(name: str, horizon: int) -> None:
         if solver.statistics.qp_status != 0 or dw is None:
             continue
         compared += 1
-        assert np.abs(sol.x - start - dw).max() < 1e-7 * (1 + np.abs(dw).max())
+        assert np.abs(sol.x - start - dw).max() < 1e-8 * (1 + np.abs(dw).max())
         u, u_oracle = (ctrl._thrusts(z[:3] * ctrl.unit) for z in (sol.x, start + dw))
         assert np.abs(u - u_oracle).max() < 1e-6
     assert compared >= 0.8 * len(states)
@@ -274,38 +294,44 @@ def test_the_warm_start_is_the_iterate_one_stage_later() -> None:
     assert np.array_equal(solver.start, expected)
 
 
-def test_the_engine_projection_is_the_nearest_point_of_a_polyhedron() -> None:
-    """The projection of the engine (Goldfarb and Idnani's dual method, min |x|^2 / 2 s.t.
-    A x >= b) against IPOPT on random polyhedra that hold a known point (rows of norms 1 and
-    100, as the first stage's bounds and rows are), and an infeasible pair of rows reported
-    as such."""
-    lib, _ = engine.library()
-    if lib is None:
-        pytest.skip("no C compiler: no engine")
-
-    def nearest(A: np.ndarray, b: np.ndarray) -> tuple[int, np.ndarray]:
-        x = np.zeros(A.shape[1])
-        A, b = np.ascontiguousarray(A), np.ascontiguousarray(b)
-        status = lib.auvdp_nearest(
-            A.shape[1], A.shape[0], A.ctypes.data, b.ctypes.data, x.ctypes.data
-        )
-        return status, x
-
-    rng = np.random.default_rng(7)
-    for _ in range(40):
-        n, m = int(rng.integers(1, 7)), int(rng.integers(1, 16))
-        A = rng.normal(size=(m, n)) * rng.choice([1.0, 100.0], size=(m, 1))
-        inside = rng.normal(size=n)
-        b = A @ inside - rng.uniform(0.0, 1.0, size=m)  # inside holds every row
-        status, x = nearest(A, b)
-        assert status == 0
-        v = ca.MX.sym("v", n)
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_the_projection_is_the_nearest_point_of_the_first_stage(name: str) -> None:
+    """z_0 moved by the engine's projection (DAQP) from random points outside the first
+    stage's bounds and rows, at states of the paper scenario's transient, holds them and is
+    IPOPT's nearest point (at tol 1e-12) within 1e-7; with bounds that no point holds, the
+    projection says so and leaves z_0 as it was."""
+    _, solver = engine_of(name, "rti")
+    ocp, rng = solver.ocp, np.random.default_rng(7)
+    v, z = ca.SX.sym("v", ocp.nz), ca.SX.sym("z", ocp.nz)
+    for e in replayed(name, 5, steps=20)[::4]:
+        x0, par = (m.full().ravel() for m in ocp.initial(params(ocp, e), ocp.theta))
+        w = np.zeros(solver.size)
+        w[: ocp.nz] = start = 3.0 * rng.normal(size=ocp.nz)
+        assert engine.Nearest(ocp)(x0, par, w)
+        g = ocp.first(x0, v, par)[3]
+        nlp = {"x": v, "p": z, "f": 0.5 * ca.sumsqr(v - z), "g": g}
         opts = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-12}}
-        qp = ca.nlpsol("qp", "ipopt", {"x": v, "f": 0.5 * ca.dot(v, v), "g": ca.mtimes(A, v)}, opts)
-        ref = qp(x0=0, lbg=b, ubg=np.inf)["x"].full().ravel()
-        assert np.all(A @ x >= b - 1e-9 * (1 + np.abs(b)))
-        assert np.allclose(x, ref, atol=1e-7 * (1 + np.abs(ref).max()))
-    assert nearest(np.array([[1.0], [-1.0]]), np.array([1.0, 1.0]))[0] == 1  # x >= 1, x <= -1
+        ref = (
+            ca.nlpsol("nearest", "ipopt", nlp, opts)(
+                x0=start, p=start, lbx=ocp.lbz, ubx=ocp.ubz, lbg=ocp.lbg0, ubg=ocp.ubg0
+            )["x"]
+            .full()
+            .ravel()
+        )
+        moved = w[: ocp.nz]
+        assert np.abs(moved - ref).max() < 1e-7 * (1 + np.abs(ref).max())
+        rows = np.array(ocp.first(x0, moved, par)[3]).ravel()
+        assert np.all(rows >= ocp.lbg0 - 1e-9) and np.all(rows <= ocp.ubg0 + 1e-9)
+        assert np.all(moved >= ocp.lbz - 1e-12) and np.all(moved <= ocp.ubz + 1e-12)
+    x, p = ca.SX.sym("x", ocp.nx), ca.SX.sym("p", par.size)
+    xn, r, W, _ = ocp.first(x, v, p)
+    rows = ca.vertcat(v[0], v[0])  # z_1 >= 1 and z_1 <= -1: no point holds both
+    first = ca.Function("first", [x, v, p], [xn, r, W, rows])
+    lbg0, ubg0 = np.array([1.0, -np.inf]), np.array([np.inf, -1.0])
+    empty = dataclasses.replace(ocp, first=first, lbg0=lbg0, ubg0=ubg0)
+    w[: ocp.nz] = start
+    assert not engine.Nearest(empty)(x0, par, w)
+    assert np.array_equal(w[: ocp.nz], start)
 
 
 def test_options_are_typed_and_checked() -> None:

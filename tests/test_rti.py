@@ -15,7 +15,7 @@ import pytest
 
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.control import make_controller
-from auvdp_cli.control.nlp import backends
+from auvdp_cli.control.nlp import cache
 from auvdp_cli.control.nlp.engine import Engine
 from auvdp_cli.control.nlp.ocp import transcription
 from auvdp_cli.model.allocation import scenario_box
@@ -136,12 +136,12 @@ def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, mo
     """Issue 17: the stage code's cache key holds neither N nor dt. The first build
     compiles one library; other horizons, another dt, other weights and limits compile
     nothing and load that same file."""
-    if not shutil.which(backends.COMPILER):
+    if not shutil.which(cache.COMPILER):
         pytest.skip("no C compiler")
     monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
-    before = len(backends.compiled_libraries())
+    before = len(cache.compiled_libraries())
     first, _ = build("inmpc", "controllers.inmpc.horizon=2")
-    built = backends.compiled_libraries()[before:]
+    built = cache.compiled_libraries()[before:]
     # the stage code, and the C engine that loops over the stages (engine.c)
     assert isinstance(first.solver, Engine)
     assert sorted(p.name.split("-")[0] for p in built) == ["engine", "stages"]
@@ -157,7 +157,7 @@ def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, mo
         ],
     ):
         ctrl, _ = build("inmpc", *overrides)
-        assert backends.compiled_libraries()[before:] == built
+        assert cache.compiled_libraries()[before:] == built
         assert ctrl.step(STATES[1])[1].success
     assert built[0].stat().st_mtime_ns == stamp and sorted(tmp_path.glob("*.so")) == sorted(built)
 

@@ -13,7 +13,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from auvdp_cli.control.nlp import backends
+from auvdp_cli.control.nlp import cache
 from auvdp_cli.experiment.run import run_controller
 from auvdp_cli.experiment.smoothness import (
     high_frequency_share,
@@ -173,15 +173,15 @@ def test_a_larger_rate_weight_moves_the_first_force_towards_the_previous() -> No
 
 @pytest.mark.slow  # compiles the stage code afresh in an empty cache
 def test_a_sweep_over_the_rate_weight_compiles_nothing_new(tmp_path, monkeypatch) -> None:
-    if not shutil.which(backends.COMPILER):
+    if not shutil.which(cache.COMPILER):
         pytest.skip("no C compiler")
     monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
     build_controller("inmpc", "controllers.inmpc.horizon=1", "controllers.inmpc.R_delta=[0, 0, 0]")
-    before = backends.compiled_libraries()
+    before = cache.compiled_libraries()
     ctrl, _ = build_controller(
         "inmpc", "controllers.inmpc.horizon=1", "controllers.inmpc.R_delta=[1, 2, 3]"
     )
-    assert backends.compiled_libraries() == before
+    assert cache.compiled_libraries() == before
     assert ctrl.step(STATES[1])[1].success
 
 

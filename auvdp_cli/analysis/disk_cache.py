@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from auvdp_cli.atomic import write_text
-from auvdp_cli.control.nlp.backends import cache_dir
+from auvdp_cli.control.nlp.cache import cache_dir
 
 _MEMORY: dict[str, float] = {}
 

@@ -14,7 +14,6 @@ from typing import Protocol
 import numpy as np
 
 from auvdp_cli.control.nlp import engine
-from auvdp_cli.control.nlp.cache import COMPILER, cache_dir, compiled_libraries
 from auvdp_cli.control.nlp.ipopt import IpoptSolver
 from auvdp_cli.control.nlp.ocp import StageOCP
 from auvdp_cli.control.nlp.solution import Solution
@@ -72,15 +71,3 @@ def make_solver(
         raise SolverError(
             f"controller {name!r}: cannot build the {backend} solver: {exc}"
         ) from None
-
-
-__all__ = [
-    "BACKENDS",
-    "COMPILER",
-    "DEFAULT_BACKEND",
-    "NLPSolver",
-    "Solution",
-    "cache_dir",
-    "compiled_libraries",
-    "make_solver",
-]

@@ -33,8 +33,8 @@ typedef long long cint;
 typedef struct {
   int N, nx, nz, ng0, ng, ns, npar; /* horizon, sizes; ns soft rows of a generic stage */
   void **functions;                 /* the stage functions, in the order of ocp.CODE_FIELDS */
-  const double *lbz, *ubz;          /* every stage's decision (nz each) */
-  const double *lbg0, *ubg0, *lbg, *ubg; /* the first stage's rows (ng0), a generic one's (ng) */
+  const double *bounds; /* lbz, ubz (a stage's decision), lbg0, ubg0 (the first stage's rows),
+                           lbg, ubg (a generic stage's), one after the other */
   const int *soft;                  /* the soft rows' indices in a generic stage's g (ns) */
   double penalty, slack_regularization; /* the soft rows' L1 and quadratic weights */
   const cint *work;                 /* the stage functions' largest work sizes (4) */
@@ -54,7 +54,6 @@ typedef struct {
   int max_iter;      /* QPs at most */
   double tol;        /* > 0: stop when the violation and the Lagrangian gradient are below */
   int line_search;   /* FULL_STEPS, FINITE_STEPS, FILTER */
-  double tol_stage0; /* the first stage's rows hold within it */
 } auvdp_options;
 
 /* What auvdp_solve reports */
@@ -66,7 +65,6 @@ typedef struct {
   double violation, stationarity, cost; /* at the last iterate evaluated (inf-norms) */
   double stage0_excess; /* the largest excess of z_0 over the first stage's bounds and rows */
   int convexified;   /* QPs whose exact Hessian failed the Riccati test (convex()) */
-  int projected;     /* z_0 was moved onto the first stage's rows (project()) */
   int bad_stage, bad_input; /* where the last such test failed, -1 when none did */
 } auvdp_stats;
 
@@ -103,8 +101,6 @@ typedef struct {
   double *tmp;                                   /* scratch */
   /* multipliers of the last QP: pi (N x nx), lam_g (ng0 + (N - 1) ng), bounds' */
   double *pi, *lam_g, *lam_z;
-  double *ptmp; /* the projection's rows and work */
-  int *pactive;
   double *w_trial;
   int size, rows;
   int failed; /* the last QP failed: HPIPM's workspace is made anew before the next */
@@ -152,7 +148,7 @@ void auvdp_reset_multipliers(driver *d);
 /* The engine's arrays in the arena (HPIPM's memory first), the same layout both passes */
 static void carve(driver *d, arena *a, const cint *work, size_t *hpipm) {
   int N = d->N, nx = d->nx, nz = d->nz, ng0 = d->ng0, ng = d->ng, ngm = imax(ng0, ng);
-  int nv = nx + nz, np = 2 * (nz + ng0);
+  int nv = nx + nz;
   void *qp = take(a, hpipm[0]), *sol = take(a, hpipm[1]);
   d->ws_mem = take(a, hpipm[2]);
   if (a->base) {
@@ -177,14 +173,7 @@ static void carve(driver *d, arena *a, const cint *work, size_t *hpipm) {
   d->lam_g = take(a, sizeof(double) * (d->rows + 1));
   d->lam_z = take(a, sizeof(double) * N * 2 * nz);
   d->w_trial = take(a, sizeof(double) * d->size);
-  d->ptmp = take(a, sizeof(double) * (np * (nz + 1) + 5 * nz + nz * nz + 8));
-  d->pactive = take(a, sizeof(int) * (np + 1));
-  d->lbz = take(a, sizeof(double) * nz);
-  d->ubz = take(a, sizeof(double) * nz);
-  d->lbg0 = take(a, sizeof(double) * (ng0 + 1));
-  d->ubg0 = take(a, sizeof(double) * (ng0 + 1));
-  d->lbg = take(a, sizeof(double) * (ng + 1));
-  d->ubg = take(a, sizeof(double) * (ng + 1));
+  d->lbz = take(a, sizeof(double) * 2 * (nz + ng0 + ng)); /* the bounds, as in the config */
   d->soft = take(a, sizeof(int) * (d->ns + 1));
 }
 
@@ -202,31 +191,21 @@ driver *auvdp_create(const auvdp_config *c) {
   d->size = nz + (N - 1) * (nx + nz) + nx;
   d->rows = ng0 + (N - 1) * ng;
 
-  int *dims = calloc(6 * (N + 1), sizeof(int)); /* nx, nu, nbx, nbu, ng, ns per stage */
-  d->dim_mem = malloc(d_ocp_qp_dim_memsize(N) + 64);
-  if (!d->dim_mem || !dims) {
-    free(dims);
-    auvdp_free(d);
-    return NULL;
-  }
+  int dims[6 * (N + 1)]; /* nx, nu, nbx, nbu, ng, ns per stage */
+  if (!(d->dim_mem = malloc(d_ocp_qp_dim_memsize(N) + 64))) goto fail;
   int *nxs = dims, *nus = nxs + N + 1, *nbx = nus + N + 1, *nbu = nbx + N + 1;
   int *ngs = nbu + N + 1, *nss = ngs + N + 1;
   for (k = 0; k <= N; ++k) {
-    nxs[k] = k == 0 ? 0 : nx;
+    nxs[k] = k == 0 ? 0 : nx, nbx[k] = 0;
     nus[k] = nbu[k] = k == N ? 0 : nz;
     ngs[k] = k == 0 ? ng0 : (k == N ? 0 : ng);
     nss[k] = (k == 0 || k == N) ? 0 : ns;
   }
   d_ocp_qp_dim_create(N, &d->dim, d->dim_mem);
   d_ocp_qp_dim_set_all(nxs, nus, nbx, nbu, ngs, nss, &d->dim);
-  free(dims);
 
   /* the workspace's size needs the arguments set first */
-  d->arg_mem = malloc(d_ocp_qp_ipm_arg_memsize(&d->dim) + 64);
-  if (!d->arg_mem) {
-    auvdp_free(d);
-    return NULL;
-  }
+  if (!(d->arg_mem = malloc(d_ocp_qp_ipm_arg_memsize(&d->dim) + 64))) goto fail;
   int iter_max = c->qp_iter_max, riccati = c->riccati;
   double tol = c->qp_tol;
   d_ocp_qp_ipm_arg_create(&d->dim, &d->ipm, d->arg_mem);
@@ -241,20 +220,13 @@ driver *auvdp_create(const auvdp_config *c) {
                      d_ocp_qp_ipm_ws_memsize(&d->dim, &d->ipm)};
   arena a = {NULL, 0};
   carve(d, &a, c->work, hpipm);
-  a.base = d->mem = calloc(1, a.used + 64);
-  if (!d->mem) {
-    auvdp_free(d);
-    return NULL;
-  }
+  if (!(a.base = d->mem = calloc(1, a.used + 64))) goto fail;
   a.used = 0;
   carve(d, &a, c->work, hpipm);
   d_ocp_qp_ipm_ws_create(&d->dim, &d->ipm, &d->ws, d->ws_mem);
-  memcpy(d->lbz, c->lbz, sizeof(double) * nz);
-  memcpy(d->ubz, c->ubz, sizeof(double) * nz);
-  memcpy(d->lbg0, c->lbg0, sizeof(double) * ng0);
-  memcpy(d->ubg0, c->ubg0, sizeof(double) * ng0);
-  memcpy(d->lbg, c->lbg, sizeof(double) * ng);
-  memcpy(d->ubg, c->ubg, sizeof(double) * ng);
+  memcpy(d->lbz, c->bounds, sizeof(double) * 2 * (nz + ng0 + ng));
+  d->ubz = d->lbz + nz, d->lbg0 = d->ubz + nz, d->ubg0 = d->lbg0 + ng0;
+  d->lbg = d->ubg0 + ng0, d->ubg = d->lbg + ng;
   memcpy(d->soft, c->soft, sizeof(int) * ns);
 
   /* the structure that never changes: box indices, soft rows, their penalty */
@@ -272,6 +244,9 @@ driver *auvdp_create(const auvdp_config *c) {
     d_ocp_qp_set_lls(k, zero, &d->qp), d_ocp_qp_set_lus(k, zero, &d->qp);
   }
   return d;
+fail:
+  auvdp_free(d);
+  return NULL;
 }
 
 void auvdp_free(driver *d) {
@@ -597,124 +572,12 @@ static double stationarity(driver *d) {
 
 /* The largest excess of z_0 over the first stage's bounds and rows (<= 0: they hold), NaN
  * when it cannot be evaluated */
-static double stage0_excess(driver *d, const double *x0, const double *par, double *w) {
+double auvdp_stage0_excess(driver *d, const double *x0, const double *par, double *w) {
   double *xn = d->tmp, *g = xn + d->nx, c;
   d->arg[0] = x0, d->arg[1] = w, d->arg[2] = par;
   d->res[0] = xn, d->res[1] = g, d->res[2] = &c;
   if (call(d, FIRST_V)) return NAN;
   return excess(d->ng0, d->lbg0, d->ubg0, g, excess(d->nz, d->lbz, d->ubz, w, -INFINITY));
-}
-
-/* min |x|^2 / 2 subject to a_i^T x >= b_i, i < m (a_i the rows of the m x n row-major A),
- * by the dual active-set method of Goldfarb and Idnani with the identity Hessian: from the
- * unconstrained minimum x = 0, the most violated row is added to the active set, rows whose
- * multipliers would turn negative on the way are dropped. Finite for this strictly convex
- * QP; returns 0 with x, 1 when the rows are infeasible (or the method stalls). work: at
- * least 3 n + 1 + n * n doubles, active: m ints. */
-static int nearest(int n, int m, const double *A, const double *b, double *x, double *work,
-                   int *active) {
-  double *u = work, *z = u + n + 1, *r = z + n, *G = r + n;
-  int k = 0, i, j, l, iter;
-  memset(x, 0, sizeof(double) * n);
-  for (iter = 0; iter < 10 * (m + n); ++iter) {
-    int p = -1;
-    double worst = 0.0;
-    for (i = 0; i < m; ++i) { /* the most violated row, relative to its norm */
-      double s = -b[i], norm = 0.0;
-      for (l = 0; l < n; ++l) s += A[i * n + l] * x[l], norm += A[i * n + l] * A[i * n + l];
-      s /= sqrt(norm) + 1e-300;
-      if (s < worst - 1e-12 * (1.0 + fabs(b[i]))) worst = s, p = i;
-    }
-    if (p < 0) return 0;
-    const double *ap = A + p * n;
-    double u_p = 0.0;
-    for (;;) { /* steps towards a_p^T x = b_p, dropping rows whose multiplier vanishes */
-      /* r = (N N^T)^-1 N a_p, z = a_p - N^T r; N the k active rows (Cholesky of N N^T) */
-      for (i = 0; i < k; ++i) {
-        for (j = 0; j <= i; ++j) {
-          double s = 0.0;
-          for (l = 0; l < n; ++l) s += A[active[i] * n + l] * A[active[j] * n + l];
-          G[i * n + j] = s;
-        }
-        double s = 0.0;
-        for (l = 0; l < n; ++l) s += A[active[i] * n + l] * ap[l];
-        r[i] = s;
-      }
-      for (j = 0; j < k; ++j) { /* G = L L^T in place (lower), then r = G^-1 r */
-        double djj = G[j * n + j];
-        for (l = 0; l < j; ++l) djj -= G[j * n + l] * G[j * n + l];
-        if (!(djj > 1e-14)) return 1; /* dependent active rows */
-        G[j * n + j] = sqrt(djj);
-        for (i = j + 1; i < k; ++i) {
-          double s = G[i * n + j];
-          for (l = 0; l < j; ++l) s -= G[i * n + l] * G[j * n + l];
-          G[i * n + j] = s / G[j * n + j];
-        }
-      }
-      for (i = 0; i < k; ++i) { /* forward */
-        double s = r[i];
-        for (l = 0; l < i; ++l) s -= G[i * n + l] * r[l];
-        r[i] = s / G[i * n + i];
-      }
-      for (i = k - 1; i >= 0; --i) { /* backward */
-        double s = r[i];
-        for (l = i + 1; l < k; ++l) s -= G[l * n + i] * r[l];
-        r[i] = s / G[i * n + i];
-      }
-      double zz = 0.0, gap = b[p];
-      for (l = 0; l < n; ++l) {
-        double s = ap[l];
-        for (i = 0; i < k; ++i) s -= A[active[i] * n + l] * r[i];
-        z[l] = s, zz += s * ap[l], gap -= ap[l] * x[l];
-      }
-      double t1 = INFINITY, t2 = INFINITY;
-      int drop = -1;
-      for (i = 0; i < k; ++i)
-        if (r[i] > 1e-14 && u[i] / r[i] < t1) t1 = u[i] / r[i], drop = i;
-      if (zz > 1e-14 * (1.0 + fabs(gap))) t2 = gap / zz;
-      if (drop < 0 && !isfinite(t2)) return 1; /* no step: infeasible */
-      double t = fmin(t1, t2);
-      if (isfinite(t2))
-        for (l = 0; l < n; ++l) x[l] += t * z[l];
-      for (i = 0; i < k; ++i) u[i] -= t * r[i];
-      u_p += t;
-      if (t2 <= t1) { /* a_p now holds with equality: it joins the active set */
-        active[k] = p, u[k] = u_p, ++k;
-        break;
-      }
-      for (i = drop; i + 1 < k; ++i) active[i] = active[i + 1], u[i] = u[i + 1]; /* drop */
-      --k;
-    }
-  }
-  return 1;
-}
-
-/* z_0 moved to the nearest point that satisfies the first stage's bounds and rows: they
- * are linear in z_0 at the measured state (docs/explanation/theory.md), so the QP min |dz|^2 / 2 s.t.
- * lbz <= z_0 + dz <= ubz, lbg0 <= g0 + D0 dz <= ubg0 is exact (nearest). Returns 0 with
- * z_0 moved, 1 when there is none (the caller checks the rows again either way). */
-static int project(driver *d, const double *x0, const double *par, double *w) {
-  int nz = d->nz, ng0 = d->ng0, m = 0, i, l;
-  double c, *A = d->ptmp, *b = A + 2 * (nz + ng0) * nz, *dz = b + 2 * (nz + ng0);
-  double *work = dz + nz;
-  d->arg[0] = x0, d->arg[1] = w, d->arg[2] = par;
-  d->res[0] = XN(d, 0), d->res[1] = BK(d, 0), d->res[2] = GK(d, 0), d->res[3] = DK(d, 0);
-  d->res[4] = QK(d, 0), d->res[5] = &c;
-  if (call(d, FIRST)) return 1;
-  for (i = 0; i < nz + ng0; ++i) { /* each finite side as a row a^T dz >= b */
-    double lo = i < nz ? d->lbz[i] - w[i] : d->lbg0[i - nz] - GK(d, 0)[i - nz];
-    double hi = i < nz ? d->ubz[i] - w[i] : d->ubg0[i - nz] - GK(d, 0)[i - nz];
-    for (int side = 0; side < 2; ++side) {
-      double bound = side == 0 ? lo : -hi, sign = side == 0 ? 1.0 : -1.0;
-      if (!isfinite(bound)) continue;
-      for (l = 0; l < nz; ++l)
-        A[m * nz + l] = sign * (i < nz ? (l == i) : DK(d, 0)[(i - nz) + l * ng0]);
-      b[m++] = bound;
-    }
-  }
-  if (nearest(nz, m, A, b, dz, work, d->pactive)) return 1;
-  for (i = 0; i < nz; ++i) w[i] += dz[i];
-  return 0;
 }
 
 /* Up to o->max_iter SQP iterations from w (updated in place), reported in *s.
@@ -729,12 +592,12 @@ static int project(driver *d, const double *x0, const double *par, double *w) {
  * method; an exact-penalty merit with the multipliers of an unfinished QP, as large as 1e8
  * on the paper's first step, blocked every step); FILTER (filter_step), for a start that
  * is no warm start, from which full steps can diverge: the loop stops when it accepts none.
- * At the end, a z_0 whose excess over the first stage's rows is above tol_stage0 is moved to
- * the nearest point that holds them (project()), s->stage0_excess then z_0's after.
+ * At the end, s->stage0_excess is z_0's excess over the first stage's rows (engine.py
+ * moves a z_0 above its tolerance to the nearest point that holds them).
  * Returns SOLVED (w the last iterate, which a failed later QP or non-finite derivatives end
  * the loop at), NOT_FINITE when the functions are not finite at the start, FIRST_QP_FAILED
  * when the first QP fails (HPIPM status 3, or a step that is not finite): w is then the
- * start, projected. */
+ * start. */
 int auvdp_solve(driver *d, const double *x0, const double *par, double *w,
                 const auvdp_options *o, double *dw, auvdp_stats *s) {
   int it, status = -1, qp_iters = 0, converged = 0, outcome = SOLVED, i;
@@ -801,12 +664,7 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w,
   }
   s->iterations = it, s->qp_status = status, s->qp_iterations = qp_iters;
   s->converged = converged, s->violation = viol, s->stationarity = du, s->cost = cost;
-  s->stage0_excess = stage0_excess(d, x0, par, w);
-  if (!(s->stage0_excess <= o->tol_stage0) && isfinite(s->stage0_excess) &&
-      project(d, x0, par, w) == 0) {
-    s->stage0_excess = stage0_excess(d, x0, par, w);
-    s->projected = 1;
-  }
+  s->stage0_excess = auvdp_stage0_excess(d, x0, par, w);
   return outcome;
 }
 
@@ -827,15 +685,4 @@ void auvdp_reset_multipliers(driver *d) {
   memset(d->pi, 0, sizeof(double) * d->N * d->nx);
   memset(d->lam_g, 0, sizeof(double) * (d->rows + 1));
   memset(d->lam_z, 0, sizeof(double) * d->N * 2 * d->nz);
-}
-
-
-
-/* nearest() on its own, for the tests: min |x|^2 / 2 s.t. A x >= b (A m x n, row-major) */
-int auvdp_nearest(int n, int m, const double *A, const double *b, double *x) {
-  double *work = malloc(sizeof(double) * (3 * n + 1 + n * n + 1));
-  int *active = malloc(sizeof(int) * (m + 1)), status = 1;
-  if (work && active) status = nearest(n, m, A, b, x, work, active);
-  free(work), free(active);
-  return status;
 }

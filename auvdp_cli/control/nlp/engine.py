@@ -190,7 +190,7 @@ class _Config(ctypes.Structure):
     _fields_ = [
         *[(n, _int) for n in ("N", "nx", "nz", "ng0", "ng", "ns", "npar")],
         ("functions", _vp),
-        *[(n, _dp) for n in ("lbz", "ubz", "lbg0", "ubg0", "lbg", "ubg")],
+        ("bounds", _dp),
         ("soft", _ip),
         *[(n, _dbl) for n in ("penalty", "slack_regularization")],
         ("work", _lp),
@@ -205,20 +205,19 @@ class _Iteration(ctypes.Structure):
         *[(n, _int) for n in ("hessian", "max_iter")],
         ("tol", _dbl),
         ("line_search", _int),
-        ("tol_stage0", _dbl),
     ]
 
 
 class Statistics(ctypes.Structure):
     """What one sample's iteration reports: the fields of ``auvdp_stats`` (``engine.c``
     says what each is): QPs solved, HPIPM's status and iterations, convergence, the
-    violation, stationarity and cost, the first stage's excess, convexified QPs, whether
-    z_0 was projected, where the Riccati test last failed."""
+    violation, stationarity and cost, the first stage's excess, convexified QPs, where the
+    Riccati test last failed."""
 
     _fields_ = [
         *[(n, _int) for n in ("iterations", "qp_status", "qp_iterations", "converged")],
         *[(n, _dbl) for n in ("violation", "stationarity", "cost", "stage0_excess")],
-        *[(n, _int) for n in ("convexified", "projected", "bad_stage", "bad_input")],
+        *[(n, _int) for n in ("convexified", "bad_stage", "bad_input")],
     ]
 
 
@@ -230,13 +229,8 @@ def library() -> tuple[ctypes.CDLL | None, str]:
     key = cache.cache_dir()
     if key not in _libraries:
         folder = Path(ca.__file__).parent
-        flags = (
-            f"-I{folder / 'include'}",
-            f"-L{folder}",
-            f"-Wl,-rpath,{folder}",
-            "-lhpipm",
-            "-lblasfeo",
-        )
+        include = folder / "include"
+        flags = (f"-I{include}", f"-L{folder}", f"-Wl,-rpath,{folder}", "-lhpipm", "-lblasfeo")
         path, problem = cache.library(SOURCE.read_text(), "engine", flags)
         lib = None if path is None else _declare(ctypes.CDLL(str(path)))
         _libraries[key] = (lib, problem)
@@ -251,7 +245,8 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.auvdp_shift.argtypes = [_vp, _vp]
     lib.auvdp_reset_multipliers.argtypes = [_vp]
     lib.auvdp_free.argtypes = [_vp]
-    lib.auvdp_nearest.argtypes = [_int, _int, _vp, _vp, _vp]
+    lib.auvdp_stage0_excess.restype = _dbl
+    lib.auvdp_stage0_excess.argtypes = [_vp, _vp, _vp, _vp]
     return lib
 
 
@@ -278,17 +273,15 @@ class Engine:
             getattr(self._code, f"{name}_work")(*map(ctypes.byref, sizes))
             work = np.maximum(work, [s.value for s in sizes])
         # auvdp_create copies what the arrays hold
-        lbz, ubz, lbg0, ubg0, lbg, ubg = (
-            np.ascontiguousarray(b, dtype=float)
-            for b in (ocp.lbz, ocp.ubz, ocp.lbg0, ocp.ubg0, ocp.lbg, ocp.ubg)
+        bounds = np.concatenate(
+            [ocp.lbz, ocp.ubz, ocp.lbg0, ocp.ubg0, ocp.lbg, ocp.ubg], dtype=float
         )
         soft = np.flatnonzero(ocp.soft & options.softened).astype(np.int32)
         work = np.ascontiguousarray(work + 1, dtype=np.int64)
         config = _Config(
-            N=N, nx=ocp.nx, nz=ocp.nz, ng0=lbg0.size, ng=lbg.size, ns=soft.size,
+            N=N, nx=ocp.nx, nz=ocp.nz, ng0=ocp.lbg0.size, ng=ocp.lbg.size, ns=soft.size,
             npar=ocp.first.size1_in(2), functions=ctypes.cast(functions, _vp),
-            lbz=_dp_of(lbz), ubz=_dp_of(ubz), lbg0=_dp_of(lbg0), ubg0=_dp_of(ubg0),
-            lbg=_dp_of(lbg), ubg=_dp_of(ubg), soft=soft.ctypes.data_as(_ip),
+            bounds=bounds.ctypes.data_as(_dp), soft=soft.ctypes.data_as(_ip),
             penalty=options.penalty, slack_regularization=SLACK_REGULARIZATION,
             work=work.ctypes.data_as(_lp), qp_mode=options.qp_mode,
             qp_iter_max=options.qp_iter_max, qp_tol=options.qp_tol, riccati=options.riccati,
@@ -299,16 +292,14 @@ class Engine:
         self._pointer = pointer
         weakref.finalize(self, lib.auvdp_free, pointer)
         hessian, tol = options.hessians[options.hessian], options.tol
-        self._warm_iteration = _Iteration(
-            hessian, options.max_iter, tol, options.line_search, options.tol_stage0
-        )
+        self._warm_iteration = _Iteration(hessian, options.max_iter, tol, options.line_search)
         cold = max(options.max_iter, options.max_iter_cold) if options.max_iter > 0 else 0
-        self._cold_iteration = _Iteration(
-            hessian, cold, tol, options.cold_line_search, options.tol_stage0
-        )
+        self._cold_iteration = _Iteration(hessian, cold, tol, options.cold_line_search)
+        self._nearest = Nearest(ocp)
         self._w: np.ndarray | None = None
         self._dw = np.zeros(self.size)
         self.statistics = Statistics()
+        self.projected = False  # whether the last sample's z_0 was projected
 
     @property
     def warm(self) -> bool:
@@ -347,14 +338,22 @@ class Engine:
                 ctypes.byref(stats),
             )
         )
-        status = self._status(outcome)
+        status, self.projected = self._status(outcome), False
         if outcome is Outcome.NOT_FINITE:
             self.reset()
             return self._failure(stats.iterations, status)
         if iteration.max_iter == 0:  # nothing solved
             self.reset()
             return self._failure(0, f"{status} (no iteration)")
-        if not stats.stage0_excess <= iteration.tol_stage0:  # NaN fails this test
+        tol_stage0 = self.options.tol_stage0
+        if np.isfinite(stats.stage0_excess) and stats.stage0_excess > tol_stage0:
+            self.projected = self._nearest(x0, par, w)
+        if self.projected:
+            stats.stage0_excess = self._lib.auvdp_stage0_excess(
+                self._pointer, x0.ctypes.data, par.ctypes.data, w.ctypes.data
+            )
+            status += ", projected"
+        if not stats.stage0_excess <= tol_stage0:  # NaN fails this test
             self.reset()
             return self._failure(stats.iterations, f"{status}: the first stage's rows fail")
         z = w.copy()
@@ -362,7 +361,7 @@ class Engine:
         # from it; rti: an unfinished QP gives no warm start; a projected z_0 or a failed
         # first QP: the next sample starts from a roll-out
         keep = self.backend == "sqp" or stats.qp_status == 0
-        if outcome is Outcome.SOLVED and not stats.projected and keep:
+        if outcome is Outcome.SOLVED and not self.projected and keep:
             self._lib.auvdp_shift(self._pointer, w.ctypes.data)
         else:
             self.reset()
@@ -373,21 +372,44 @@ class Engine:
         if outcome is Outcome.NOT_FINITE:
             return "stage functions not finite"
         if outcome is Outcome.FIRST_QP_FAILED:
-            status = f"QP failed: HPIPM {stats.qp_status}, the start"
-        elif self.backend == "sqp":
-            status = (
-                "converged" if stats.converged else f"max_iter reached (HPIPM {stats.qp_status})"
-            )
-        else:
-            status = f"HPIPM {stats.qp_status}"
-        return f"{status}, projected" if stats.projected else status
+            return f"QP failed: HPIPM {stats.qp_status}, the start"
+        if self.backend == "sqp" and stats.converged:
+            return "converged"
+        if self.backend == "sqp":
+            return f"max_iter reached (HPIPM {stats.qp_status})"
+        return f"HPIPM {stats.qp_status}"
 
     def _failure(self, iterations: int, status: str) -> Solution:
         return Solution(np.full(self.size, np.nan), False, iterations, status)
 
 
-def _dp_of(values: np.ndarray) -> Any:
-    return values.ctypes.data_as(_dp)
+class Nearest:
+    """z_0 moved to the nearest point that holds the first stage's bounds and rows, which
+    are linear in z_0 at the measured state (docs/explanation/theory.md): the QP
+    min |dz|^2 / 2 s.t. lbz <= z_0 + dz <= ubz, lbg0 <= g_0 + D_0 dz <= ubg0, solved
+    exactly by DAQP (a dual active-set method, in the CasADi package)."""
+
+    def __init__(self, ocp: StageOCP) -> None:
+        x, z = ca.SX.sym("x", ocp.nx), ca.SX.sym("z", ocp.nz)
+        par = ca.SX.sym("par", ocp.first.size1_in(2))
+        g = ocp.first(x, z, par)[3]
+        self.rows = ca.Function("rows", [x, z, par], [g, ca.jacobian(g, z)])
+        shape = {"h": ca.Sparsity.dense(ocp.nz, ocp.nz), "a": ca.Sparsity.dense(g.numel(), ocp.nz)}
+        self.qp = ca.conic("nearest", "daqp", shape, {"error_on_fail": False})
+        self.ocp = ocp
+
+    def __call__(self, x0: np.ndarray, par: np.ndarray, w: np.ndarray) -> bool:
+        """Moves w's z_0 in place; False, and w as it was, when no point holds them."""
+        ocp, z = self.ocp, w[: self.ocp.nz]
+        g, D = (m.full() for m in self.rows(x0, z, par))
+        out = self.qp(
+            h=np.eye(z.size), g=np.zeros(z.size), a=D, lbx=ocp.lbz - z, ubx=ocp.ubz - z,
+            lba=ocp.lbg0 - g.ravel(), uba=ocp.ubg0 - g.ravel(),
+        )  # fmt: skip
+        if not self.qp.stats()["success"]:
+            return False
+        z += out["x"].full().ravel()
+        return True
 
 
 def make(ocp: StageOCP, N: int, options: Options) -> tuple[Engine | None, str]:
@@ -398,17 +420,3 @@ def make(ocp: StageOCP, N: int, options: Options) -> tuple[Engine | None, str]:
     if code is None or lib is None:
         return None, problem
     return Engine(ocp, code, N, options, lib), ""
-
-
-__all__ = [
-    "Engine",
-    "Hessian",
-    "LineSearch",
-    "Outcome",
-    "RTIOptions",
-    "SQPOptions",
-    "Statistics",
-    "library",
-    "make",
-    "options_of",
-]

@@ -119,16 +119,10 @@ class StageCode:
 
 #: The stage functions of :class:`StageCode`, in the order of :func:`derivative_functions`
 #: (and of the engine's function table).
-CODE_FIELDS = (
-    "first",
-    "stage",
-    "terminal",
-    "first_hessian",
-    "stage_hessian",
-    "terminal_hessian",
-    "first_values",
-    "stage_values",
-    "terminal_values",
+CODE_FIELDS = tuple(
+    f"{kind}{part}"
+    for part in ("", "_hessian", "_values")
+    for kind in ("first", "stage", "terminal")
 )
 
 

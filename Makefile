@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
 .PHONY: install run smoke test test-fast lint bench plot figures docs smoothness clean acados bench-acados
-.PHONY: results results-docs results-paper results-bluerov2 results-sweep results-sea results-bench results-smoothness
+.PHONY: results results-docs results-check results-paper results-bluerov2 results-sweep results-sea results-bench results-smoothness
 
 # The acados peer of `auvdp bench` (docs/acados.md): a virtual environment of its own, since
 # the wheel vendors a casadi 3.6.7 of its own and its libraries crash the core's casadi.
@@ -76,9 +76,14 @@ STAMP_JSON := $(BIN)/python -m auvdp_cli.docgen stamp
 SEA        := current waves mismatch fault noise offset-free
 BENCH_ARGS ?= --sweep --repeat 3
 
-results: results-paper results-bluerov2 results-sweep results-sea results-smoothness results-bench  ## every study below
+results: results-check results-paper results-bluerov2 results-sweep results-sea results-smoothness results-bench  ## every study below
 
 results-docs: $(STAMP)  ## re-render the generated blocks from docs/data/ (no runs)
+	$(BIN)/python -m auvdp_cli.docgen
+
+results-check: $(STAMP)  ## docs/explanation/theory.md's conditions: auvdp check, as JSON
+	$(BIN)/auvdp check configs/paper.yaml --json > $(DATA)/check.json
+	$(STAMP_JSON) $(DATA)/check.json
 	$(BIN)/python -m auvdp_cli.docgen
 
 results-paper: $(STAMP)  ## docs/results/paper.md and the README's table: make run, as JSON

@@ -70,6 +70,14 @@ STATES = [
 ]
 
 
+def step(ctrl, e: np.ndarray):
+    """One step of a controller at the error state e (the target at the origin, nothing
+    delivered yet)."""
+    from auvdp_cli.control.base import StepInput
+
+    return ctrl.step(StepInput.at(e, ctrl.vehicle.n_thrusters, preview=ctrl.preview))
+
+
 def tau_a_hand(e: np.ndarray, kp: float = 10.0, kd: float = 10.0) -> np.ndarray:
     """The auxiliary law tau_a = -R^T (kp eta + kd R v)."""
     R = rotation(e[2])

@@ -24,7 +24,7 @@ from auvdp_cli.model.allocation import (
 )
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import FALCON
-from tests.conftest import CONFIGS, STATES, TOL, tau_a_hand
+from tests.conftest import CONFIGS, STATES, TOL, step, tau_a_hand
 
 FAST = [b for b in BACKENDS if b != "ipopt"]
 CONVERGED = ["sqp"]  # iterate to convergence; rti's one QP a sample: tests/test_rti.py
@@ -47,7 +47,7 @@ def ipopt_steps() -> dict[str, list[np.ndarray]]:
         out[name] = []
         for e in STATES:
             ctrl.reset()
-            u, info = ctrl.step(e)
+            u, info = step(ctrl, e)
             assert info.success
             out[name].append(B @ u)
     return out
@@ -83,7 +83,7 @@ def test_nmpc_step_holds_4c_4d_and_agrees_with_ipopt(
 ) -> None:
     e = STATES[k]
     ctrl, s = fresh("nmpc", backend)
-    u, info = ctrl.step(e)
+    u, info = step(ctrl, e)
     assert info.success and not info.fallback and info.iterations > 0
     assert np.max(np.abs(u)) <= s.limits.u_max + TOL  # (4c)
     law = AuxiliaryLaw(FALCON, s.auxiliary)
@@ -101,7 +101,7 @@ def test_inmpc_step_holds_19c_to_19f_and_agrees_with_ipopt(
 ) -> None:
     e = STATES[k]
     ctrl, s = fresh("inmpc", backend)
-    u, info = ctrl.step(e)
+    u, info = step(ctrl, e)
     assert info.success and not info.fallback
     tau = B @ u
     assert np.allclose(u, np.linalg.pinv(B) @ tau)  # (10)
@@ -135,7 +135,7 @@ def test_default_backend_closed_loop_follows_ipopt(name: str, gains: list[str]) 
 def test_failed_solve_is_detected_and_falls_back(backend: str, name: str) -> None:
     ctrl, _ = build(name, backend, f"controllers.{name}.solver_options.max_iter=0")
     e = STATES[1]
-    u, info = ctrl.step(e)
+    u, info = step(ctrl, e)
     assert info.fallback and not info.success
     assert "Solve_Succeeded" not in info.status  # sqpmethod keeps a stale status on failure
     assert np.allclose(u, np.linalg.pinv(B) @ tau_a_hand(e))
@@ -146,9 +146,9 @@ def test_failed_solve_is_detected_and_falls_back(backend: str, name: str) -> Non
 @pytest.mark.parametrize("backend", FAST)
 def test_fast_backends_are_deterministic_after_reset(backend: str, name: str) -> None:
     ctrl, _ = build(name, backend)  # a new controller, not the fixture's
-    first = [ctrl.step(e)[0] for e in STATES]
+    first = [step(ctrl, e)[0] for e in STATES]
     ctrl.reset()
-    again = [ctrl.step(e)[0] for e in STATES]
+    again = [step(ctrl, e)[0] for e in STATES]
     assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
 
 
@@ -180,7 +180,7 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
     )
     assert cache.compiled_libraries()[before:] == built
     assert {p: p.stat().st_mtime_ns for p in built} == stamps
-    assert ctrl.step(STATES[1])[1].success
+    assert step(ctrl, STATES[1])[1].success
 
 
 @pytest.mark.parametrize("backend", FAST)
@@ -194,7 +194,7 @@ def test_without_a_compiler_the_fast_backends_say_they_run_ipopt(
     with pytest.warns(UserWarning, match=f"no C compiler.*runs ipopt, not {backend}"):
         ctrl, _ = build("inmpc", backend)
     assert isinstance(ctrl.solver, IpoptSolver)
-    _, info = ctrl.step(STATES[1])
+    _, info = step(ctrl, STATES[1])
     assert info.success and info.backend == "ipopt"
 
 

@@ -15,8 +15,10 @@ import yaml
 from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
+from auvdp_cli.control.incremental import INMPCSpec
+from auvdp_cli.control.nmpc import NMPCSpec
+from auvdp_cli.control.pd import PDSpec
 from auvdp_cli.errors import ConfigError
-from auvdp_cli.scenario.controllers import INMPCSpec, NMPCSpec, PDSpec
 from auvdp_cli.scenario.load import apply_override, load_scenario, scenario_from_dict
 from auvdp_cli.scenario.schema import Scenario, as_matrix
 from auvdp_cli.scenario.yamlio import parse_yaml
@@ -320,7 +322,8 @@ def test_unknown_controller_kind() -> None:
     data["controllers"][1]["kind"] = "mpc"
     assert only_problem(data) == (
         "controllers.1",
-        "kind 'mpc' is not one of pd, nmpc, inmpc (did you mean 'nmpc' or 'inmpc'?)",
+        "kind 'mpc' is not one of inmpc, nmpc, pd or module:Class (did you mean 'nmpc' or "
+        "'inmpc'?)",
     )
 
 
@@ -329,7 +332,7 @@ def test_missing_controller_kind() -> None:
     del data["controllers"][0]["kind"]
     path, msg = only_problem(data)
     assert path == "controllers.0"
-    assert "None" in msg and "pd, nmpc, inmpc" in msg
+    assert "None" in msg and "inmpc, nmpc, pd" in msg
 
 
 def test_keys_of_another_kind_are_unknown() -> None:
@@ -695,7 +698,7 @@ def test_unhashable_kind_with_override_is_a_config_error(kind: Any) -> None:
     data["controllers"][1]["kind"] = kind
     path, msg = only_problem(data, ["controllers.1.horizon=3"])
     assert path == "controllers.1"
-    assert msg.startswith(f"kind {kind!r} is not one of pd, nmpc, inmpc")
+    assert msg.startswith(f"kind {kind!r} is not one of inmpc, nmpc, pd")
 
 
 def test_huge_integer_in_matrix_is_a_config_error() -> None:

@@ -9,8 +9,9 @@ from pathlib import Path
 import pytest
 from pydantic import BaseModel
 
-from auvdp_cli.scenario import schema
-from auvdp_cli.scenario.controllers import KINDS, DisturbanceEstimate, NMPCSpec
+from auvdp_cli.control.nmpc import NMPCSpec
+from auvdp_cli.control.observer import DisturbanceEstimate
+from auvdp_cli.scenario import kinds, schema
 from auvdp_cli.scenario.reference import configuration_markdown, main
 from auvdp_cli.scenario.schema import Auxiliary, Limits, Metrics, Scenario
 from auvdp_cli.scenario.values import Record
@@ -54,7 +55,7 @@ def _models_below(model: type[BaseModel], seen: set[type[BaseModel]]) -> None:
 
 def _all_records() -> set[type[BaseModel]]:
     seen: set[type[BaseModel]] = set()
-    for model in (Scenario, *KINDS.values()):
+    for model in (Scenario, *(kinds.spec_of(k) for k in kinds.names())):
         _models_below(model, seen)
     # and any record of the schema module that no field reaches
     seen |= {
@@ -123,6 +124,6 @@ def test_every_key_is_documented() -> None:
     defaults = _documented_defaults()
     for name in Scenario.model_fields:
         assert name in defaults, name
-    for spec in KINDS.values():
+    for spec in (kinds.spec_of(k) for k in kinds.names()):
         for name in spec.model_fields:
             assert f"controllers.<name>.{name}" in defaults, (spec.__name__, name)

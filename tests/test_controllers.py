@@ -5,14 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvdp_cli.control import REGISTRY, make_controller
+from auvdp_cli.control import make_controller
 from auvdp_cli.control.incremental import IncrementalNMPC, derived_limits
 from auvdp_cli.control.nmpc import NMPC
 from auvdp_cli.control.pd import PD
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import FALCON
+from auvdp_cli.scenario import kinds
 from auvdp_cli.scenario.load import load_scenario
-from tests.conftest import CONFIGS, STATES, TOL, build_controller, paper_scenario, tau_a_hand
+from tests.conftest import CONFIGS, STATES, TOL, build_controller, paper_scenario, step, tau_a_hand
 
 
 @pytest.fixture(scope="module")
@@ -38,21 +39,21 @@ def test_factory_builds_each_kind() -> None:
     assert isinstance(built["pd"], PD)
     assert type(built["nmpc"]) is NMPC
     assert isinstance(built["inmpc"], IncrementalNMPC)
-    assert set(REGISTRY) == {"pd", "nmpc", "inmpc"}
+    assert set(kinds.names()) >= {"pd", "nmpc", "inmpc"}
     assert all(c.name == k for k, c in built.items())
 
 
 @pytest.mark.parametrize("e", STATES)
 def test_pd_is_pseudo_inverse_of_eq_5(e: np.ndarray) -> None:
     pd, _ = build_controller("pd")
-    u, info = pd.step(e)
+    u, info = step(pd, e)
     assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau_a_hand(e))
     assert not info.fallback and info.iterations == 0
 
 
 def test_pd_saturates_at_u_max() -> None:
     pd, _ = build_controller("pd")
-    u, _ = pd.step(np.array([-500.0, 300.0, 0.0, 0.0, 0.0, 0.0]))
+    u, _ = step(pd, np.array([-500.0, 300.0, 0.0, 0.0, 0.0, 0.0]))
     assert np.max(np.abs(u)) == pytest.approx(500.0)
 
 
@@ -71,7 +72,7 @@ def test_derived_limits_follow_eq_11_and_21() -> None:
 @pytest.mark.parametrize("e", STATES)
 def test_nmpc_step_holds_4c_and_4d(e: np.ndarray, fresh) -> None:
     nmpc, s = fresh("nmpc")
-    u, info = nmpc.step(e)
+    u, info = step(nmpc, e)
     assert info.success and not info.fallback and info.iterations > 0
     assert np.max(np.abs(u)) <= s.limits.u_max + TOL  # (4c)
     law = AuxiliaryLaw(FALCON, s.auxiliary)
@@ -82,7 +83,7 @@ def test_nmpc_step_holds_4c_and_4d(e: np.ndarray, fresh) -> None:
 @pytest.mark.parametrize("e", STATES)
 def test_inmpc_step_holds_19c_to_19f(e: np.ndarray, fresh) -> None:
     inmpc, s = fresh("inmpc")
-    u, info = inmpc.step(e)
+    u, info = step(inmpc, e)
     assert info.success and not info.fallback
     tau = FALCON.B_matrix @ u  # = B B+ tau*(0) = tau*(0)
     assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau)  # u = B+ tau, (10)
@@ -98,7 +99,7 @@ def test_inmpc_with_tight_H_keeps_predicted_rates_bounded() -> None:
     """(19d) binds when H is small: the force is limited so that |f| <= H."""
     e = np.array([-3.0, 2.0, -0.8, 0.4, 0.1, 0.2])
     inmpc, _ = build_controller("inmpc", "controllers.inmpc.H=2.0")
-    u, info = inmpc.step(e)
+    u, info = step(inmpc, e)
     assert info.success
     xdot = np.asarray(FALCON.dynamics(e, FALCON.B_matrix @ u, np.zeros(3))).ravel()
     assert np.max(np.abs(xdot)) <= 2.0 + TOL
@@ -108,7 +109,7 @@ def test_inmpc_with_tight_H_keeps_predicted_rates_bounded() -> None:
 def test_failed_solve_falls_back_to_the_auxiliary_law(name: str) -> None:
     ctrl, _ = build_controller(name, f"controllers.{name}.solver_options.max_iter=0")
     e = STATES[1]
-    u, info = ctrl.step(e)
+    u, info = step(ctrl, e)
     assert info.fallback and not info.success
     assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau_a_hand(e))
 
@@ -116,9 +117,9 @@ def test_failed_solve_falls_back_to_the_auxiliary_law(name: str) -> None:
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
 def test_nmpc_is_deterministic_after_reset(name: str) -> None:
     ctrl, _ = build_controller(name)  # a new controller, not the fixture's
-    first = [ctrl.step(e)[0] for e in STATES]
+    first = [step(ctrl, e)[0] for e in STATES]
     ctrl.reset()
-    again = [ctrl.step(e)[0] for e in STATES]
+    again = [step(ctrl, e)[0] for e in STATES]
     assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
 
 
@@ -127,9 +128,9 @@ def test_euler_prediction_is_selectable(fresh) -> None:
     too (on a cold cache of compiled code, one NLP fewer to compile)."""
     ctrl, _ = build_controller("nmpc", "controllers.nmpc.prediction.method=euler")
     rk4, _ = fresh("nmpc")
-    u, info = ctrl.step(STATES[1])
+    u, info = step(ctrl, STATES[1])
     assert info.success and ctrl.horizon == rk4.horizon == 5
-    assert not np.allclose(u, rk4.step(STATES[1])[0], atol=1e-3)
+    assert not np.allclose(u, step(rk4, STATES[1])[0], atol=1e-3)
 
 
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])
@@ -139,13 +140,13 @@ def test_a_step_over_its_time_budget_falls_back(name: str) -> None:
         name, f"controllers.{name}.max_solve_time=1e-12"
     )  # any solve is slower
     e = STATES[1]
-    u, info = ctrl.step(e)
+    u, info = step(ctrl, e)
     assert info.fallback and "time budget" in info.status
     assert np.allclose(u, np.linalg.pinv(FALCON.B_matrix) @ tau_a_hand(e))
     roomy, _ = build_controller(
         name, f"controllers.{name}.max_solve_time=1e9"
     )  # no solve is slower
-    assert not roomy.step(e)[1].fallback
+    assert not step(roomy, e)[1].fallback
 
 
 @pytest.mark.parametrize("config", ["paper.yaml", "smooth.yaml"])

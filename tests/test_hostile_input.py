@@ -450,8 +450,8 @@ def test_an_overridden_kind_names_set() -> None:
     with pytest.raises(ConfigError) as info:
         load_scenario(PAPER, ["controllers.nmpc.kind=mpcc"])
     assert str(info.value) == (
-        "--set: controllers.1: kind 'mpcc' is not one of pd, nmpc, inmpc (did you mean "
-        "'nmpc' or 'inmpc'?)"
+        "--set: controllers.1: kind 'mpcc' is not one of inmpc, nmpc, pd or module:Class (did "
+        "you mean 'nmpc' or 'inmpc'?)"
     )
 
 

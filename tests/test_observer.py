@@ -7,12 +7,11 @@ import pytest
 
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.control import make_controller
-from auvdp_cli.control.observer import DisturbanceObserver, body_force
+from auvdp_cli.control.observer import DisturbanceEstimate, DisturbanceObserver, body_force
 from auvdp_cli.experiment.metrics import TOLERANCE
 from auvdp_cli.model.vehicle import FALCON, rotation
-from auvdp_cli.scenario.controllers import DisturbanceEstimate
 from auvdp_cli.scenario.schema import ConfigError
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, step
 
 CURRENT = str(CONFIGS / "current.yaml")
 PAPER = str(CONFIGS / "paper.yaml")
@@ -82,8 +81,8 @@ def test_off_by_default_and_the_nlp_is_the_papers_at_zero_estimate(name: str) ->
     assert a.observer is None  # type: ignore[attr-defined]
     b = make_controller(est.controllers[0], est)
     e0 = np.asarray(plain.x0)
-    ua, _ = a.step(e0)
-    ub, info = b.step(e0)  # the first step: the estimate is still zero
+    ua, _ = step(a, e0)
+    ub, info = step(b, e0)  # the first step: the estimate is still zero
     assert np.all(info.w_hat == 0.0)
     assert np.allclose(ua, ub, atol=1e-9)
 

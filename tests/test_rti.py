@@ -21,7 +21,7 @@ from auvdp_cli.control.nlp.ocp import transcription
 from auvdp_cli.model.allocation import scenario_box
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import FALCON
-from tests.conftest import CONFIGS, STATES, TOL, tau_a_hand
+from tests.conftest import CONFIGS, STATES, TOL, step, tau_a_hand
 
 B = FALCON.B_matrix
 PAPER = str(CONFIGS / "paper.yaml")
@@ -54,8 +54,8 @@ def test_converged_iterations_find_ipopts_solution(name: str, k: int) -> None:
     ipopt, _ = load_and_build(name, "ipopt")
     rti, _ = build(name, f"controllers.{name}.solver_options.max_iter=80")
     e = STATES[k]
-    tau_ref = B @ ipopt.step(e)[0]
-    u, info = rti.step(e)
+    tau_ref = B @ step(ipopt, e)[0]
+    u, info = step(rti, e)
     assert info.success and not info.fallback and info.backend == "rti"
     assert np.allclose(B @ u, tau_ref, atol=0.1)
 
@@ -119,11 +119,11 @@ def test_softened_rows_are_exact_when_feasible() -> None:
     for k in range(1, 10):
         soft[first + (k - 1) * per + solver.ocp.nx : first + k * per] = True
     e, finished, worst = STATES[0], 0, 0.0
-    for step in range(30):
+    for sample in range(30):
         p = np.concatenate([e, np.zeros(3)])
         sol = solver.solve(p, None if solver.warm else ctrl._rollout(e, np.zeros(3)))
         assert sol.success
-        if solver.statistics.qp_status == 0 and step >= 5:  # a finished QP, warm
+        if solver.statistics.qp_status == 0 and sample >= 5:  # a finished QP, warm
             finished += 1
             g = rows(sol.x, p).full().ravel()
             worst = max(worst, np.max(np.maximum(g - nlp.ubg, nlp.lbg - g)[soft]))
@@ -158,7 +158,7 @@ def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, mo
     ):
         ctrl, _ = build("inmpc", *overrides)
         assert cache.compiled_libraries()[before:] == built
-        assert ctrl.step(STATES[1])[1].success
+        assert step(ctrl, STATES[1])[1].success
     assert built[0].stat().st_mtime_ns == stamp and sorted(tmp_path.glob("*.so")) == sorted(built)
 
 
@@ -167,7 +167,7 @@ def test_rated_cost_and_options() -> None:
     Hessian is a clear error."""
     ctrl, _ = build("inmpc", "controllers.inmpc.R_delta=[1e-3, 1e-3, 1e-2]")
     assert ctrl.solver.ocp.nx == 9
-    _, info = ctrl.step(STATES[1])
+    _, info = step(ctrl, STATES[1])
     assert info.success
     from auvdp_cli.errors import SolverError
 
@@ -176,7 +176,7 @@ def test_rated_cost_and_options() -> None:
     with pytest.raises(SolverError, match="hessian"):
         build("inmpc", "controllers.inmpc.solver_options.hessian=newton")
     ctrl, _ = build("nmpc", "controllers.nmpc.solver_options.hessian=exact")
-    assert ctrl.step(STATES[1])[1].success
+    assert step(ctrl, STATES[1])[1].success
 
 
 def test_convexified_keeps_a_definite_block_and_mends_an_indefinite_one() -> None:

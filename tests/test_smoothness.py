@@ -23,7 +23,7 @@ from auvdp_cli.experiment.smoothness import (
 )
 from auvdp_cli.model.vehicle import vehicle_of
 from auvdp_cli.scenario.load import load_scenario
-from tests.conftest import CONFIGS, STATES, build_controller, paper_scenario
+from tests.conftest import CONFIGS, STATES, build_controller, paper_scenario, step
 
 DT = 0.1
 
@@ -147,13 +147,13 @@ def test_zero_rate_weight_is_the_paper_controller(name: str) -> None:
     paper, _ = build_controller(name)
     zero, _ = build_controller(name, f"controllers.{name}.R_delta=[0, 0, 0]")
     for e in STATES:
-        u_paper, u_zero = paper.step(e)[0], zero.step(e)[0]
+        u_paper, u_zero = step(paper, e)[0], step(zero, e)[0]
         np.testing.assert_allclose(u_zero, u_paper, atol=1e-5 * 500)
 
 
 def test_previous_force_is_the_applied_one_and_a_reset_idles_it() -> None:
     ctrl, s = build_controller("inmpc", f"controllers.inmpc.R_delta={RATE}")
-    u, _ = ctrl.step(STATES[0])
+    u, _ = step(ctrl, STATES[0])
     np.testing.assert_allclose(ctrl._tau_prev, vehicle_of(s).B_matrix @ u)
     ctrl.reset()
     assert ctrl._tau_prev.tolist() == [0.0, 0.0, 0.0]
@@ -166,7 +166,7 @@ def test_a_larger_rate_weight_moves_the_first_force_towards_the_previous() -> No
     for w in (0.0, 0.1, 10.0):
         ctrl, s = build_controller("inmpc", f"controllers.inmpc.R_delta=[{w}, {w}, {w}]")
         ctrl._tau_prev = tau_prev
-        u, _ = ctrl.step(STATES[1])
+        u, _ = step(ctrl, STATES[1])
         gaps.append(np.linalg.norm(vehicle_of(s).B_matrix @ u - tau_prev))
     assert gaps[0] > gaps[1] > gaps[2]
 
@@ -182,7 +182,7 @@ def test_a_sweep_over_the_rate_weight_compiles_nothing_new(tmp_path, monkeypatch
         "inmpc", "controllers.inmpc.horizon=1", "controllers.inmpc.R_delta=[1, 2, 3]"
     )
     assert cache.compiled_libraries() == before
-    assert ctrl.step(STATES[1])[1].success
+    assert step(ctrl, STATES[1])[1].success
 
 
 #: the keys of an NMPC entry that are its cost (4a)/(19a); every other key, the constraints

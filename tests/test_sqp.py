@@ -12,7 +12,7 @@ from auvdp_cli.errors import SolverError
 from auvdp_cli.model.allocation import scenario_box
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import FALCON
-from tests.conftest import CONFIGS, STATES, TOL, build_controller, tau_a_hand
+from tests.conftest import CONFIGS, STATES, TOL, build_controller, step, tau_a_hand
 
 B = FALCON.B_matrix
 PAPER = str(CONFIGS / "paper.yaml")
@@ -70,5 +70,5 @@ def test_sqp_options_are_checked() -> None:
         build("nmpc", "controllers.nmpc.solver_options.hessian=bfgs")
     for hessian in ("convexified", "gauss-newton"):
         ctrl, _ = build("inmpc", f"controllers.inmpc.solver_options.hessian={hessian}")
-        _, info = ctrl.step(STATES[1])
+        _, info = step(ctrl, STATES[1])
         assert info.success and not info.fallback

@@ -54,13 +54,12 @@ from auvdp_cli.analysis.quantities import (
     lambda_sampled,
     roa_radius,
 )
-from auvdp_cli.control.incremental import derived_limits
+from auvdp_cli.control.incremental import INMPCSpec, derived_limits
 from auvdp_cli.errors import ConfigError, did_you_mean
 from auvdp_cli.experiment.trajectory import error_state
 from auvdp_cli.model.allocation import scenario_box
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import Vehicle, vehicle_of
-from auvdp_cli.scenario.controllers import INMPCSpec
 from auvdp_cli.scenario.schema import Scenario
 
 #: Relative tolerance of ``lhs <= rhs``.

@@ -1,24 +1,27 @@
-"""The controllers of the paper, built by one factory from a scenario's entries."""
+"""The controllers: each kind one class (:class:`Controller`), found by the name or the
+``module:Class`` that a scenario entry gives (:mod:`auvdp_cli.scenario.kinds`) and built by
+one factory."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
-
-from auvdp_cli.control.base import Controller, StepInfo
-from auvdp_cli.control.incremental import IncrementalNMPC
-from auvdp_cli.control.nmpc import NMPC
-from auvdp_cli.control.pd import PD
-from auvdp_cli.errors import ConfigError, did_you_mean
+from auvdp_cli.control.base import Controller, StepInfo, StepInput
+from auvdp_cli.errors import ConfigError
 from auvdp_cli.model.vehicle import Vehicle, vehicle_of
+from auvdp_cli.scenario import kinds
 from auvdp_cli.scenario.controllers import ControllerSpec
 from auvdp_cli.scenario.schema import Scenario
 
-REGISTRY: dict[str, Callable[[Any, Scenario, Vehicle], Controller]] = {
-    "pd": PD,
-    "nmpc": NMPC,
-    "inmpc": IncrementalNMPC,
-}
+
+def kind_of(spec: ControllerSpec) -> type[Controller]:
+    """The class of the kind an entry names."""
+    try:
+        cls = kinds.resolve(spec.kind)
+    except kinds.KindError as exc:
+        raise ConfigError([(f"controllers.{spec.name}.kind", str(exc))]) from None
+    if not issubclass(cls, Controller):
+        problem = f"{spec.kind!r} does not subclass auvdp_cli.control.Controller"
+        raise ConfigError([(f"controllers.{spec.name}.kind", problem)])
+    return cls
 
 
 def make_controller(
@@ -26,12 +29,7 @@ def make_controller(
 ) -> Controller:
     """Build the controller a scenario entry describes (its solver is built here, once),
     for the scenario's vehicle unless another nominal model is given."""
-    try:
-        factory = REGISTRY[spec.kind]
-    except KeyError:
-        hint = did_you_mean(spec.kind, list(REGISTRY))
-        raise ConfigError([("kind", f"unknown controller kind {spec.kind!r}{hint}")]) from None
-    return factory(spec, scenario, vehicle or vehicle_of(scenario))
+    return kind_of(spec)(spec, scenario, vehicle or vehicle_of(scenario))
 
 
-__all__ = ["REGISTRY", "Controller", "StepInfo", "make_controller"]
+__all__ = ["Controller", "StepInfo", "StepInput", "kind_of", "make_controller"]

@@ -1,11 +1,20 @@
-"""What every controller is: built once from the config, then stepped."""
+"""What every controller is: a kind built once from its scenario entry, then stepped with
+a :class:`StepInput` a sample, reporting a :class:`StepInfo`."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
+
+from auvdp_cli.scenario.controllers import ControllerSpec
+from auvdp_cli.scenario.kinds import ControllerKind
+
+if TYPE_CHECKING:
+    from auvdp_cli.model.vehicle import Vehicle
+    from auvdp_cli.scenario.schema import Scenario
 
 
 @dataclass(frozen=True)
@@ -48,20 +57,70 @@ class StepInfo:
     w_hat: np.ndarray | None = None
 
 
-class Controller(Protocol):
-    """A DP controller acting on the error state (the target at the origin).
+@dataclass(frozen=True)
+class StepInput:
+    """What a controller sees at one sample: a frozen record, so that new fields reach every
+    kind without changing any kind's signature.
 
-    ``step(e)`` takes the error state e = [x, y, psi, u, v, r] in the target frame, shape
-    (6,), and returns the m thrusts to apply over the next sampling period, shape (m,),
-    with a :class:`StepInfo`.
+    Attributes
+    ----------
+    t : float
+        The sample time, s.
+    x : ndarray of shape (6,)
+        The measured state [x, y, psi, u, v, r] (inertial pose, body velocity).
+    e : ndarray of shape (6,)
+        The error state to the reference, in the target frame (the target at the origin):
+        what the paper's controllers act on.
+    reference : ndarray of shape (H + 1, 3)
+        The reference pose [x, y, psi] (inertial) now and over the next H samples, H the
+        controller's :attr:`Controller.preview`: the fixed target repeated, for DP.
+    reference_velocity : ndarray of shape (H + 1, 3)
+        The reference's body velocity [u, v, r] over the same samples (zero for DP).
+    u_delivered : ndarray of shape (m,)
+        The thrust the thrusters delivered over the last sample period, N (zero at the
+        first sample): what was commanded, after saturation, lag and faults.
+    estimates : mapping of str to ndarray
+        Estimates that the scenario provides (a force or a current estimate); none today.
     """
 
-    name: str
-    kind: str
+    t: float
+    x: np.ndarray
+    e: np.ndarray
+    reference: np.ndarray
+    reference_velocity: np.ndarray
+    u_delivered: np.ndarray
+    estimates: Mapping[str, np.ndarray] = field(default_factory=dict)
+
+    @classmethod
+    def at(cls, e: np.ndarray, m: int, t: float = 0.0, preview: int = 0) -> StepInput:
+        """The input of a sample at the error state e with the target at the origin (so
+        that x = e) and nothing delivered yet: for a controller stepped by hand."""
+        e = np.asarray(e, dtype=float)
+        still = np.zeros((preview + 1, 3))
+        return cls(t, e, e, still, still, np.zeros(m))
+
+
+class Controller(ControllerKind):
+    """The base of every controller kind, the built-in ones and a plug-in's.
+
+    A kind is one class. ``Spec`` is the pydantic record of its scenario entry's keys (a
+    subclass of :class:`~auvdp_cli.scenario.controllers.ControllerSpec`); the kind is built
+    as ``Kind(spec, scenario, vehicle)`` (once, before its runs), :meth:`reset` before each
+    run and :meth:`step` once a sample. ``colour`` is its lines' colour in the figures
+    (None: the next free one); :attr:`preview` the samples of reference it needs beyond the
+    current one.
+    """
+
+    colour: ClassVar[str | None] = None
+
+    def __init__(self, spec: ControllerSpec, scenario: Scenario, vehicle: Vehicle) -> None:
+        self.spec, self.name, self.kind = spec, spec.name, spec.kind
+        self.preview = 0
 
     def reset(self) -> None:
         """Forget warm starts and previous commands before a new run."""
 
-    def step(self, e: np.ndarray) -> tuple[np.ndarray, StepInfo]:
-        """Thrusts u (m,) in N for the error state e (6,)."""
-        ...
+    def step(self, inp: StepInput) -> tuple[np.ndarray, StepInfo]:
+        """The m thrusts to apply over the next sampling period, N, and what the step
+        reports."""
+        raise NotImplementedError(f"{type(self).__name__}.step")

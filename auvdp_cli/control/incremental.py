@@ -12,12 +12,34 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from pydantic import Field
 
-from auvdp_cli.control.nmpc import NMPC, Symbolic, _Constraints
+from auvdp_cli.control.nmpc import NMPC, NMPCSpec, Symbolic, _Constraints
 from auvdp_cli.model.allocation import allocate, scenario_box
 from auvdp_cli.model.vehicle import NTAU, Vehicle
-from auvdp_cli.scenario.controllers import INMPCSpec
 from auvdp_cli.scenario.schema import Scenario
+from auvdp_cli.scenario.values import Positive
+
+
+class INMPCSpec(NMPCSpec):
+    """Problem (19): forces as decision variables with the incremental input constraints."""
+
+    kind: str = Field(
+        description="`inmpc`: problem (19), forces as decision variables with the "
+        "incremental input constraints"
+    )
+    H: Positive = Field(200.0, description="bound of (19d), ||f(x, tau)||_inf <= H")
+    tau_max: Positive | None = Field(
+        None,
+        description="|tau_i| <= tau_max (19c); none: u_max / ||B+||_inf (318.1 with the "
+        "default limits), eq. (11), following the limits",
+    )
+    dtau_max: Positive | None = Field(
+        None,
+        description="|tau_i(t_k) - tau_i(t_k-1)| <= dtau_max (19e); none: du_max / "
+        "(2 ||B+||_inf) (31.8 with the default limits), the first term of (21), following "
+        "the limits",
+    )
 
 
 def derived_limits(spec: INMPCSpec, scenario: Scenario, vehicle: Vehicle) -> tuple[float, float]:
@@ -34,7 +56,9 @@ def derived_limits(spec: INMPCSpec, scenario: Scenario, vehicle: Vehicle) -> tup
 class IncrementalNMPC(NMPC):
     """Problem (19): forces as decision variables, thrusts by pseudo-inverse allocation."""
 
-    kind = "inmpc"
+    Spec = INMPCSpec
+    colour = "red"
+    code_name = "inmpc"
 
     def __init__(self, spec: INMPCSpec, scenario: Scenario, vehicle: Vehicle) -> None:
         self.tau_max, self.dtau_max = derived_limits(spec, scenario, vehicle)

@@ -32,15 +32,16 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar, Literal, Union
 
 import casadi as ca
 import numpy as np
+from pydantic import Field
 
-from auvdp_cli.control.base import StepInfo
+from auvdp_cli.control.base import Controller, StepInfo, StepInput
 from auvdp_cli.control.nlp.backends import NLPSolver, make_solver
 from auvdp_cli.control.nlp.ocp import StageOCP
-from auvdp_cli.control.observer import DisturbanceObserver, body_force
+from auvdp_cli.control.observer import DisturbanceEstimate, DisturbanceObserver, body_force
 from auvdp_cli.model.allocation import (
     attainable_set,
     least_norm_thrusts,
@@ -48,8 +49,82 @@ from auvdp_cli.model.allocation import (
 )
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import NTAU, NX, Vehicle
-from auvdp_cli.scenario.controllers import NMPCSpec
+from auvdp_cli.scenario.controllers import ControllerSpec
 from auvdp_cli.scenario.schema import Scenario, as_matrix
+from auvdp_cli.scenario.values import P6, Q6, R3, Positive, R3Semi, Record
+
+
+class Prediction(Record):
+    """The NMPC's internal discretization of (3)."""
+
+    method: Literal["rk4", "euler"] = Field(
+        "rk4", description="the NMPC's own discretization of (3): `rk4` or `euler`"
+    )
+    substeps: int = Field(
+        1, ge=1, description="integration steps of the prediction per sampling period"
+    )
+
+
+class NMPCSpec(ControllerSpec):
+    """Problem (4): thrusts as decision variables, |u_i| <= u_max, contraction (4d)."""
+
+    kind: str = Field(
+        description="`nmpc`: problem (4), thrusts as decision variables, |u_i| <= u_max, "
+        "contraction (4d)"
+    )
+    horizon: int = Field(5, ge=1, description="prediction horizon N, samples; the horizon T = N dt")
+    Q: Q6 = Field([1e4, 1e4, 1e2, 1e1, 1e1, 1e1], description="6x6 state weight (the paper's)")
+    R: R3 = Field(
+        [5e-3, 5e-3, 5e-2],
+        description="3x3 weight of the generalized force tau (tau = B u for `nmpc`; the paper's)",
+    )
+    P: P6 = Field(
+        [1e3, 1e3, 1e1, 1.0, 1.0, 1.0],
+        description="6x6 terminal weight (Q_f of Section V; the paper's)",
+    )
+    R_delta: R3Semi | None = Field(
+        None,
+        description="rate weight: adds dt sum_k |tau_k - tau_k-1|^2 to the cost, over the "
+        "horizon, with tau_-1 the force applied at the previous sample (3 diagonal entries or "
+        "3x3, may be zero); a remedy for chattering that changes no constraint and no "
+        "guarantee (docs/explanation/smoothness.md); a parameter of the compiled code; "
+        "none: the paper's cost",
+    )
+    prediction: Prediction = Field(Prediction(), description="the NMPC's own discretization of (3)")
+    solver: Literal["sqp", "rti", "ipopt"] = Field(
+        "sqp",
+        description="NLP backend: `sqp` (SQP with the exact Hessian and HPIPM), `rti` "
+        "(real-time iteration: one Gauss-Newton QP a sample with HPIPM from the shifted "
+        "previous solution, the rows a linearization can make infeasible softened), both on "
+        "the C engine, or `ipopt` (the reference, every row hard); all three solve the one "
+        "stage-wise NLP. `sqp` and `rti` run stage code compiled once whatever the horizon "
+        "and dt, and check the first stage's constraints exactly before a step is applied, "
+        "with fallback to h(x); without a C compiler they run `ipopt`, with a warning. See "
+        "auvdp_cli/control/nlp/backends.py",
+    )
+    solver_options: dict[str, Union[bool, int, float, str]] = Field(
+        default_factory=dict,
+        description="options of the backend's solver, e.g. for `ipopt` `{max_iter: 50, tol: "
+        "1e-6}`; for `sqp` `max_iter` (iterations a sample, default 4), `max_iter_cold` "
+        "(those of a sample without a warm start, with a line search, default 20), `tol`, "
+        "`tol_stage0`, `qp_iter_max`, `hessian` (`exact`, `convexified` or `gauss-newton`); "
+        "for `rti` `max_iter` (K, the QPs a sample, default 1), `penalty` (the exact L1 weight "
+        "of the softened rows, such as (19d) beyond the first stage), `tol_stage0`, "
+        "`qp_iter_max`, `hessian` (`gauss-newton` or `exact`) (SQPOptions and RTIOptions in "
+        "auvdp_cli/control/nlp/engine.py)",
+    )
+    disturbance_estimate: DisturbanceEstimate | None = Field(
+        None,
+        description="offset-free NMPC: `{gain: L, limit: N}` estimates a constant external "
+        "force w_hat (target frame) and feeds it to the prediction model and h(x); `{}` turns "
+        "it on with the defaults; none: off",
+    )
+    max_solve_time: Positive | None = Field(
+        None,
+        description="time budget of a step, s: a solve that takes longer is not applied; the "
+        "step applies the auxiliary law and is logged as a fallback",
+    )
+
 
 Symbolic = Any  # ca.SX or ca.MX expression
 
@@ -74,7 +149,7 @@ class _Constraints:
         self.soft += [soft] * n
 
 
-class NMPC:
+class NMPC(Controller):
     """Problem (4): the forces over the horizon decide within the attainable set of the
     thrusts u_min <= u <= u_max (4c), the contraction (4d).
 
@@ -83,16 +158,18 @@ class NMPC:
     first force becomes thrusts (:meth:`_thrusts`), and the candidate solution.
     """
 
-    kind = "nmpc"
+    Spec: ClassVar[type[ControllerSpec]] = NMPCSpec
+    colour = "blue"
+    code_name: ClassVar[str] = "nmpc"  # of the NLP's functions and compiled code
+    spec: NMPCSpec
 
     def __init__(self, spec: NMPCSpec, scenario: Scenario, vehicle: Vehicle) -> None:
-        self.name = spec.name
-        self.spec = spec
+        super().__init__(spec, scenario, vehicle)
         self.vehicle = vehicle
         self.dt = scenario.dt
         self.box = scenario_box(scenario)
         self.law = AuxiliaryLaw(vehicle, scenario.auxiliary)
-        self.horizon = spec.horizon
+        self.horizon = self.preview = spec.horizon
         self.backend = spec.solver
         self.nz = NTAU  # a stage decides the force tau, in input-scale units
         self.predict = vehicle.discretize(
@@ -110,7 +187,11 @@ class NMPC:
         self.ocp = self.stage_ocp()
         self._roll = self._rollout_function()
         self.solver: NLPSolver = make_solver(
-            self.backend, f"{self.kind}_{self.name}", self.ocp, self.horizon, spec.solver_options
+            self.backend,
+            f"{self.code_name}_{self.name}",
+            self.ocp,
+            self.horizon,
+            spec.solver_options,
         )
         self.reset()
 
@@ -256,7 +337,7 @@ class NMPC:
             "initial", [p, constants], [x0, ca.vertcat(p[NX : NX + NTAU], constants)]
         )
         return StageOCP(
-            name=f"{self.kind}{'_rated' if self.rated else ''}",
+            name=f"{self.code_name}{'_rated' if self.rated else ''}",
             first=functions[0],
             stage=functions[1],
             terminal=terminal,
@@ -303,13 +384,13 @@ class NMPC:
         guess = ca.vec(blocks)
         return ca.Function("candidate_rollout", [x0, w0], [guess])
 
-    def step(self, e: np.ndarray) -> tuple[np.ndarray, StepInfo]:
-        """Solve the NLP at the error state e (6,); thrusts of the first stage.
+    def step(self, inp: StepInput) -> tuple[np.ndarray, StepInfo]:
+        """Solve the NLP at the error state inp.e (6,); thrusts of the first stage.
 
         The solver starts from its previous solution shifted by one stage, or after a
         reset (or a failure) from the rolled-out candidate.
         """
-        e = np.asarray(e, dtype=float)
+        e = np.asarray(inp.e, dtype=float)
         w_hat = np.zeros(NTAU) if self.observer is None else self.observer.update(e)
         start = time.perf_counter()  # the solve's time includes its start
         guess = None if self.solver.warm else self._rollout(e, w_hat)

@@ -21,11 +21,14 @@ constant residual.
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import casadi as ca
 import numpy as np
+from pydantic import Field
 
 from auvdp_cli.model.vehicle import NTAU, Vehicle, rotation
-from auvdp_cli.scenario.controllers import DisturbanceEstimate
+from auvdp_cli.scenario.values import Positive, Record
 
 
 def body_force(w_hat, psi):
@@ -33,6 +36,18 @@ def body_force(w_hat, psi):
     if isinstance(psi, ca.SX | ca.MX):
         return ca.mtimes(rotation(psi).T, w_hat)
     return rotation(float(psi)).T @ np.asarray(w_hat, dtype=float)
+
+
+class DisturbanceEstimate(Record):
+    """An estimate w_hat of a constant external force, fed to the NMPC's prediction model
+    and h(x) for offset-free DP (see auvdp_cli/control/observer.py)."""
+
+    gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = Field(
+        0.2, description="observer gain L in (0, 1]; 1: a constant force in one sample"
+    )
+    limit: Positive | None = Field(
+        None, description="clamps each component, |w_hat_i| <= limit, N and N m; none: no clamp"
+    )
 
 
 class DisturbanceObserver:

@@ -5,24 +5,35 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from pydantic import Field
 
-from auvdp_cli.control.base import StepInfo
+from auvdp_cli.control.base import Controller, StepInfo, StepInput
 from auvdp_cli.control.integral import IntegralTerm
 from auvdp_cli.model.allocation import allocate, scenario_box
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import Vehicle
-from auvdp_cli.scenario.controllers import PDSpec
+from auvdp_cli.scenario.controllers import ControllerSpec
 from auvdp_cli.scenario.schema import Scenario
 
 
-class PD:
+class PDSpec(ControllerSpec):
+    """The multivariate nonlinear PD law (5) with allocation (10), saturated to u_max."""
+
+    kind: str = Field(
+        description="`pd`: the multivariate nonlinear PD law (5) with allocation (10), "
+        "saturated to u_max"
+    )
+
+
+class PD(Controller):
     """u = sat(B+ tau_a(x)) into the thrust box: the auxiliary law alone, the paper's baseline (with
     ``auxiliary.ki`` > 0 the PID-type law: tau_a(x) + tau_i)."""
 
-    kind = "pd"
+    Spec = PDSpec
+    colour = "black"
 
     def __init__(self, spec: PDSpec, scenario: Scenario, vehicle: Vehicle) -> None:
-        self.name = spec.name
+        super().__init__(spec, scenario, vehicle)
         self.vehicle = vehicle
         self.box = scenario_box(scenario)
         self.law = AuxiliaryLaw(vehicle, scenario.auxiliary)
@@ -32,9 +43,9 @@ class PD:
         """Zero the integral term (the PD law itself is static)."""
         self.integral.reset()
 
-    def step(self, e: np.ndarray) -> tuple[np.ndarray, StepInfo]:
-        """Thrusts for the error state e (6,)."""
-        start = time.perf_counter()
+    def step(self, inp: StepInput) -> tuple[np.ndarray, StepInfo]:
+        """Thrusts for the error state inp.e (6,)."""
+        start, e = time.perf_counter(), inp.e
         tau_a = self.law.tau(e)
         u = allocate(self.vehicle, tau_a + self.integral.force(e), self.box)
         self.integral.update(e)

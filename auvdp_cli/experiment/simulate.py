@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from auvdp_cli.control.base import Controller
+from auvdp_cli.control.base import Controller, StepInput
 from auvdp_cli.experiment import interrupt
 from auvdp_cli.experiment.trajectory import Trajectory, error_state
 from auvdp_cli.model.allocation import generalized_force
@@ -60,13 +60,20 @@ def simulate(
     status = "ok"
     controller.reset()
     plant.reset()
+    reference = np.tile(target, (controller.preview + 1, 1))  # DP: the target, held
+    reference.setflags(write=False)
+    still = np.zeros_like(reference)
+    still.setflags(write=False)
+    nothing = np.zeros(vehicle.n_thrusters)
     k = 0
     with interrupt.closed_loop():
         for k in range(K):
             t = k * scenario.dt
             log.x_meas[k] = plant.measure(log.x[k])
             e = error_state(log.x_meas[k], target)
-            log.u[k], info = controller.step(e)
+            delivered = log.u_delivered[k - 1] if k > 0 else nothing
+            inp = StepInput(t, log.x_meas[k].copy(), e, reference, still, delivered.copy())
+            log.u[k], info = controller.step(inp)
             tau = generalized_force(vehicle, log.u[k])
             log.V[k] = law.lyapunov(e)
             log.rate[k] = law.lyapunov_rate(e, tau)

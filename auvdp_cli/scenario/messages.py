@@ -13,13 +13,18 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from auvdp_cli.errors import did_you_mean
-from auvdp_cli.scenario.controllers import KINDS
-from auvdp_cli.scenario.schema import Scenario
+from auvdp_cli.scenario import kinds
+from auvdp_cli.scenario.schema import KIND_ERROR, Scenario
 from auvdp_cli.scenario.values import _show
 
 
 def _entry_model(entry: Any) -> type[BaseModel] | None:
-    return KINDS.get(str(entry.get("kind"))) if isinstance(entry, dict) else None
+    if not isinstance(entry, dict):
+        return None
+    try:
+        return kinds.spec_of(str(entry.get("kind")))
+    except kinds.KindError:
+        return None
 
 
 def model_at(path: Sequence[Any], data: dict[str, Any]) -> type[BaseModel] | None:
@@ -147,7 +152,7 @@ def _steps(err: Any, data: dict[str, Any]) -> tuple[tuple[bool, Any], ...]:
             continue  # pydantic's mark of a wrong key (the part before it)
         if (
             isinstance(part, str)
-            and part in KINDS
+            and part in kinds.names()
             and keys[:1] == ["controllers"]
             and len(keys) == 2
         ):
@@ -235,7 +240,7 @@ def _problem(entry: _Entry | Problem, data: dict[str, Any]) -> Problem:
         return entry
     keys = entry.keys()
     subject = tuple(keys)
-    if entry.err["type"] in ("union_tag_invalid", "union_tag_not_found"):
+    if entry.err["type"] in ("union_tag_invalid", "union_tag_not_found", KIND_ERROR):
         subject += ("kind",)  # the kind is wrong, not the entry: an override of it counts
     if entry.err["loc"][-1:] == ("[key]",):
         message = f"expected a text as the key, got {_show(entry.err.get('input'))}"
@@ -288,9 +293,12 @@ def _message(err: Any, loc: list[Any], data: dict[str, Any]) -> str:
         return f"unknown key{hint}" + ("" if hint or not known else f"; known: {', '.join(known)}")
     if kind == "missing":
         return "required key is missing"
+    if kind == KIND_ERROR:
+        return str(err["msg"])
     if kind == "union_tag_invalid" or kind == "union_tag_not_found":
         got = value.get("kind") if isinstance(value, dict) else value
-        return f"kind {got!r} is not one of {', '.join(KINDS)}{did_you_mean(str(got), list(KINDS))}"
+        known = kinds.names()
+        return f"kind {got!r} is not one of {', '.join(known)}{did_you_mean(str(got), known)}"
     meaning = MEANING.get(_schema_path(loc, data))
     if kind in ("too_short", "too_long"):
         got = (err.get("ctx") or {}).get(

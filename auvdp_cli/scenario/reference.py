@@ -19,8 +19,8 @@ import annotated_types as at
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
-from auvdp_cli.scenario import ceilings
-from auvdp_cli.scenario.controllers import KINDS, ControllerSpec
+from auvdp_cli.scenario import ceilings, kinds
+from auvdp_cli.scenario.controllers import ControllerSpec
 from auvdp_cli.scenario.schema import Scenario
 from auvdp_cli.scenario.values import P6, Q6, R3, Gain, PerThruster, SafeName
 
@@ -233,7 +233,7 @@ def rows(
         yield _row(key, field)._replace(meaning=_text(field.description))
         entry = _entries(field.annotation)
         record = _record(field.annotation)
-        if entry is not None and entry not in KINDS.values():
+        if entry is not None and not issubclass(entry, ControllerSpec):
             yield from rows(entry, f"{key}.{INDEX}")
         elif record is not None and entry is None:
             yield from rows(record, key)
@@ -266,13 +266,20 @@ def _sections() -> Iterator[str]:
     yield from _controller_sections()
 
 
+def _installed() -> dict[str, type[ControllerSpec]]:
+    """The installed kinds' Specs, a parent before the kinds that extend it."""
+    specs = {name: kinds.spec_of(name) for name in kinds.names()}
+    return dict(sorted(specs.items(), key=lambda item: len(item[1].__mro__)))
+
+
 def _controller_sections() -> Iterator[str]:
     common = frozenset(ControllerSpec.model_fields)
-    kinds = " or ".join(f"`{k}`" for k in KINDS)
+    KINDS = _installed()
+    choices = " or ".join(f"`{k}`" for k in KINDS) + " (or `module:Class`)"
     field = Scenario.model_fields["controllers"]
     yield f"## `controllers` entries\n\n{_sentence(field.description)} Keys of every entry:\n"
     head = [
-        r._replace(type=kinds) if r.key == f"`{ENTRY}.kind`" else r
+        r._replace(type=choices) if r.key == f"`{ENTRY}.kind`" else r
         for r in rows(ControllerSpec, ENTRY)
     ]
     yield _table(head)

@@ -18,12 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from auvdp_cli.control import make_controller
-from auvdp_cli.control.incremental import derived_limits
+from auvdp_cli.control import StepInput, make_controller
+from auvdp_cli.control.incremental import INMPCSpec, derived_limits
+from auvdp_cli.control.nmpc import NMPCSpec
 from auvdp_cli.experiment.run import run_controller
 from auvdp_cli.experiment.trajectory import Trajectory
 from auvdp_cli.model.vehicle import vehicle_of
-from auvdp_cli.scenario.controllers import INMPCSpec, NMPCSpec
 from auvdp_cli.scenario.load import load_scenario
 from auvdp_cli.scenario.schema import Scenario
 
@@ -132,7 +132,7 @@ def resolve_gap(tr: Trajectory, scenario: Scenario, kind: str, window: int = WIN
     worst = 0.0
     for step in range(window):
         controller.reset()
-        u, info = controller.step(e[step])
+        u, info = controller.step(StepInput.at(e[step], vehicle.n_thrusters))
         if not info.fallback:
             worst = max(worst, float(np.abs(vehicle.B_matrix @ u - tr.tau[step]).max()))
     return worst

@@ -145,7 +145,7 @@ def summary_rows(runs: Sequence[Trajectory]) -> list[dict[str, Any]]:
 def run_conditions(run: Trajectory) -> dict[str, int]:
     """Which of the paper's conditions hold for a stored run's own scenario."""
     scenario = scenario_from_dict(run.config, source=f"run {run.name}")
-    return condition_flags(scenario, run.name if run.controller == "inmpc" else None)
+    return condition_flags(scenario, run.name)
 
 
 def refuse_foreign_results(scenario: Scenario, out_dir: Path) -> None:
@@ -246,7 +246,7 @@ def sweep_failures(
     """The conditions of the paper that fail at some run of the study: (equation, runs
     where it fails, runs)."""
     _, points = plan_sweep(scenario, grids, zips)
-    flags = [point_conditions(p) for p in points]
+    flags = [f for f in map(point_conditions, points) if f]  # {}: not a valid run
     failures = [
         (eq, sum(1 for f in flags if not f[column]), len(flags))
         for eq, column in FLAG_COLUMNS.items()

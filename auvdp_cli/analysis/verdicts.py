@@ -7,6 +7,7 @@ import json
 import math
 
 from auvdp_cli.analysis.conditions import Report, check_scenario
+from auvdp_cli.control.incremental import INMPCSpec
 from auvdp_cli.scenario.schema import Scenario
 
 #: the summary columns of :func:`condition_flags`, one per condition of the paper
@@ -24,7 +25,10 @@ def condition_flags(scenario: Scenario, controller: str | None = None) -> dict[s
     """Which of the conditions (11), (12), (17), (21), (31), (32) hold for a run's
     scenario, 1 or 0 per summary column of :data:`FLAG_COLUMNS` (``controller``: the inmpc
     entry whose tau_max, dtau_max and H count, as in :func:`check_scenario`). Computed
-    once per distinct scenario in this process."""
+    once per distinct scenario in this process; a ``controller`` that is no inmpc entry
+    counts as none."""
+    if not any(c.name == controller and isinstance(c, INMPCSpec) for c in scenario.controllers):
+        controller = None
     key = json.dumps([scenario.to_dict(), controller], sort_keys=True)
     if key not in _FLAGS:
         report = check_scenario(scenario, controller=controller)

@@ -30,19 +30,16 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from auvdp_cli.control import make_controller
+from auvdp_cli.control import kind_of, make_controller
 from auvdp_cli.control.base import Controller
-from auvdp_cli.control.incremental import derived_limits
 from auvdp_cli.control.nlp.backends import BACKENDS
 from auvdp_cli.experiment.metrics import compute_metrics
 from auvdp_cli.experiment.simulate import simulate
 from auvdp_cli.experiment.trajectory import Trajectory
-from auvdp_cli.model.allocation import scenario_box
 from auvdp_cli.model.vehicle import vehicle_of
 from auvdp_cli.scenario.load import load_scenario
 from auvdp_cli.scenario.schema import Scenario, as_matrix
 
-CONTROLLERS = ("nmpc", "inmpc")
 REFERENCE = "ipopt"
 
 
@@ -322,24 +319,13 @@ def summarize(
 
 def stage0_held(traj: Trajectory, scenario: Scenario, spec: Any, tol: float = 1e-6) -> np.ndarray:
     """Per step, whether the applied input satisfied the exact first-stage constraints at
-    the measured state (within ``tol`` in each constraint's units): the thrust box (4c)
-    and the contraction (4d)/(19f) against the h(x) the step reported, and for ``inmpc``
-    (19c), (19d) at stage 0 and (19e). Shape (K,)."""
-    box = scenario_box(scenario)
-    ok = np.all((traj.u <= box.hi + tol) & (traj.u >= box.lo - tol), axis=1)
-    ok &= traj.lyapunov_rate - traj.lyapunov_rate_aux <= tol
-    if spec.kind == "inmpc":
-        vehicle = vehicle_of(scenario)
-        tau_max, dtau_max = derived_limits(spec, scenario, vehicle)
-        xdot = np.array(
-            [
-                vehicle.dynamics(e, t, np.zeros(3)).full().ravel()
-                for e, t in zip(traj.x_meas, traj.tau, strict=True)
-            ]
-        )
-        ok &= np.max(np.abs(traj.tau), axis=1) <= tau_max + tol
-        ok &= np.max(np.abs(xdot), axis=1) <= spec.H + tol
-        ok &= np.max(np.abs(traj.tau - traj.h), axis=1) <= dtau_max + tol
+    the measured state (within ``tol`` in each constraint's units): the kind's own
+    (``Controller.residuals``: the thrust box (4c) and the contraction (4d)/(19f) against
+    the h(x) the step reported, and for ``inmpc`` (19c), (19d) at stage 0 and (19e)).
+    Shape (K,)."""
+    ok = np.ones(traj.u.shape[0], dtype=bool)
+    for excess in kind_of(spec).residuals(traj, scenario, spec).values():
+        ok &= ~(excess > tol)  # NaN: the row does not apply at that step
     return ok
 
 
@@ -370,28 +356,18 @@ def closed_loop_cost(traj: Trajectory, spec: Any) -> float:
 
 
 def residuals(traj: Trajectory, scenario: Scenario, spec: Any) -> dict[str, float]:
-    """Largest violation of each constraint over the run (<= 0: held), in its units.
-
-    ``u``: the largest excess of a thrust over its limit, u_i - u_max_i or u_min_i - u_i
-    (N); ``contraction``: max of dV/dx f(x, tau) - dV/dx f(x, h(x)) over the non-fallback
-    steps (W); for ``inmpc`` also ``du``: max |Delta u_i| -
-    du_max (N), ``dtau``: max |tau - h(x)| - Delta tau_max (19e), ``tau``: max
-    |tau_i| - tau_max (19c). h(x) is the one each step reported using.
-    """
-    solved = ~traj.fallback
-    box = scenario_box(scenario)
-    rate_gap = traj.lyapunov_rate - traj.lyapunov_rate_aux
+    """Largest violation of each constraint over the run (<= 0: held), in its units: the
+    kind's own (``Controller.residuals``: ``u`` the thrust box (N), ``contraction`` (W) over
+    the non-fallback steps, for ``inmpc`` ``tau`` (19c), ``f`` (19d) and ``dtau`` (19e)),
+    and ``du``, max |Delta u_i| - du_max (N), for a kind whose closed loop follows
+    ``limits.du_max`` (one that imposes it)."""
+    kind = kind_of(spec)
     out = {
-        "u": float(np.max(np.maximum(traj.u - box.hi, box.lo - traj.u))),
-        "contraction": float(rate_gap[solved].max(initial=-np.inf)),
+        name: float(np.nanmax(excess, initial=-np.inf))
+        for name, excess in kind.residuals(traj, scenario, spec).items()
     }
-    if spec.kind == "inmpc":
-        tau_max, dtau_max = derived_limits(spec, scenario, vehicle_of(scenario))
-        out |= {
-            "du": float(np.abs(traj.du).max(initial=0.0) - scenario.limits.du_max),
-            "dtau": float(np.abs(traj.tau - traj.h)[solved].max(initial=-np.inf) - dtau_max),
-            "tau": float(np.abs(traj.tau).max() - tau_max),
-        }
+    if "limits.du_max" not in kind.unused_keys(spec.model_dump()):
+        out["du"] = float(np.abs(traj.du).max(initial=0.0) - scenario.limits.du_max)
     return out
 
 
@@ -549,12 +525,13 @@ def _peer_lines(result: BenchResult) -> list[str]:
 
 
 def controller_names(scenario: Scenario) -> dict[str, str]:
-    """The entry name of the first nmpc and inmpc entries, by kind."""
+    """The entry name of the first entry of each kind that runs on NLP backends
+    (``Controller.backends``), by kind."""
     names: dict[str, str] = {}
     for spec in scenario.controllers:
-        if spec.kind in CONTROLLERS and spec.kind not in names:
+        if kind_of(spec).backends and spec.kind not in names:
             names[spec.kind] = spec.name
-    return {k: names[k] for k in CONTROLLERS if k in names}
+    return names
 
 
 def with_backend(

@@ -12,16 +12,26 @@ from auvdp_cli.scenario.controllers import ControllerSpec
 from auvdp_cli.scenario.schema import Scenario
 
 
+def kind_named(kind: str) -> type[Controller]:
+    """The class of a kind by the name or ``module:Class`` an entry gives.
+
+    Raises
+    ------
+    KindError
+        If it names no controller kind, or one that does not subclass :class:`Controller`.
+    """
+    cls = kinds.resolve(kind)
+    if not issubclass(cls, Controller):
+        raise kinds.KindError(f"kind {kind!r} does not subclass auvdp_cli.control.Controller")
+    return cls
+
+
 def kind_of(spec: ControllerSpec) -> type[Controller]:
     """The class of the kind an entry names."""
     try:
-        cls = kinds.resolve(spec.kind)
+        return kind_named(spec.kind)
     except kinds.KindError as exc:
         raise ConfigError([(f"controllers.{spec.name}.kind", str(exc))]) from None
-    if not issubclass(cls, Controller):
-        problem = f"{spec.kind!r} does not subclass auvdp_cli.control.Controller"
-        raise ConfigError([(f"controllers.{spec.name}.kind", problem)])
-    return cls
 
 
 def make_controller(
@@ -32,4 +42,4 @@ def make_controller(
     return kind_of(spec)(spec, scenario, vehicle or vehicle_of(scenario))
 
 
-__all__ = ["Controller", "StepInfo", "StepInput", "kind_of", "make_controller"]
+__all__ = ["Controller", "StepInfo", "StepInput", "kind_named", "kind_of", "make_controller"]

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from auvdp_cli.model.allocation import scenario_box
 from auvdp_cli.scenario.controllers import ControllerSpec
 from auvdp_cli.scenario.kinds import ControllerKind
 
@@ -112,6 +113,25 @@ class Controller(ControllerKind):
     """
 
     colour: ClassVar[str | None] = None
+    #: whether the paper's conditions (``auvdp check``) speak of this kind
+    theory: ClassVar[bool] = False
+    #: the NLP backends it runs on, which ``auvdp bench`` times (none: a control law)
+    backends: ClassVar[tuple[str, ...]] = ()
+
+    @classmethod
+    def unused_keys(cls, entry: Mapping[str, Any]) -> dict[str, tuple[str, str]]:
+        """The scenario keys that do not change the closed loop of this entry (a resolved
+        entry, as plain data): the kind only measures its runs against them. Each key maps
+        to why and to what to sweep instead. None by default: any key may change it."""
+        return {}
+
+    @classmethod
+    def residuals(cls, run: Any, scenario: Scenario, spec: ControllerSpec) -> dict[str, np.ndarray]:
+        """Per step of a run (a Trajectory), the excess of each constraint the kind imposes
+        on its applied input at the measured state (<= 0: held; NaN where it does not
+        apply), in the constraint's units; by default ``u``, the thrust box (N)."""
+        box = scenario_box(scenario)
+        return {"u": np.max(np.maximum(run.u - box.hi, box.lo - run.u), axis=1)}
 
     def __init__(self, spec: ControllerSpec, scenario: Scenario, vehicle: Vehicle) -> None:
         self.spec, self.name, self.kind = spec, spec.name, spec.kind

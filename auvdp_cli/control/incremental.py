@@ -8,6 +8,7 @@ Delta tau_max (19e) and the contraction (19f).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import casadi as ca
@@ -16,7 +17,8 @@ from pydantic import Field
 
 from auvdp_cli.control.nmpc import NMPC, NMPCSpec, Symbolic, _Constraints
 from auvdp_cli.model.allocation import allocate, scenario_box
-from auvdp_cli.model.vehicle import NTAU, Vehicle
+from auvdp_cli.model.vehicle import NTAU, Vehicle, vehicle_of
+from auvdp_cli.scenario.controllers import ControllerSpec
 from auvdp_cli.scenario.schema import Scenario
 from auvdp_cli.scenario.values import Positive
 
@@ -59,6 +61,37 @@ class IncrementalNMPC(NMPC):
     Spec = INMPCSpec
     colour = "red"
     code_name = "inmpc"
+
+    @classmethod
+    def unused_keys(cls, entry: Mapping[str, Any]) -> dict[str, tuple[str, str]]:
+        """``limits.du_max`` when ``dtau_max`` is pinned; ``limits.u_max`` and ``u_min``
+        when ``tau_max`` is (its thrusts are B+ tau, bounded through tau_max alone)."""
+        unused: dict[str, tuple[str, str]] = {}
+        for pinned, keys in (("dtau_max", ["du_max"]), ("tau_max", ["u_max", "u_min"])):
+            if entry.get(pinned) is not None:
+                why = f"{entry['name']} pins {pinned} = {entry[pinned]:g}, which does not follow it"
+                fix = f"free it: --set controllers.{entry['name']}.{pinned}=null"
+                unused |= {f"limits.{key}": (why, fix) for key in keys}
+        return unused
+
+    @classmethod
+    def residuals(cls, run: Any, scenario: Scenario, spec: ControllerSpec) -> dict[str, np.ndarray]:
+        """(4c) and (19f) as for ``nmpc``, and the rows of (19) at stage 0: ``tau``,
+        max |tau_i| - tau_max (19c); ``f``, max |f(x, tau)|_i - H at the measured state
+        (19d); ``dtau``, max |tau - h(x)|_i - Delta tau_max (19e) (NaN on fallback steps)."""
+        assert isinstance(spec, INMPCSpec)
+        vehicle = vehicle_of(scenario)
+        tau_max, dtau_max = derived_limits(spec, scenario, vehicle)
+        n = run.tau.shape[0]
+        zero = np.zeros((NTAU, n))
+        xdot = np.asarray(vehicle.dynamics.map(n)(run.x_meas.T, run.tau.T, zero)).T
+        dtau = np.where(run.fallback, np.nan, np.abs(run.tau - run.h).max(axis=1) - dtau_max)
+        return {
+            **super().residuals(run, scenario, spec),
+            "tau": np.abs(run.tau).max(axis=1) - tau_max,
+            "f": np.abs(xdot).max(axis=1) - spec.H,
+            "dtau": dtau,
+        }
 
     def __init__(self, spec: INMPCSpec, scenario: Scenario, vehicle: Vehicle) -> None:
         self.tau_max, self.dtau_max = derived_limits(spec, scenario, vehicle)

@@ -31,6 +31,7 @@ B u = tau*(0) within the box.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal, Union
 
@@ -39,7 +40,7 @@ import numpy as np
 from pydantic import Field
 
 from auvdp_cli.control.base import Controller, StepInfo, StepInput
-from auvdp_cli.control.nlp.backends import NLPSolver, make_solver
+from auvdp_cli.control.nlp.backends import BACKENDS, NLPSolver, make_solver
 from auvdp_cli.control.nlp.ocp import StageOCP
 from auvdp_cli.control.observer import DisturbanceEstimate, DisturbanceObserver, body_force
 from auvdp_cli.model.allocation import (
@@ -162,6 +163,22 @@ class NMPC(Controller):
     colour = "blue"
     code_name: ClassVar[str] = "nmpc"  # of the NLP's functions and compiled code
     spec: NMPCSpec
+    theory = True
+    backends = BACKENDS
+
+    @classmethod
+    def unused_keys(cls, entry: Mapping[str, Any]) -> dict[str, tuple[str, str]]:
+        """``limits.du_max``: (4) never imposes it."""
+        why = f"{entry['name']} ({entry['kind']}) only measures its increments against it"
+        return {"limits.du_max": (why, "sweep it for inmpc entries (--only inmpc)")}
+
+    @classmethod
+    def residuals(cls, run: Any, scenario: Scenario, spec: ControllerSpec) -> dict[str, np.ndarray]:
+        """The thrust box (4c) and ``contraction``, the excess of dV/dx f(x, tau) over
+        dV/dx f(x, h(x)) (4d)/(19f) with the h(x) the step reported (W; NaN on fallback
+        steps, which apply h(x))."""
+        gap = np.where(run.fallback, np.nan, run.lyapunov_rate - run.lyapunov_rate_aux)
+        return {**super().residuals(run, scenario, spec), "contraction": gap}
 
     def __init__(self, spec: NMPCSpec, scenario: Scenario, vehicle: Vehicle) -> None:
         super().__init__(spec, scenario, vehicle)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from pydantic import Field
@@ -31,6 +33,13 @@ class PD(Controller):
 
     Spec = PDSpec
     colour = "black"
+    theory = True
+
+    @classmethod
+    def unused_keys(cls, entry: Mapping[str, Any]) -> dict[str, tuple[str, str]]:
+        """``limits.du_max``: the PD law never imposes it."""
+        why = f"{entry['name']} ({entry['kind']}) only measures its increments against it"
+        return {"limits.du_max": (why, "sweep it for inmpc entries (--only inmpc)")}
 
     def __init__(self, spec: PDSpec, scenario: Scenario, vehicle: Vehicle) -> None:
         super().__init__(spec, scenario, vehicle)

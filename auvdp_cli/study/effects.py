@@ -1,10 +1,9 @@
 """What a swept key changes: every axis of a sweep must take effect.
 
 A run's *closed loop* is defined by its resolved config less the keys it only measures
-against: the increment limit ``limits.du_max`` for ``pd`` and ``nmpc`` (which never impose
-it); for an ``inmpc`` entry that pins ``dtau_max``, ``limits.du_max`` too, and with a pinned
-``tau_max``, ``limits.u_max`` and ``limits.u_min`` (its thrusts are B+ tau, bounded through
-tau_max alone); and the settling tolerances of ``metrics``. Two points with the same loop
+against: the limits its kind names (``Controller.unused_keys``: the increment limit
+``limits.du_max`` for ``pd`` and ``nmpc``, which never impose it, say) and the settling
+tolerances of ``metrics``. Two points with the same loop
 config have the same closed loop.
 
 The sweep uses this twice:
@@ -24,7 +23,9 @@ import itertools
 from collections.abc import Sequence
 from typing import Any
 
+from auvdp_cli.control import kind_named
 from auvdp_cli.errors import ConfigError
+from auvdp_cli.scenario.kinds import KindError
 from auvdp_cli.store.summary import run_id
 
 #: keys of ``metrics`` that only measure a run (``divergence_bound`` stops it: not here)
@@ -42,12 +43,19 @@ def loop_config(config: dict[str, Any]) -> dict[str, Any]:
     for key in _MEASURING:
         c.get("metrics", {}).pop(key, None)
     c.pop("name", None)
-    if entry["kind"] in ("pd", "nmpc") or entry.get("dtau_max") is not None:
-        limits.pop("du_max", None)
-    if entry["kind"] == "inmpc" and entry.get("tau_max") is not None:
-        limits.pop("u_max", None)
-        limits.pop("u_min", None)
+    for key in _unused(entry):
+        limits.pop(key.removeprefix("limits."), None)
     return c
+
+
+def _unused(entry: dict[str, Any]) -> dict[str, tuple[str, str]]:
+    """The limits the entry's kind only measures against (``Controller.unused_keys``), none
+    for an entry that names no kind (its run fails and says why)."""
+    try:
+        unused = kind_named(str(entry["kind"])).unused_keys(entry)
+    except KindError:
+        return {}
+    return {k: v for k, v in unused.items() if k.startswith("limits.")}
 
 
 def loop_id(config: dict[str, Any]) -> str:
@@ -88,19 +96,14 @@ def _reason(keys: Sequence[str], points: Sequence[Any]) -> str:
     entries = {p.name: p.config["controllers"][0] for p in points}
     reasons, fixes = [], []
     for name, entry in entries.items():
+        unused = _unused(entry)
         for key in keys:
-            pinned = {"limits.du_max": "dtau_max", "limits.u_max": "tau_max"}.get(key)
             if key.startswith("controllers."):
                 reasons.append(f"{name} is not the entry {key.split('.')[1]!r}")
                 fixes.append("select that entry with --only, or sweep a key of the selected ones")
-            elif key == "limits.du_max" and entry["kind"] in ("pd", "nmpc"):
-                reasons.append(f"{name} ({entry['kind']}) only measures its increments against it")
-                fixes.append("sweep it for inmpc entries (--only inmpc)")
-            elif pinned and entry["kind"] == "inmpc" and entry.get(pinned) is not None:
-                reasons.append(
-                    f"{name} pins {pinned} = {entry[pinned]:g}, which does not follow it"
-                )
-                fixes.append(f"free it: --set controllers.{name}.{pinned}=null")
+            elif key in unused:
+                reasons.append(unused[key][0])
+                fixes.append(unused[key][1])
     if not reasons:
         reasons = [f"it does not change the closed loop of {', '.join(entries)}"]
         fixes = ["sweep a key these controllers use"]

@@ -142,9 +142,8 @@ def replay_row(kind: str, label: str, tr: Trajectory, config: Path) -> Row:
     """One row of the replay table: the logged first 15 s of a run."""
     scenario = load_scenario(config).only([kind])
     band = "-"
-    if kind == "inmpc":
-        (spec,) = scenario.controllers
-        assert isinstance(spec, INMPCSpec)
+    (spec,) = scenario.controllers
+    if isinstance(spec, INMPCSpec):  # (19e)'s band
         _, dtau = derived_limits(spec, scenario, vehicle_of(scenario))
         near = np.abs(tr.tau[:WINDOW, 2] - tr.h[:WINDOW, 2]) >= dtau * (1 - 1e-6)
         band = f"{np.mean(near):.0%}"

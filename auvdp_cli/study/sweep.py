@@ -142,7 +142,7 @@ def point_conditions(point: Point) -> dict[str, int]:
     point that is not a valid run: it will fail and say why)."""
     try:
         scenario = scenario_from_dict(point.config, source=f"run {point.run_id}")
-        return condition_flags(scenario, point.name if point.kind == "inmpc" else None)
+        return condition_flags(scenario, point.name)
     except AuvdpError:
         return {}
 

@@ -28,7 +28,6 @@ from auvdp_cli.viz.increments import BAND_GID, increments_figure
 from auvdp_cli.viz.options import FigureOptions, FigureStyle
 from auvdp_cli.viz.output import drawing, save_figure
 from auvdp_cli.viz.styles import (
-    KIND_COLOURS,
     LEGEND_GID,
     check_runs,
     legend_below,
@@ -41,7 +40,6 @@ __all__ = [
     "BAND_GID",
     "DISTURBANCE_FILE",
     "FILE_NAMES",
-    "KIND_COLOURS",
     "LEGEND_GID",
     "STATE_LABELS",
     "disturbance_figure",

@@ -1,9 +1,10 @@
-"""Colours and line styles of the runs in a figure (pd black, nmpc blue, inmpc red, as in
-the paper), and the legend laid out under a figure's axes."""
+"""Colours and line styles of the runs in a figure (each kind's own colour: pd black, nmpc
+blue, inmpc red, as in the paper), and the legend laid out under a figure's axes."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import cache
 from typing import Any
 
 import matplotlib as mpl
@@ -14,10 +15,11 @@ from matplotlib.figure import Figure
 from matplotlib.legend import Legend
 from matplotlib.lines import Line2D
 
+from auvdp_cli.control import kind_named
 from auvdp_cli.experiment.trajectory import Trajectory
+from auvdp_cli.scenario.kinds import KindError
 from auvdp_cli.viz.options import FigureStyle
 
-KIND_COLOURS = {"pd": "black", "nmpc": "blue", "inmpc": "red"}
 LOOKALIKES = {"#1f77b4", "#d62728"}  # tab:blue, tab:red: skipped for other runs
 LINESTYLES = ("-", "--", "-.", ":")
 LEGEND_GID = "legend"
@@ -48,13 +50,23 @@ def run_styles(runs: Sequence[Trajectory]) -> list[Style]:
     styles: list[Style] = []
     n_other = 0
     for traj in runs:
-        colour = KIND_COLOURS.get(traj.controller, KIND_COLOURS.get(traj.name.lower()))
+        colour = kind_colour(traj.controller) or kind_colour(traj.name.lower())
         if colour is None:
             colour = cycle[n_other % len(cycle)]
             n_other += 1
         repeat = sum(s["color"] == colour for s in styles)
         styles.append({"color": colour, "linestyle": LINESTYLES[repeat % len(LINESTYLES)]})
     return styles
+
+
+@cache
+def kind_colour(kind: str) -> str | None:
+    """The colour a kind gives its runs (``Controller.colour``), None for a kind that sets
+    none or that is not installed here."""
+    try:
+        return kind_named(kind).colour
+    except KindError:
+        return None
 
 
 def plot_run(ax: Axes, traj: Trajectory, style: Style, xs: np.ndarray, ys: np.ndarray) -> None:

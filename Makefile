@@ -17,8 +17,11 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-$(STAMP): pyproject.toml | $(BIN)/python
+# The example plug-in (examples/auvdp-lqr) too: built with this venv's setuptools and wheel,
+# without build isolation, so nothing is downloaded for it.
+$(STAMP): pyproject.toml examples/auvdp-lqr/pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	$(BIN)/python -m pip install --quiet --no-build-isolation --no-deps -e examples/auvdp-lqr
 	touch $(STAMP)
 
 install: $(STAMP)   ## create .venv and install auvdp with the dev extras
@@ -43,9 +46,9 @@ test-fast: $(STAMP) ## what to run before each commit: all but the tests marked 
 	$(PYTEST) -m "not slow"
 
 lint: $(STAMP)      ## ruff, mypy and the import layers (import-linter)
-	$(BIN)/ruff check auvdp_cli tests tools
-	$(BIN)/ruff format --check auvdp_cli tests tools
-	$(BIN)/mypy auvdp_cli tools
+	$(BIN)/ruff check auvdp_cli tests tools examples
+	$(BIN)/ruff format --check auvdp_cli tests tools examples
+	$(BIN)/mypy auvdp_cli tools examples/auvdp-lqr/auvdp_lqr
 	$(BIN)/lint-imports
 
 bench: $(STAMP)     ## solver backends side by side, horizon scaling, sweep parallel speed-up

@@ -320,11 +320,10 @@ def test_ragged_and_non_numeric_matrices() -> None:
 def test_unknown_controller_kind() -> None:
     data = paper()
     data["controllers"][1]["kind"] = "mpc"
-    assert only_problem(data) == (
-        "controllers.1",
-        "kind 'mpc' is not one of inmpc, nmpc, pd or module:Class (did you mean 'nmpc' or "
-        "'inmpc'?)",
-    )
+    path, msg = only_problem(data)
+    assert path == "controllers.1"  # the installed kinds (a plug-in's too), the closest first
+    assert msg.startswith("kind 'mpc' is not one of inmpc, nmpc, pd")
+    assert msg.endswith("or module:Class (did you mean 'nmpc' or 'inmpc'?)")
 
 
 def test_missing_controller_kind() -> None:

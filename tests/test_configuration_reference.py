@@ -20,6 +20,12 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "reference" / "configuration.md"
 
 
+#: auvdp's own kinds' Specs (an installed plug-in's keys are not in the reference)
+BUILT_IN_SPECS = [
+    kinds.spec_of(k) for k in kinds.names() if kinds.resolve(k).__module__.startswith("auvdp_cli.")
+]
+
+
 def test_committed_reference_is_current() -> None:
     assert DOC.exists(), "docs/reference/configuration.md is missing: run `make docs`"
     assert DOC.read_text(encoding="utf-8") == configuration_markdown(), (
@@ -55,7 +61,7 @@ def _models_below(model: type[BaseModel], seen: set[type[BaseModel]]) -> None:
 
 def _all_records() -> set[type[BaseModel]]:
     seen: set[type[BaseModel]] = set()
-    for model in (Scenario, *(kinds.spec_of(k) for k in kinds.names())):
+    for model in (Scenario, *BUILT_IN_SPECS):
         _models_below(model, seen)
     # and any record of the schema module that no field reaches
     seen |= {
@@ -124,6 +130,6 @@ def test_every_key_is_documented() -> None:
     defaults = _documented_defaults()
     for name in Scenario.model_fields:
         assert name in defaults, name
-    for spec in (kinds.spec_of(k) for k in kinds.names()):
+    for spec in BUILT_IN_SPECS:
         for name in spec.model_fields:
             assert f"controllers.<name>.{name}" in defaults, (spec.__name__, name)

@@ -449,10 +449,9 @@ def test_a_problem_below_an_overridden_key_names_set() -> None:
 def test_an_overridden_kind_names_set() -> None:
     with pytest.raises(ConfigError) as info:
         load_scenario(PAPER, ["controllers.nmpc.kind=mpcc"])
-    assert str(info.value) == (
-        "--set: controllers.1: kind 'mpcc' is not one of inmpc, nmpc, pd or module:Class (did "
-        "you mean 'nmpc' or 'inmpc'?)"
-    )
+    text = str(info.value)  # the installed kinds, a plug-in's too
+    assert text.startswith("--set: controllers.1: kind 'mpcc' is not one of inmpc, nmpc, pd")
+    assert text.endswith("or module:Class (did you mean 'nmpc' or 'inmpc'?)")
 
 
 def test_a_set_elsewhere_leaves_the_file_named() -> None:

@@ -100,3 +100,20 @@ def test_the_residuals_of_a_short_paper_run_hold_and_are_computed_by_hand(kind: 
     assert stage0_held(traj, s, spec).all()
     assert all(v <= 1e-6 for v in residuals(traj, s, spec).values())
     assert ("du" in residuals(traj, s, spec)) == (kind == "inmpc")  # only inmpc imposes it
+
+
+def test_configs_keys_lists_the_kinds_and_a_kinds_keys() -> None:
+    from typer.testing import CliRunner
+
+    from auvdp_cli.cli.app import app
+
+    runner = CliRunner()
+    listed = runner.invoke(app, ["configs", "keys"])
+    assert listed.exit_code == 0
+    assert "auvdp_cli.control.nmpc:NMPC" in listed.output
+    shown = runner.invoke(app, ["configs", "keys", "inmpc"])
+    assert shown.exit_code == 0
+    assert "| `controllers.<name>.dtau_max` |" in shown.output
+    refused = runner.invoke(app, ["configs", "keys", "os:system"])
+    assert refused.exit_code == 2
+    assert "os:system is not an auvdp controller" in refused.output

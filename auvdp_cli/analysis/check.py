@@ -16,10 +16,12 @@ from typing import Any
 import numpy as np
 
 from auvdp_cli.analysis.conditions import RELATIVE_TOLERANCE
+from auvdp_cli.control import kind_named
 from auvdp_cli.experiment.metrics import TOLERANCE
 from auvdp_cli.experiment.trajectory import Trajectory
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import Vehicle, vehicle_of_config
+from auvdp_cli.scenario.kinds import KindError
 from auvdp_cli.scenario.schema import Auxiliary
 
 
@@ -50,6 +52,9 @@ class RunCheck:
     max_tau_deviation : float
         Largest ||tau_k - h(x_k)||_inf, N: the measured side of (19e), with the h(x) each
         step reported (tau_a(x) of (5) for files that did not log it).
+    theory : bool
+        Whether the paper's conditions speak of the run's kind (``Controller.theory``);
+        for another kind (a plug-in's) the values are measured, not judged by a theorem.
     """
 
     name: str
@@ -65,6 +70,7 @@ class RunCheck:
     fallback_fraction: float
     max_f_inf: float
     max_tau_deviation: float
+    theory: bool = True
 
     def to_json_dict(self) -> dict[str, Any]:
         """The fields as plain data."""
@@ -101,7 +107,15 @@ def check_run(traj: Trajectory, vehicle: Vehicle | None = None) -> RunCheck:
         fallback_fraction=float(np.mean(~solved)) if solved.size else 0.0,
         max_f_inf=f_inf,
         max_tau_deviation=tau_dev,
+        theory=_theory(traj.controller),
     )
+
+
+def _theory(kind: str) -> bool:
+    try:
+        return kind_named(kind).theory
+    except KindError:
+        return False
 
 
 def _measured_19(traj: Trajectory, vehicle: Vehicle) -> tuple[float, float]:

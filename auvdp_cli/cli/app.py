@@ -280,6 +280,9 @@ def check(
                 output.json([r.to_json_dict() for r in rows])
             else:
                 output.result(tables.runs_check_table(rows))
+                for r in rows:
+                    if not r.theory:
+                        output.note(f"{r.name}: no theory conditions known for kind {r.kind!r}")
             return
         report = api.check(_scenario(path, overrides, None), bound=bound)
         if as_json:

@@ -84,3 +84,39 @@ def _target(dest: Path | None, filename: str) -> Path:
     if not dest.parent.is_dir():
         raise AuvdpError(f"{dest}: no folder {dest.parent} to write it in")
     return dest
+
+
+@app.command(cls=Command)
+def keys(
+    kind: Annotated[
+        Optional[str],
+        typer.Argument(
+            metavar="KIND",
+            help="An installed kind's name or module:Class; none: list the installed kinds.",
+            show_default=False,
+        ),
+    ] = None,
+) -> None:
+    """The keys of a controller kind's scenario entry, with their types, defaults and
+    meanings (a plug-in's as the built-in ones'); without KIND, the installed kinds."""
+    with reported():
+        from auvdp_cli.scenario import kinds
+        from auvdp_cli.scenario.reference import kind_keys
+
+        if kind is not None:
+            try:
+                typer.echo(kind_keys(kind).rstrip())
+            except kinds.KindError as exc:
+                raise AuvdpError(str(exc)) from None
+            return
+        names = kinds.names()
+        width = max(map(len, names), default=0)
+        for name in names:
+            try:
+                origin = kinds.origin(kinds.resolve(name))
+            except kinds.KindError as exc:  # an installed entry point that is broken
+                typer.echo(f"{name:<{width}}  ({exc})")
+                continue
+            where = f"{origin['module']}:{origin['class']}"
+            version = f" {origin['version']}" if origin["version"] else ""
+            typer.echo(f"{name:<{width}}  {where}{version}")

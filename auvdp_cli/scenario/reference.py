@@ -266,16 +266,20 @@ def _sections() -> Iterator[str]:
     yield from _controller_sections()
 
 
-def _installed() -> dict[str, type[ControllerSpec]]:
-    """The installed kinds' Specs, a parent before the kinds that extend it."""
-    specs = {name: kinds.spec_of(name) for name in kinds.names()}
+def _built_in() -> dict[str, type[ControllerSpec]]:
+    """auvdp's own kinds' Specs (a plug-in's keys: :func:`kind_keys`), a parent before the
+    kinds that extend it."""
+    specs = {
+        name: kinds.resolve(name).Spec
+        for name in kinds.names()
+        if kinds.resolve(name).__module__.startswith("auvdp_cli.")
+    }
     return dict(sorted(specs.items(), key=lambda item: len(item[1].__mro__)))
 
 
 def _controller_sections() -> Iterator[str]:
-    common = frozenset(ControllerSpec.model_fields)
-    KINDS = _installed()
-    choices = " or ".join(f"`{k}`" for k in KINDS) + " (or `module:Class`)"
+    KINDS = _built_in()
+    choices = " or ".join(f"`{k}`" for k in KINDS) + " (or a plug-in's, or `module:Class`)"
     field = Scenario.model_fields["controllers"]
     yield f"## `controllers` entries\n\n{_sentence(field.description)} Keys of every entry:\n"
     head = [
@@ -283,21 +287,42 @@ def _controller_sections() -> Iterator[str]:
         for r in rows(ControllerSpec, ENTRY)
     ]
     yield _table(head)
+    yield (
+        "An installed plug-in's kinds and keys: `auvdp configs keys` and `auvdp configs keys "
+        "KIND` ([extending auvdp](../how-to/extending.md)).\n"
+    )
     for kind, spec in KINDS.items():
-        parent: type[ControllerSpec] = next(
-            (k for k in KINDS.values() if k is not spec and issubclass(spec, k)), ControllerSpec
-        )
-        inherited = frozenset(parent.model_fields) | common
-        own = list(rows(spec, ENTRY, skip=inherited))
-        intro = _sentence(spec.model_fields["kind"].description)
-        yield f"### `kind: {kind}`\n\n{intro}\n"
-        if parent is not ControllerSpec:
-            name = next(k for k, v in KINDS.items() if v is parent)
-            yield f"Every key of `{name}`, and:\n"
-        if own:
-            yield _table(own)
-        else:
-            yield "No keys beyond `kind` and `name`.\n"
+        yield from _kind_section(kind, spec, KINDS)
+
+
+def _kind_section(
+    kind: str, spec: type[ControllerSpec], known: dict[str, type[ControllerSpec]]
+) -> Iterator[str]:
+    """A kind's heading, what it is and the keys it adds to those of every entry (or to
+    those of the kind it extends, among ``known``)."""
+    parent: type[ControllerSpec] = next(
+        (k for k in known.values() if k is not spec and issubclass(spec, k)), ControllerSpec
+    )
+    inherited = frozenset(parent.model_fields) | frozenset(ControllerSpec.model_fields)
+    own = list(rows(spec, ENTRY, skip=inherited))
+    intro = _sentence(spec.model_fields["kind"].description or spec.__doc__ or "")
+    yield f"### `kind: {kind}`\n\n{intro}\n"
+    if parent is not ControllerSpec:
+        name = next(k for k, v in known.items() if v is parent)
+        yield f"Every key of `{name}`, and:\n"
+    yield _table(own) if own else "No keys beyond `kind` and `name`.\n"
+
+
+def kind_keys(kind: str) -> str:
+    """The Markdown section of one kind's keys (an installed name or ``module:Class``).
+
+    Raises
+    ------
+    KindError
+        If ``kind`` names no controller kind.
+    """
+    spec = kinds.spec_of(kind)
+    return "\n".join(_kind_section(kind, spec, {kind: spec}))
 
 
 def configuration_markdown() -> str:

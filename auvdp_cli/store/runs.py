@@ -37,6 +37,7 @@ from auvdp_cli.errors import StoreError
 from auvdp_cli.experiment import arrays
 from auvdp_cli.experiment.arrays import ARRAYS, DIMS, FLAGS
 from auvdp_cli.experiment.trajectory import Trajectory
+from auvdp_cli.scenario import kinds
 from auvdp_cli.scenario.yamlio import dump_yaml, parse_yaml
 
 FORMAT = "auvdp-run/2"
@@ -83,6 +84,8 @@ def write_run(traj: Trajectory, path: str | Path) -> Path:
         f.attrs["config_json"] = arrays.config_json(traj)
         f.attrs["status"] = traj.status
         f.attrs["auvdp_version"] = __version__
+        for part, where in _origin(traj.controller).items():  # a plug-in's module, version
+            f.attrs[f"controller_{part}"] = where
         scales = {}
         for dim, values in arrays.coordinates(traj).items():
             scales[dim] = _dataset(f, dim, values)
@@ -97,6 +100,15 @@ def write_run(traj: Trajectory, path: str | Path) -> Path:
         for key, value in traj.metrics.items():
             metrics.attrs[key] = value
     return path
+
+
+def _origin(kind: str) -> dict[str, str]:
+    """The module, class and package version of the run's kind, none for a kind that is not
+    installed here."""
+    try:
+        return kinds.origin(kinds.resolve(kind))
+    except kinds.KindError:
+        return {}
 
 
 def _dataset(f: h5py.File, name: str, values: np.ndarray, flag: bool = False) -> h5py.Dataset:

@@ -33,7 +33,10 @@ SMOKE = str(CONFIGS / "smoke.yaml")
 @pytest.mark.slow
 def test_report_of_every_backend_and_horizon() -> None:
     result = run_bench(SMOKE, None, (2, 5))  # NLPs the other tests compile too
-    assert set(result.runs) == {"nmpc", "inmpc"}
+    assert set(result.runs) == {"pd", "nmpc", "inmpc"}
+    law = result.runs.pop("pd")  # a control law: timed as it is, no backends, no scaling
+    assert set(law) == {"closed-form"} and law["closed-form"].solve_ms.median > 0
+    assert law["closed-form"].residuals["u"] <= 0 and "pd" not in result.scaling
     for kind, runs in result.runs.items():
         assert set(runs) == {"sqp", "rti", "ipopt"}
         for r in runs.values():

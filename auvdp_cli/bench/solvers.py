@@ -17,6 +17,7 @@ without a terminal term (the run has no terminal state: its end is an arbitrary 
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import tempfile
@@ -187,6 +188,8 @@ def run_bench(
         result.scaling[kind] = {
             b: horizon_scaling(scenario, name, b, horizons, cold_cache, repeat) for b in chosen
         }
+    for kind, name in law_names(scenario).items():  # control laws: timed as they are
+        result.runs[kind] = {LAW: run_summary(scenario.only([name]), name, cold_cache, repeat)}
     compare_to_reference(result)
     result.machine["load_average_end"] = load_average()
     return result
@@ -317,6 +320,10 @@ def summarize(
     )
 
 
+#: the backend column of a control law's row (what its steps report as their backend)
+LAW = "closed-form"
+
+
 def stage0_held(traj: Trajectory, scenario: Scenario, spec: Any, tol: float = 1e-6) -> np.ndarray:
     """Per step, whether the applied input satisfied the exact first-stage constraints at
     the measured state (within ``tol`` in each constraint's units): the kind's own
@@ -348,7 +355,10 @@ def _cache(cold: bool) -> Iterator[None]:
 
 
 def closed_loop_cost(traj: Trajectory, spec: Any) -> float:
-    """(4a) over the run: delta sum_k e_k^T Q e_k + tau_k^T R tau_k, no terminal term."""
+    """(4a) over the run: delta sum_k e_k^T Q e_k + tau_k^T R tau_k, no terminal term, with
+    the entry's Q and R (NaN for an entry without them, as a PD law's)."""
+    if not (hasattr(spec, "Q") and hasattr(spec, "R")):
+        return math.nan
     Q, R = as_matrix(spec.Q, 6), as_matrix(spec.R, 3)
     e, tau = traj.error[:-1], traj.tau
     stage = np.einsum("ki,ij,kj->k", e, Q, e) + np.einsum("ki,ij,kj->k", tau, R, tau)
@@ -444,7 +454,7 @@ def format_bench(result: BenchResult) -> str:
 def _time_lines(result: BenchResult) -> list[str]:
     lines = [
         "solve time per step [ms] (first step apart), closed loop",
-        f"{'ctrl':6} {'backend':10} {'median':>7} {'p95':>7} {'p99':>7} {'max':>7} {'first':>7}"
+        f"{'ctrl':6} {'backend':11} {'median':>7} {'p95':>7} {'p99':>7} {'max':>7} {'first':>7}"
         f" {'speedup':>8} {'iter':>5} {'fb':>3} {'cost J':>13} {'dJ/J_ref':>9}"
         f" {'RTF':>6} {'stage0':>7} {'max|du|':>8} {'settle':>7} {'build':>7}",
     ]
@@ -452,7 +462,7 @@ def _time_lines(result: BenchResult) -> list[str]:
         for backend, r in runs.items():
             t = r.solve_ms
             lines.append(
-                f"{kind:6} {backend:10} {t.median:7.3f} {t.p95:7.3f} {t.p99:7.3f}"
+                f"{kind:6} {backend:11} {t.median:7.3f} {t.p95:7.3f} {t.p99:7.3f}"
                 f" {t.max:7.2f} {t.first:7.2f} {_fmt(r.speedup, '8.1f', 'x')}"
                 f" {r.iterations_mean:5.2f} {r.fallbacks:3d}"
                 f" {r.closed_loop_cost:13.1f} {_fmt(r.cost_change, '+9.2e')}"
@@ -467,7 +477,7 @@ def _residual_lines(result: BenchResult) -> list[str]:
     for kind, runs in result.runs.items():
         for backend, r in runs.items():
             cells = "  ".join(f"{k} {v:+.3g}" for k, v in r.residuals.items())
-            lines.append(f"{kind:6} {backend:10} {cells}")
+            lines.append(f"{kind:6} {backend:11} {cells}")
     return lines
 
 
@@ -481,21 +491,21 @@ def _scaling_lines(result: BenchResult) -> list[str]:
             notes = [f"fallbacks {s.fallbacks}"] if any(s.fallbacks) else []
             notes.append("build [s] " + ", ".join(f"{b:.2f}" for b in s.build_s))
             tail = f"  ({'; '.join(notes)})" if notes else ""
-            lines.append(f"{kind:6} {backend:10} {cells}  exponent {_fmt(s.exponent, '.2f')}{tail}")
+            lines.append(f"{kind:6} {backend:11} {cells}  exponent {_fmt(s.exponent, '.2f')}{tail}")
     return lines
 
 
 def _horizon_lines(result: BenchResult) -> list[str]:
     lines = [
         "per horizon: step time [ms], exact stage 0, cost against the reference at the same N",
-        f"{'ctrl':6} {'backend':10} {'N':>3} {'median':>7} {'p99':>7} {'stage0':>7}"
+        f"{'ctrl':6} {'backend':11} {'N':>3} {'median':>7} {'p99':>7} {'stage0':>7}"
         f" {'dJ/J_ref':>9} {'settle':>7} {'max|du|':>8} {'fb':>3} {'iter':>5}",
     ]
     for kind, table in result.scaling.items():
         for backend, s in table.items():
             for n, r in zip(s.horizons, s.runs, strict=True):
                 lines.append(
-                    f"{kind:6} {backend:10} {n:3d} {r.solve_ms.median:7.3f} {r.solve_ms.p99:7.3f}"
+                    f"{kind:6} {backend:11} {n:3d} {r.solve_ms.median:7.3f} {r.solve_ms.p99:7.3f}"
                     f" {100 * r.stage0_share:6.1f}% {_fmt(r.cost_change, '+9.2%')}"
                     f" {_fmt(r.settling_time_s, '7.1f')} {r.max_du:8.1f} {r.fallbacks:3d}"
                     f" {r.iterations_mean:5.2f}"
@@ -514,7 +524,7 @@ def _peer_lines(result: BenchResult) -> list[str]:
                 own = r.peer.get("acados_time_tot_ms", {})
                 statuses = " ".join(f"{k}:{v}" for k, v in r.peer.get("statuses", {}).items())
                 lines.append(
-                    f"{kind:6} {backend:10} {n:3d}  status {statuses}  time_tot median"
+                    f"{kind:6} {backend:11} {n:3d}  status {statuses}  time_tot median"
                     f" {own.get('median', float('nan')):.3f} p99 {own.get('p99', float('nan')):.3f}"
                     f"  misses {r.peer.get('stage0_misses', 0)}"
                 )
@@ -522,6 +532,16 @@ def _peer_lines(result: BenchResult) -> list[str]:
 
 
 # --- helpers -------------------------------------------------------------------------
+
+
+def law_names(scenario: Scenario) -> dict[str, str]:
+    """The entry name of the first entry of each kind that runs on no NLP backend (a
+    control law: ``pd``, a plug-in's), by kind."""
+    names: dict[str, str] = {}
+    for spec in scenario.controllers:
+        if not kind_of(spec).backends and spec.kind not in names:
+            names[spec.kind] = spec.name
+    return names
 
 
 def controller_names(scenario: Scenario) -> dict[str, str]:

@@ -100,9 +100,10 @@ def machine(data: Any, args: list[str]) -> str:
 
 def bench_steps(data: Any, args: list[str]) -> str:
     """``bench-steps``: each controller and backend of ``auvdp bench --json`` at the
-    scenario's horizon: step times, the speed-up and cost change against the reference."""
+    scenario's horizon: step times, the speed-up and cost change against the reference
+    (a control law's row has neither: it runs on no NLP backend)."""
     header = [
-        "NMPC",
+        "controller",
         "backend",
         "median [ms]",
         "p95 [ms]",

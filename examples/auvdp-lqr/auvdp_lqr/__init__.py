@@ -14,6 +14,8 @@ or as ``kind: auvdp_lqr:LQR``.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -51,6 +53,12 @@ class LQR(Controller):
 
     Spec = LQRSpec
     colour = "tab:green"
+
+    @classmethod
+    def unused_keys(cls, entry: Mapping[str, Any]) -> dict[str, tuple[str, str]]:
+        """``limits.du_max``: the law never imposes it (the runs are measured against it)."""
+        why = f"{entry['name']} (lqr) only measures its increments against it"
+        return {"limits.du_max": (why, "sweep a key of the lqr entry, such as rho")}
 
     def __init__(self, spec: LQRSpec, scenario: Scenario, vehicle: Vehicle) -> None:
         super().__init__(spec, scenario, vehicle)

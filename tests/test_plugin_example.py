@@ -36,6 +36,8 @@ def test_run_plot_and_check_with_the_plug_in(tmp_path: Path) -> None:
     runs = {r.name: r for r in read_runs(out)}
     assert set(runs) == {"pd", "lqr"} and runs["lqr"].controller == "lqr"
     assert runs["lqr"].status == "ok" and np.all(np.isfinite(runs["lqr"].u))
+    frame, data = runs["lqr"].to_pandas(), runs["lqr"].to_xarray()
+    assert len(frame) == len(runs["lqr"].t) and data.attrs["controller"] == "lqr"
     with h5py.File(out / "lqr.h5") as f:
         assert f.attrs["controller_module"] == "auvdp_lqr"
         assert f.attrs["controller_version"] == "0.1.0"

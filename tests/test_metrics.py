@@ -234,3 +234,15 @@ def test_counts_are_ints_and_the_rest_floats() -> None:
         assert type(m[key]) is int, key
     for key in ("settling_time", "iae", "max_abs_u", "control_energy", "solve_time_median"):
         assert type(m[key]) is float, key
+
+
+def test_a_run_without_a_step_is_measured_and_tabled() -> None:
+    """A run whose controller failed its first step: the start, and no thrusts."""
+    run = make(states([(3.0, 4.0)]), still(0))
+    m = compute_metrics(run)
+    assert m["final_position_error"] == m["steady_state_error"] == 5.0
+    assert m["iae"] == m["max_abs_u"] == m["max_abs_du"] == m["fallbacks"] == 0
+    assert math.isnan(m["settling_time"]) and math.isnan(m["solve_time_median"])
+    assert m["du_sign_flips"] == 0 and math.isnan(m["u_hf_share"])
+    pytest.importorskip("pandas")
+    assert run.to_pandas()["x"].tolist() == [3.0]

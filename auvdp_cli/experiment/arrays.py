@@ -192,7 +192,8 @@ def to_dataframe(run: RunArrays) -> pd.DataFrame:
         if array.dims[0] not in _FIRST_ROW:
             continue
         start = _FIRST_ROW[array.dims[0]]
-        data = value(run, array).reshape(len(value(run, array)), -1)
+        data = value(run, array)
+        data = data[:, None] if data.ndim == 1 else data  # (K, columns), K = 0 too
         names = zip(array.columns(m), column_units(array, m), strict=True)
         for j, (column, unit) in enumerate(names):
             series = pd.Series(data[:, j], dtype=_pandas_dtype(array, data))

@@ -68,8 +68,18 @@ def compute_metrics(traj: Trajectory) -> dict[str, float]:
         "du_violations": int(np.any(du > traj.du_max * (1 + TOLERANCE), axis=1).sum()),
         "contraction_violations": int(np.sum(solved & (residual > slack))),
         "max_contraction_residual": float(residual[solved].max(initial=-np.inf)),
-        "solve_time_median": float(np.median(traj.solve_time)),
-        "solve_time_p95": float(np.percentile(traj.solve_time, 95)),
-        "solve_time_max": float(traj.solve_time.max()),
+        **_solve_times(traj.solve_time),
         **smoothness_metrics(traj.u, traj.x[:, 5], traj.dt),
+    }
+
+
+def _solve_times(times: np.ndarray) -> dict[str, float]:
+    """The median, 95th percentile and largest of the steps' times, s (NaN without a step:
+    a run whose controller failed its first)."""
+    if times.size == 0:
+        return dict.fromkeys(("solve_time_median", "solve_time_p95", "solve_time_max"), np.nan)
+    return {
+        "solve_time_median": float(np.median(times)),
+        "solve_time_p95": float(np.percentile(times, 95)),
+        "solve_time_max": float(times.max()),
     }

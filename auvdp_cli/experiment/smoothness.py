@@ -38,8 +38,7 @@ def high_frequency_share(s: np.ndarray, dt: float) -> float:
     float
         In [0, 1]; NaN for a constant signal or fewer than two samples.
     """
-    s = np.asarray(s, dtype=float)
-    s = s.reshape(len(s), -1)
+    s = _columns(s)
     if len(s) < 2 or np.ptp(s) == 0.0:
         return float("nan")
     K = len(s)
@@ -61,7 +60,7 @@ def sign_flips(s: np.ndarray, threshold: float) -> np.ndarray:
     -------
     ndarray of int, shape (m,)
     """
-    d = np.diff(np.asarray(s, dtype=float).reshape(len(s), -1), axis=0)
+    d = np.diff(_columns(s), axis=0)
     big = np.abs(d) > threshold
     flips = (d[1:] * d[:-1] < 0) & big[1:] & big[:-1]
     return flips.sum(axis=0).astype(int)
@@ -69,8 +68,13 @@ def sign_flips(s: np.ndarray, threshold: float) -> np.ndarray:
 
 def total_variation(s: np.ndarray) -> np.ndarray:
     """Per column, sum_k |s_k - s_{k-1}|; shape (m,)."""
-    d = np.diff(np.asarray(s, dtype=float).reshape(len(s), -1), axis=0)
-    return np.abs(d).sum(axis=0)
+    return np.abs(np.diff(_columns(s), axis=0)).sum(axis=0)
+
+
+def _columns(s: np.ndarray) -> np.ndarray:
+    """Samples (K,) or (K, m) as (K, 1) or (K, m), K = 0 (a run that ended at once) too."""
+    s = np.asarray(s, dtype=float)
+    return s[:, None] if s.ndim == 1 else s
 
 
 def smoothness_metrics(u: np.ndarray, r: np.ndarray, dt: float) -> dict[str, float]:

@@ -70,12 +70,17 @@ def run_scenario(
     timings: MutableMapping[str, float] | None = None,
 ) -> list[Trajectory]:
     """Run every controller of a scenario; with ``out_dir``, write the run files
-    ``<name>.h5``, ``summary.csv`` (:mod:`auvdp_cli.store.summary`) and (unless
-    ``plots=False``) the three figures (four under a disturbance) as ``figures`` says
-    (formats, dpi, style; default PNG). The table and the figures list the scenario's
-    entries in its order, then the folder's other runs in their previous order.
-    ``timings`` gets the wall seconds of each phase (:func:`_timed_run`, the bound, the run
-    files, the summary with the conditions of each run, the figures).
+    ``<name>.h5`` (and ``<name>.log`` for a run its controller failed, see
+    :func:`auvdp_cli.store.runs.write_run`), ``summary.csv``
+    (:mod:`auvdp_cli.store.summary`) and (unless ``plots=False``) the three figures (four
+    under a disturbance) as ``figures`` says (formats, dpi, style; default PNG). The table
+    and the figures list the scenario's entries in its order, then the folder's other runs
+    in their previous order. ``timings`` gets the wall seconds of each phase
+    (:func:`_timed_run`, the bound, the run files, the summary with the conditions of each
+    run, the figures).
+
+    A run that its controller fails (a step that raises or returns no finite thrusts) ends
+    there with a ``failed: ...`` status, as a diverged run does, and the others run.
 
     Raises
     ------

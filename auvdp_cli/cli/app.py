@@ -136,7 +136,7 @@ def run(
             )
         if as_json:
             output.json({"out": str(out_dir), "runs": api.summary_rows(runs)})
-        output.result(tables.summary_table(runs, title=f"{scenario.name}: {out_dir}"))
+        output.result(tables.summary_table(runs, f"{scenario.name}: {out_dir}", out_dir))
         figures = ""
         if plots:
             from auvdp_cli.viz.figures import has_disturbance

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from rich import box
@@ -131,10 +132,11 @@ SUMMARY_COLUMNS = (
 )
 
 
-def summary_table(runs: Sequence[Trajectory], title: str = "") -> Group:
+def summary_table(runs: Sequence[Trajectory], title: str = "", folder: Path | None = None) -> Group:
     """The runs' main metrics (:data:`SUMMARY_COLUMNS`), a legend with the units below,
-    and the full status of any run that did not end ok. Within 80 columns for entry names
-    of up to 9 characters (the kind of each entry is in summary.csv)."""
+    and the full status of any run that did not end ok, one line each, naming the log file
+    in ``folder`` of a run its controller failed. Within 80 columns for entry names of up
+    to 9 characters (the kind of each entry is in summary.csv)."""
     table = _narrow("")
     for header in ["run", "status"]:
         table.add_column(header)
@@ -147,8 +149,15 @@ def summary_table(runs: Sequence[Trajectory], title: str = "") -> Group:
             cells.append(cell(1e3 * value if key == "solve_time_median" else value))
         table.add_row(*cells)
     legend = "; ".join(f"{header}: {meaning}" for header, _, meaning in SUMMARY_COLUMNS)
-    ended = [Text(f"{r.name}: {r.status}") for r in runs if r.status != "ok"]
+    ended = [Text(f"{r.name}: {r.status}{_log_of(r, folder)}") for r in runs if r.status != "ok"]
     return Group(Text(title, overflow="fold"), table, Text(legend), *ended)
+
+
+def _log_of(run: Trajectory, folder: Path | None) -> str:
+    """Where the traceback of a run its controller failed is: "" for the others."""
+    if folder is None or not run.log:
+        return ""
+    return f"; log: {folder / f'{run.name}.log'}"
 
 
 def _narrow(title: str) -> Table:

@@ -12,7 +12,8 @@ from collections.abc import Callable
 import numpy as np
 
 from auvdp_cli.control.base import Controller, StepInput
-from auvdp_cli.experiment import interrupt
+from auvdp_cli.experiment import failures, interrupt
+from auvdp_cli.experiment.failures import Ending
 from auvdp_cli.experiment.trajectory import Trajectory, error_state
 from auvdp_cli.model.allocation import generalized_force
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
@@ -47,33 +48,56 @@ def simulate(
     Returns
     -------
     Trajectory
-        With status ``"ok"``, or ``"diverged: ..."`` and the samples up to that point.
+        With status ``"ok"``, or the samples up to the step where the run ended and why:
+        ``"diverged: ..."`` or ``"failed: ..."`` (the controller's reset or step raised, or a
+        step returned something other than m finite thrusts and a StepInfo:
+        :mod:`auvdp_cli.experiment.failures`; its ``log`` then holds the traceback).
     """
-    K = scenario.steps
     vehicle = vehicle or vehicle_of(scenario)
+    log = _Log(scenario.steps, vehicle.n_thrusters)
+    n, ending = _closed_loop(scenario, controller, vehicle, log, progress)
+    return log.trajectory(n, scenario, controller, vehicle, ending)
+
+
+def _closed_loop(
+    scenario: Scenario,
+    controller: Controller,
+    vehicle: Vehicle,
+    log: _Log,
+    progress: Progress | None,
+) -> tuple[int, Ending]:
+    """Fill in ``log``; returns the steps taken and how the run ended."""
+    K, m, name = scenario.steps, vehicle.n_thrusters, controller.name
     plant = Plant(scenario, vehicle)
     law = AuxiliaryLaw(vehicle, scenario.auxiliary)
     target = np.asarray(scenario.target, dtype=float)
     bound = scenario.metrics.divergence_bound
-    log = _Log(K, vehicle.n_thrusters)
     log.x[0] = scenario.x0
-    status = "ok"
-    controller.reset()
     plant.reset()
     reference = np.tile(target, (controller.preview + 1, 1))  # DP: the target, held
     reference.setflags(write=False)
     still = np.zeros_like(reference)
     still.setflags(write=False)
-    nothing = np.zeros(vehicle.n_thrusters)
-    k = 0
+    nothing = np.zeros(m)
     with interrupt.closed_loop():
+        try:
+            controller.reset()
+        except Exception as exc:
+            return 0, failures.raised(f"{name}.reset", exc, 0.0)
         for k in range(K):
             t = k * scenario.dt
             log.x_meas[k] = plant.measure(log.x[k])
             e = error_state(log.x_meas[k], target)
             delivered = log.u_delivered[k - 1] if k > 0 else nothing
             inp = StepInput(t, log.x_meas[k].copy(), e, reference, still, delivered.copy())
-            log.u[k], info = controller.step(inp)
+            try:
+                out = controller.step(inp)
+            except Exception as exc:
+                return k, failures.raised(f"{name}.step", exc, t)
+            wrong = failures.problem(out, m)
+            if wrong:
+                return k, failures.returned(f"{name}.step", out, wrong, t)
+            log.u[k], info = out
             tau = generalized_force(vehicle, log.u[k])
             log.V[k] = law.lyapunov(e)
             log.rate[k] = law.lyapunov_rate(e, tau)
@@ -92,11 +116,9 @@ def simulate(
                 progress(k + 1, K)
             status = _diverged(log.x[k + 1], target, bound, t + scenario.dt)
             if status != "ok":
-                break
-    n = k + 1  # steps taken
-    if status == "ok":
-        log.V[n] = law.lyapunov(error_state(log.x[n], target))
-    return log.trajectory(n, scenario, controller, vehicle, status)
+                return k + 1, Ending(status)
+    log.V[K] = law.lyapunov(error_state(log.x[K], target))
+    return K, Ending("ok")
 
 
 def _diverged(x: np.ndarray, target: np.ndarray, bound: float, t: float) -> str:
@@ -127,7 +149,7 @@ class _Log:
         self.rate_aux = np.zeros(K)
 
     def trajectory(
-        self, n: int, scenario: Scenario, controller: Controller, vehicle: Vehicle, status: str
+        self, n: int, scenario: Scenario, controller: Controller, vehicle: Vehicle, ending: Ending
     ) -> Trajectory:
         """The first n steps as a Trajectory."""
         return Trajectory(
@@ -147,7 +169,8 @@ class _Log:
             lyapunov_rate_aux=self.rate_aux[:n],
             target=np.asarray(scenario.target, dtype=float),
             config=scenario.only([controller.name]).to_dict(),
-            status=status,
+            status=ending.status,
+            log=ending.log,
             x_meas=self.x_meas[:n],
             u_delivered=self.u_delivered[:n],
             w_hat=self.w_hat[:n],

@@ -31,7 +31,8 @@ class Trajectory:
     name : str
         Controller entry name (the file stem of its run file).
     controller : str
-        Controller kind: ``pd``, ``nmpc`` or ``inmpc``.
+        Controller kind: ``pd``, ``nmpc``, ``inmpc`` or a plug-in's (its name or
+        ``module:Class``).
     t : ndarray, shape (K+1,)
         Sample times, s.
     x : ndarray, shape (K+1, 6)
@@ -81,6 +82,10 @@ class Trajectory:
     backend : ndarray of str, shape (K,)
         What produced each command: ``sqp``, ``ipopt``, ``fallback`` or ``closed-form``
         (``""`` when not given).
+    log : str
+        What the run's log file holds (``<name>.log`` beside its run file, see
+        :func:`auvdp_cli.store.runs.write_run`): for a run its controller failed, the
+        status and the traceback; "" for the others, and for a run read from its file.
     """
 
     name: str
@@ -106,6 +111,7 @@ class Trajectory:
     w_hat: np.ndarray = None  # type: ignore[assignment]
     h: np.ndarray = None  # type: ignore[assignment]
     backend: np.ndarray = None  # type: ignore[assignment]
+    log: str = ""
 
     def __post_init__(self) -> None:
         if self.x_meas is None:

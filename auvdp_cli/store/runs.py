@@ -17,7 +17,8 @@ booleans, no dimension scales) are still read; those written before ``h`` and
 ``solver/backend`` existed are read with those fields at their defaults (see
 :class:`Trajectory`); :data:`RETIRED` datasets of older files are not read. Files are
 written under a temporary name and renamed (:mod:`auvdp_cli.atomic`), so a final name is
-never a half-written file.
+never a half-written file. A run that its controller failed has a text file beside its run
+file, ``<stem>.log``: its status and the traceback (:func:`write_run`).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ import numpy as np
 import yaml
 
 from auvdp_cli import __version__
-from auvdp_cli.atomic import atomic_path
+from auvdp_cli.atomic import atomic_path, write_text
 from auvdp_cli.errors import StoreError
 from auvdp_cli.experiment import arrays
 from auvdp_cli.experiment.arrays import ARRAYS, DIMS, FLAGS
@@ -72,7 +73,12 @@ _V1_STRINGS = {"solver/backend"}
 
 
 def write_run(traj: Trajectory, path: str | Path) -> Path:
-    """Write one run file (``auvdp-run/2``) atomically; returns its path."""
+    """Write one run file (``auvdp-run/2``) atomically; returns its path.
+
+    Beside it, for a run its controller failed (``failed: ...``, ``timed out: ...``), the
+    run's log ``<stem>.log``: :attr:`Trajectory.log`, its status and the traceback. For any
+    other run a log of that name, left by an earlier run, is removed.
+    """
     path = Path(path)
     m = int(np.asarray(traj.u).shape[1])
     with atomic_path(path) as tmp, h5py.File(tmp, "w", track_order=True) as f:
@@ -96,6 +102,11 @@ def write_run(traj: Trajectory, path: str | Path) -> Path:
         metrics = f.create_group("metrics", track_order=True)
         for key, value in traj.metrics.items():
             metrics.attrs[key] = value
+    log = path.with_suffix(".log")
+    if traj.log:
+        write_text(log, traj.log)
+    else:
+        log.unlink(missing_ok=True)
     return path
 
 
@@ -148,7 +159,7 @@ def _not_read(fmt: Any) -> str:
     return f"not an auvdp run file (format {formats} expected)"
 
 
-def _read_v2(f: h5py.File) -> dict[str, np.ndarray]:
+def _read_v2(f: h5py.File) -> dict[str, Any]:
     fields = {"t": np.asarray(f["t"][()])}
     for array in ARRAYS:
         if array.name in DERIVED:
@@ -163,7 +174,7 @@ def _read_v2(f: h5py.File) -> dict[str, np.ndarray]:
     return fields
 
 
-def _read_v1(f: h5py.File) -> dict[str, np.ndarray]:
+def _read_v1(f: h5py.File) -> dict[str, Any]:
     fields = {}
     for key, attr in _V1_DATASETS.items():
         if key not in f:  # h and solver/backend may be missing (defaults)

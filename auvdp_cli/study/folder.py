@@ -55,11 +55,11 @@ def prepare(out_dir: Path, study: str, run_ids: Sequence[str], force: bool = Fal
 
 
 def clear(out_dir: Path) -> None:
-    """Remove what a sweep writes in a folder: the run files, summaries, figures and the
-    manifest; nothing else."""
+    """Remove what a sweep writes in a folder: the run files and their logs, summaries,
+    figures and the manifest; nothing else."""
     runs = out_dir / "runs"
     if runs.is_dir():
-        for f in runs.glob("*.h5"):
+        for f in [*runs.glob("*.h5"), *runs.glob("*.log")]:
             f.unlink()
         for f in runs.glob(".*.tmp"):
             f.unlink()

@@ -79,8 +79,9 @@ def run_scenario(
     (:func:`_timed_run`, the bound, the run files, the summary with the conditions of each
     run, the figures).
 
-    A run that its controller fails (a step that raises or returns no finite thrusts) ends
-    there with a ``failed: ...`` status, as a diverged run does, and the others run.
+    A run that its controller fails (a step that raises, returns no finite thrusts or
+    passes ``run_timeout``) ends there with a ``failed: ...`` or ``timed out: ...``
+    status, as a diverged run does, and the others run.
 
     Raises
     ------

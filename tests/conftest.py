@@ -197,9 +197,9 @@ closed_loop, check = interrupt.closed_loop, interrupt.check
 
 
 @contextmanager
-def watched_loop():
+def watched_loop(*args):
     state["armed"] = not state["done"] and bool(glob.glob(armed))
-    with closed_loop():
+    with closed_loop(*args):
         yield
 
 

@@ -1,15 +1,16 @@
 """Bad plug-ins get a clear message and lose nothing (issue 26).
 
-A controller whose step raises, returns the wrong shape, NaN or inf ends its own run there
-with a status that names the controller, the step and the problem; the samples up to that
-step are kept and written as a diverged run's are, the traceback goes into the run's log
-file, and the other runs complete.
+A controller whose step raises, returns the wrong shape, NaN or
+inf, or never returns, ends its own run there with a status that names the controller, the
+step and the problem; the samples up to that step are kept and written as a diverged run's
+are, the traceback goes into the run's log file, and the other runs complete.
 
 :class:`Flaky` is the plug-in, named ``tests.test_bad_plugins:Flaky`` in the scenarios.
 """
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Any, Literal
 
@@ -38,7 +39,7 @@ class FlakySpec(ControllerSpec):
 
     kind: str = Field(description=f"`{KIND}`")
     gain: Positive = Field(20.0, description="thrust per metre and per m/s of error, N")
-    fault: Literal["none", "raise", "reset", "shape", "nan", "inf"] = Field(
+    fault: Literal["none", "raise", "reset", "shape", "nan", "inf", "hang"] = Field(
         "none", description="how it fails"
     )
     at: NonNegative = Field(0.3, description="sample time from which it fails, s")
@@ -67,6 +68,8 @@ class Flaky(Controller):
             u = u[:3]
         elif fault in ("nan", "inf"):
             u[1] = float(fault)
+        elif fault == "hang":
+            threading.Event().wait()  # never set: a step that never returns
         return u, StepInfo(solve_time=0.0, h=np.zeros(3))
 
 
@@ -156,6 +159,16 @@ def test_a_run_without_a_step_is_measured_written_and_read_back(tmp_path: Path) 
     assert np.isnan(failed.metrics["solve_time_median"]) and failed.metrics["iae"] == 0.0
     pytest.importorskip("xarray")
     assert len(failed.to_pandas()) == 1 and failed.to_xarray().sizes["t_input"] == 0
+
+
+def test_a_step_that_never_returns_times_out_and_the_others_complete(tmp_path: Path) -> None:
+    runs = run(tmp_path, flaky("hang"), flaky("none", "after"), run_timeout=0.5)
+    status = "timed out: the run of flaky reached run_timeout = 0.5 s at t=0.3 s, in flaky.step"
+    assert runs["flaky"].status == status and len(runs["flaky"].u) == 3
+    assert runs["pd"].status == runs["after"].status == "ok"
+    assert len(runs["after"].u) == K
+    log = (tmp_path / "out" / "flaky.log").read_text(encoding="utf-8")
+    assert log.startswith(status) and "threading.Event().wait()" in log
 
 
 def invoke(tmp_path: Path, *entries: dict[str, Any], plots: bool = False) -> Result:

@@ -1,6 +1,6 @@
 """How a closed loop ends when its controller fails it: a step (or the reset before the
-first) that raises, and a step that returns anything but ``(u, StepInfo)`` with u m finite
-numbers.
+first) that raises, a step that returns anything but ``(u, StepInfo)`` with u m finite
+numbers, and a run still going at its wall-clock limit (``run_timeout``).
 
 Each is an :class:`Ending`: the run's status, one line that names the controller,
 what failed, the problem and the sample time (``failed: smc.step raised ZeroDivisionError
@@ -26,10 +26,10 @@ class Ending:
     ----------
     status : str
         ``"ok"`` or why not, one line: ``"diverged: ..."`` (:mod:`.simulate`),
-        ``"failed: ..."`` (here).
+        ``"failed: ..."`` or ``"timed out: ..."`` (here).
     log : str
-        The text of the run's log file: for a failed run its status, then the traceback or
-        the value returned; "" for the others.
+        The text of the run's log file: for a failed or timed-out run its status, then the
+        traceback or the value returned; "" for the others.
     """
 
     status: str
@@ -66,7 +66,15 @@ def raised(who: str, exc: Exception, t: float) -> Ending:
     return Ending(status, _with_traceback(status, exc))
 
 
-def _with_traceback(status: str, exc: Exception) -> str:
+def timed_out(name: str, exc: BaseException, t: float, where: str = "") -> Ending:
+    """A run that reached its time limit (``exc.args[0]``, s) at the sample time t,
+    ``where`` it was then (``smc.step``; "" for the loop's own code)."""
+    inside = f", in {where}" if where else ""
+    status = f"timed out: the run of {name} reached run_timeout = {exc.args[0]:g} s at t={t:g} s"
+    return Ending(status + inside, _with_traceback(status + inside, exc))
+
+
+def _with_traceback(status: str, exc: BaseException) -> str:
     return f"{status}\n\n{''.join(traceback.format_exception(exc))}"
 
 

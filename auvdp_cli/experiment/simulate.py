@@ -35,8 +35,8 @@ def simulate(
     Parameters
     ----------
     scenario : Scenario
-        Start, target, sampling period, plant, disturbance, noise and faults; its resolved
-        form is logged.
+        Start, target, sampling period, plant, disturbance, noise, faults and the run's
+        wall-clock limit; its resolved form is logged.
     controller : Controller
         Built once by :func:`auvdp_cli.control.make_controller`; reset here.
     vehicle : Vehicle, optional
@@ -49,9 +49,10 @@ def simulate(
     -------
     Trajectory
         With status ``"ok"``, or the samples up to the step where the run ended and why:
-        ``"diverged: ..."`` or ``"failed: ..."`` (the controller's reset or step raised, or a
-        step returned something other than m finite thrusts and a StepInfo:
-        :mod:`auvdp_cli.experiment.failures`; its ``log`` then holds the traceback).
+        ``"diverged: ..."``, ``"failed: ..."`` (the controller's reset or step raised, or a
+        step returned something other than m finite thrusts and a StepInfo) or
+        ``"timed out: ..."`` (:mod:`auvdp_cli.experiment.failures`; its ``log`` then holds
+        the traceback).
     """
     vehicle = vehicle or vehicle_of(scenario)
     log = _Log(scenario.steps, vehicle.n_thrusters)
@@ -79,44 +80,50 @@ def _closed_loop(
     still = np.zeros_like(reference)
     still.setflags(write=False)
     nothing = np.zeros(m)
-    with interrupt.closed_loop():
-        try:
-            controller.reset()
-        except Exception as exc:
-            return 0, failures.raised(f"{name}.reset", exc, 0.0)
-        for k in range(K):
-            t = k * scenario.dt
-            log.x_meas[k] = plant.measure(log.x[k])
-            e = error_state(log.x_meas[k], target)
-            delivered = log.u_delivered[k - 1] if k > 0 else nothing
-            inp = StepInput(t, log.x_meas[k].copy(), e, reference, still, delivered.copy())
+    k, t = 0, 0.0
+    try:
+        with interrupt.closed_loop(scenario.run_timeout):
             try:
-                out = controller.step(inp)
+                controller.reset()
             except Exception as exc:
-                return k, failures.raised(f"{name}.step", exc, t)
-            wrong = failures.problem(out, m)
-            if wrong:
-                return k, failures.returned(f"{name}.step", out, wrong, t)
-            log.u[k], info = out
-            tau = generalized_force(vehicle, log.u[k])
-            log.V[k] = law.lyapunov(e)
-            log.rate[k] = law.lyapunov_rate(e, tau)
-            if info.w_hat is not None:
-                log.w_hat[k] = info.w_hat
-            log.h[k] = info.h  # the controller's own h(x)
-            log.rate_aux[k] = law.lyapunov_rate(e, info.h)
-            log.fallback[k], log.success[k] = info.fallback, info.success
-            log.backend[k] = info.backend
-            log.solve_time[k], log.iterations[k] = info.solve_time, info.iterations
-            log.u_delivered[k] = plant.delivered(t, log.u[k])
-            log.w[k] = plant.external_force(t, log.x[k])
-            log.x[k + 1] = plant.step(log.x[k], log.u_delivered[k], log.w[k])
-            interrupt.check()
-            if progress is not None:
-                progress(k + 1, K)
-            status = _diverged(log.x[k + 1], target, bound, t + scenario.dt)
-            if status != "ok":
-                return k + 1, Ending(status)
+                return 0, failures.raised(f"{name}.reset", exc, 0.0)
+            for k in range(K):
+                t = k * scenario.dt
+                log.x_meas[k] = plant.measure(log.x[k])
+                e = error_state(log.x_meas[k], target)
+                delivered = log.u_delivered[k - 1] if k > 0 else nothing
+                inp = StepInput(t, log.x_meas[k].copy(), e, reference, still, delivered.copy())
+                try:
+                    out = controller.step(inp)
+                except Exception as exc:
+                    return k, failures.raised(f"{name}.step", exc, t)
+                except interrupt.TimedOut as exc:
+                    return k, failures.timed_out(name, exc, t, f"{name}.step")
+                wrong = failures.problem(out, m)
+                if wrong:
+                    return k, failures.returned(f"{name}.step", out, wrong, t)
+                log.u[k], info = out
+                tau = generalized_force(vehicle, log.u[k])
+                log.V[k] = law.lyapunov(e)
+                log.rate[k] = law.lyapunov_rate(e, tau)
+                if info.w_hat is not None:
+                    log.w_hat[k] = info.w_hat
+                log.h[k] = info.h  # the controller's own h(x)
+                log.rate_aux[k] = law.lyapunov_rate(e, info.h)
+                log.fallback[k], log.success[k] = info.fallback, info.success
+                log.backend[k] = info.backend
+                log.solve_time[k], log.iterations[k] = info.solve_time, info.iterations
+                log.u_delivered[k] = plant.delivered(t, log.u[k])
+                log.w[k] = plant.external_force(t, log.x[k])
+                log.x[k + 1] = plant.step(log.x[k], log.u_delivered[k], log.w[k])
+                interrupt.check()
+                if progress is not None:
+                    progress(k + 1, K)
+                status = _diverged(log.x[k + 1], target, bound, t + scenario.dt)
+                if status != "ok":
+                    return k + 1, Ending(status)
+    except interrupt.TimedOut as exc:  # in the loop's own code (or in reset)
+        return k, failures.timed_out(name, exc, t)
     log.V[K] = law.lyapunov(error_state(log.x[K], target))
     return K, Ending("ok")
 

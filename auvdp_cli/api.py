@@ -19,11 +19,13 @@ from auvdp_cli.analysis.minimum_time import minimum_time
 from auvdp_cli.analysis.time_bound import with_time_bound
 from auvdp_cli.analysis.verdicts import CONSEQUENCE, FLAG_COLUMNS, condition_flags
 from auvdp_cli.atomic import output_folder
-from auvdp_cli.errors import AuvdpError
+from auvdp_cli.control import Controller, logged_entry
+from auvdp_cli.errors import AuvdpError, ConfigError
 from auvdp_cli.experiment.run import RunProgress
 from auvdp_cli.experiment.run import run_controller as experiment_run
 from auvdp_cli.experiment.trajectory import Trajectory
 from auvdp_cli.model.vehicle import Vehicle
+from auvdp_cli.scenario.controllers import ControllerSpec
 from auvdp_cli.scenario.load import load_scenario, scenario_from_dict
 from auvdp_cli.scenario.schema import Scenario
 from auvdp_cli.store.runs import folder_order, read_run, read_runs, run_files, write_run
@@ -48,14 +50,17 @@ __all__ = [
 
 def run_controller(
     scenario: Scenario,
-    name: str,
+    entry: str | Controller,
     vehicle: Vehicle | None = None,
     progress: RunProgress | None = None,
     bound: bool = True,
 ) -> Trajectory:
-    """Build the named controller of the scenario, run its closed loop, add the metrics
-    (without ``bound``, all but the two of :func:`with_time_bound`)."""
-    traj = experiment_run(scenario, name, vehicle, progress)
+    """Run a controller's closed loop, add the metrics (without ``bound``, all but the two
+    of :func:`with_time_bound`). ``entry``: the name of an entry of the scenario, built
+    here, or a controller built by the caller (an instance of a
+    :class:`~auvdp_cli.control.Controller` subclass), whose run logs the scenario with its
+    own entry."""
+    traj = experiment_run(scenario, entry, vehicle, progress)
     return with_time_bound(traj, scenario) if bound else traj
 
 
@@ -63,21 +68,24 @@ def run_scenario(
     scenario: Scenario,
     out_dir: str | Path | None = None,
     *,
+    controllers: Sequence[Controller] = (),
     force: bool = False,
     plots: bool = True,
     progress: RunProgress | None = None,
     figures: FigureOptions | None = None,
     timings: MutableMapping[str, float] | None = None,
 ) -> list[Trajectory]:
-    """Run every controller of a scenario; with ``out_dir``, write the run files
+    """Run every controller of a scenario, then each of ``controllers`` (objects the
+    caller built, instances of :class:`~auvdp_cli.control.Controller` subclasses, say in a
+    notebook; see :func:`with_controllers`); with ``out_dir``, write the run files
     ``<name>.h5`` (and ``<name>.log`` for a run its controller failed, see
     :func:`auvdp_cli.store.runs.write_run`), ``summary.csv``
     (:mod:`auvdp_cli.store.summary`) and (unless ``plots=False``) the three figures (four
     under a disturbance) as ``figures`` says (formats, dpi, style; default PNG). The table
-    and the figures list the scenario's entries in its order, then the folder's other runs
-    in their previous order. ``timings`` gets the wall seconds of each phase
-    (:func:`_timed_run`, the bound, the run files, the summary with the conditions of each
-    run, the figures).
+    and the figures list the scenario's entries in its order, then the objects, then the
+    folder's other runs in their previous order. ``timings`` gets the wall seconds of each
+    phase (:func:`_timed_run`, the bound, the run files, the summary with the conditions of
+    each run, the figures).
 
     A run that its controller fails (a step that raises, returns no finite thrusts or
     passes ``run_timeout``) ends there with a ``failed: ...`` or ``timed out: ...``
@@ -85,16 +93,20 @@ def run_scenario(
 
     Raises
     ------
+    ConfigError
+        If an object is no controller, or names repeat, before anything runs.
     AuvdpError
         If ``out_dir`` holds run files of a different scenario and ``force`` is False.
     """
+    whole = with_controllers(scenario, controllers)
     if out_dir is not None:
         output_folder(out_dir)
     if out_dir is not None and not force:
-        refuse_foreign_results(scenario, Path(out_dir))
+        refuse_foreign_results(whole, Path(out_dir))
     runs = []
-    for spec in scenario.controllers:
-        traj = _timed_run(scenario, spec.name, progress, timings)
+    entries: list[str | Controller] = [*(c.name for c in scenario.controllers), *controllers]
+    for entry in entries:
+        traj = _timed_run(scenario, entry, progress, timings)
         with phase(timings, "minimum-time bound"):
             traj = with_time_bound(traj, scenario)
         if out_dir is not None:
@@ -103,7 +115,7 @@ def run_scenario(
         runs.append(traj)
     if out_dir is not None:  # the folder's table and figures show all of its runs
         with phase(timings, "summary.csv"):
-            order = [*(c.name for c in scenario.controllers), *folder_order(out_dir)]
+            order = [*(c.name for c in whole.controllers), *folder_order(out_dir)]
             stored = read_runs(out_dir, order)
             write_summary(summary_rows(stored), out_dir)
         if plots:
@@ -114,31 +126,65 @@ def run_scenario(
     return runs
 
 
+def with_controllers(scenario: Scenario, controllers: Sequence[Controller]) -> Scenario:
+    """The scenario with the entries of controller objects after its own (each object's
+    :func:`~auvdp_cli.control.logged_entry`, as its run logs it), validated as a scenario
+    file is, so that the runs' files load again.
+
+    Raises
+    ------
+    ConfigError
+        For an object that is not a Controller with a ControllerSpec, a name that an entry
+        or another object has, and an entry that does not load again (its class not found
+        by its kind, a class defined inside a function say, or its spec not valid).
+    """
+    own = [c.name for c in scenario.controllers]
+    names = list(own)
+    problems = []
+    for i, c in enumerate(controllers):
+        if not (isinstance(c, Controller) and isinstance(getattr(c, "spec", None), ControllerSpec)):
+            problem = f"expected a Controller with a ControllerSpec, got {type(c).__name__}"
+        elif c.spec.name in names:
+            taken = "an entry of the scenario" if c.spec.name in own else "another object"
+            problem = f"the name {c.spec.name!r} is taken by {taken} (give its spec another name)"
+        else:
+            names.append(c.spec.name)
+            continue
+        problems.append((f"controllers[{i}]", problem))
+    if problems:
+        raise ConfigError(problems, "run_scenario")
+    if not controllers:
+        return scenario
+    entries = [*scenario.controllers, *(logged_entry(c) for c in controllers)]
+    whole = scenario.model_copy(update={"controllers": entries}).to_dict()
+    return scenario_from_dict(whole, source="run_scenario")
+
+
 def _timed_run(
     scenario: Scenario,
-    name: str,
+    entry: str | Controller,
     progress: RunProgress | None,
     timings: MutableMapping[str, float] | None,
 ) -> Trajectory:
     """:func:`run_controller` without the bound; ``timings`` gets ``build NAME``, the time
-    to the end of the first step (the solver's construction, mostly), and ``closed loop
-    NAME``, the other steps and the metrics."""
+    to the end of the first step (for an entry built here, the solver's construction,
+    mostly), and ``closed loop NAME``, the other steps and the metrics."""
     if timings is None:
-        return run_controller(scenario, name, progress=progress, bound=False)
+        return run_controller(scenario, entry, progress=progress, bound=False)
     start = time.perf_counter()
     first: list[float] = []
 
-    def step(entry: str, k: int, total: int) -> None:
+    def step(name: str, k: int, total: int) -> None:
         if not first:
             first.append(time.perf_counter())
         if progress is not None:
-            progress(entry, k, total)
+            progress(name, k, total)
 
-    traj = run_controller(scenario, name, progress=step, bound=False)
+    traj = run_controller(scenario, entry, progress=step, bound=False)
     end = time.perf_counter()
     built = first[0] if first else end
-    add(timings, f"build {name}", built - start)
-    add(timings, f"closed loop {name}", end - built)
+    add(timings, f"build {traj.name}", built - start)
+    add(timings, f"closed loop {traj.name}", end - built)
     return traj
 
 

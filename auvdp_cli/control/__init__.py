@@ -4,6 +4,8 @@ one factory."""
 
 from __future__ import annotations
 
+import contextlib
+
 from auvdp_cli.control.base import Controller, StepInfo, StepInput
 from auvdp_cli.errors import ConfigError
 from auvdp_cli.model.vehicle import Vehicle, vehicle_of
@@ -32,4 +34,23 @@ def make_controller(
     return kind_of(spec)(spec, scenario, vehicle or vehicle_of(scenario))
 
 
-__all__ = ["Controller", "StepInfo", "StepInput", "kind_of", "make_controller"]
+def logged_entry(controller: Controller) -> ControllerSpec:
+    """The scenario entry that a run of ``controller`` logs: its spec, with as its kind the
+    class's ``module:Class`` should the spec's kind not find the controller's class (an
+    object its caller built, in a notebook say), so that the run's scenario loads again
+    wherever that module can be imported."""
+    spec, cls = controller.spec, type(controller)
+    with contextlib.suppress(kinds.KindError):
+        if kinds.resolve(spec.kind) is cls:
+            return spec
+    return spec.model_copy(update={"kind": f"{cls.__module__}:{cls.__qualname__}"})
+
+
+__all__ = [
+    "Controller",
+    "StepInfo",
+    "StepInput",
+    "kind_of",
+    "logged_entry",
+    "make_controller",
+]

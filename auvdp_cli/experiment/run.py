@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from auvdp_cli.control import make_controller
+from auvdp_cli.control import Controller, make_controller
 from auvdp_cli.experiment.metrics import compute_metrics
 from auvdp_cli.experiment.simulate import simulate
 from auvdp_cli.experiment.trajectory import Trajectory
@@ -17,17 +17,22 @@ RunProgress = Callable[[str, int, int], None]
 
 def run_controller(
     scenario: Scenario,
-    name: str,
+    entry: str | Controller,
     vehicle: Vehicle | None = None,
     progress: RunProgress | None = None,
 ) -> Trajectory:
-    """Build the named controller of the scenario (for its vehicle, unless another nominal
-    model is given), run its closed loop and add the metrics
+    """Run the closed loop of a controller and add the metrics
     of :func:`auvdp_cli.experiment.metrics.compute_metrics` (the minimum-time bound is
     attached by the callers that gather runs: :mod:`auvdp_cli.api`, :mod:`auvdp_cli.study`).
+
+    ``entry`` is the name of an entry of the scenario, built here (for its vehicle, unless
+    another nominal model is given), or a controller built by the caller, whose run logs
+    the scenario with the controller's own entry in place of the scenario's.
     """
-    (spec,) = scenario.only([name]).controllers
-    controller = make_controller(spec, scenario, vehicle)
+    if isinstance(entry, str):
+        (spec,) = scenario.only([entry]).controllers
+        entry = make_controller(spec, scenario, vehicle)
+    name = entry.spec.name
     step = None if progress is None else (lambda k, total: progress(name, k, total))
-    traj = simulate(scenario, controller, vehicle, step)
+    traj = simulate(scenario, entry, vehicle, step)
     return Trajectory(**{**traj.__dict__, "metrics": compute_metrics(traj)})

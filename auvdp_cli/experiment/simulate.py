@@ -11,6 +11,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from auvdp_cli.control import logged_entry
 from auvdp_cli.control.base import Controller, StepInput
 from auvdp_cli.experiment import failures, interrupt
 from auvdp_cli.experiment.failures import Ending
@@ -36,9 +37,10 @@ def simulate(
     ----------
     scenario : Scenario
         Start, target, sampling period, plant, disturbance, noise, faults and the run's
-        wall-clock limit; its resolved form is logged.
+        wall-clock limit; its resolved form, with the controller's own entry, is logged.
     controller : Controller
-        Built once by :func:`auvdp_cli.control.make_controller`; reset here.
+        Built once (by :func:`auvdp_cli.control.make_controller`, or by the caller); reset
+        here.
     vehicle : Vehicle, optional
         The controllers' (nominal) model, default the scenario's vehicle; the plant is this
         with ``plant.mismatch``.
@@ -68,7 +70,7 @@ def _closed_loop(
     progress: Progress | None,
 ) -> tuple[int, Ending]:
     """Fill in ``log``; returns the steps taken and how the run ended."""
-    K, m, name = scenario.steps, vehicle.n_thrusters, controller.name
+    K, m, name = scenario.steps, vehicle.n_thrusters, controller.spec.name
     plant = Plant(scenario, vehicle)
     law = AuxiliaryLaw(vehicle, scenario.auxiliary)
     target = np.asarray(scenario.target, dtype=float)
@@ -158,10 +160,12 @@ class _Log:
     def trajectory(
         self, n: int, scenario: Scenario, controller: Controller, vehicle: Vehicle, ending: Ending
     ) -> Trajectory:
-        """The first n steps as a Trajectory."""
+        """The first n steps as a Trajectory, its config the scenario with the controller's
+        own entry (:func:`auvdp_cli.control.logged_entry`)."""
+        entry = logged_entry(controller)
         return Trajectory(
-            name=controller.name,
-            controller=controller.kind,
+            name=entry.name,
+            controller=entry.kind,
             t=scenario.dt * np.arange(n + 1),
             x=self.x[: n + 1],
             u=self.u[:n],
@@ -175,7 +179,7 @@ class _Log:
             lyapunov_rate=self.rate[:n],
             lyapunov_rate_aux=self.rate_aux[:n],
             target=np.asarray(scenario.target, dtype=float),
-            config=scenario.only([controller.name]).to_dict(),
+            config=scenario.model_copy(update={"controllers": [entry]}).to_dict(),
             status=ending.status,
             log=ending.log,
             x_meas=self.x_meas[:n],

@@ -1,6 +1,7 @@
 """Bad plug-ins get a clear message and lose nothing (issue 26).
 
-A controller whose step raises, returns the wrong shape, NaN or
+A kind that names no controller, or an entry its spec refuses, stops ``auvdp run`` at load
+with one line and exit 2. A controller whose step raises, returns the wrong shape, NaN or
 inf, or never returns, ends its own run there with a status that names the controller, the
 step and the problem; the samples up to that step are kept and written as a diverged run's
 are, the traceback goes into the run's log file, and the other runs complete.
@@ -201,3 +202,33 @@ def test_the_figures_draw_a_run_that_ended_before_its_first_step(tmp_path: Path)
     assert result.exit_code == 0, result.output
     written = {p.name for p in (tmp_path / "out").iterdir()}
     assert {"fig1_footprints.png", "fig2_states.png"} <= written
+
+
+@pytest.mark.parametrize(
+    ("kind", "problem"),
+    [
+        ("no_such_module_xyz:Thing", "no module 'no_such_module_xyz'"),
+        ("tests.test_bad_plugins:Missing", "module 'tests.test_bad_plugins' has no 'Missing'"),
+        ("subprocess:Popen", "subprocess:Popen is not an auvdp controller"),
+        ("os:system", "os:system is not an auvdp controller"),
+    ],
+)
+def test_a_kind_that_names_no_controller_stops_the_run_at_load(
+    kind: str, problem: str, tmp_path: Path
+) -> None:
+    result = invoke(tmp_path, {"kind": kind, "name": "bad"})
+    assert_refused_at_load(result, tmp_path, f"controllers.1: kind {kind!r}", problem)
+
+
+def test_an_entry_its_spec_refuses_stops_the_run_at_load(tmp_path: Path) -> None:
+    result = invoke(tmp_path, flaky("none", gain=-1.0))
+    assert_refused_at_load(result, tmp_path, "controllers.1.gain", "greater than 0")
+
+
+def assert_refused_at_load(result: Result, tmp_path: Path, *messages: str) -> None:
+    """Exit 2, one error line naming the entry and the problem, no traceback, no run."""
+    assert result.exit_code == 2, result.output
+    (line,) = result.output.strip().splitlines()
+    assert line.startswith(f"error: {tmp_path / 'flaky.yaml'}: ")
+    assert all(m in line for m in messages), line
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())

@@ -17,7 +17,8 @@ that Ctrl-C and SIGTERM still stop a step that hangs. A signal handler runs betw
 Python bytecodes: a call into C that never returns (a solver's loop, a blocking C library
 call that retries on EINTR) is not interrupted, and neither is a step that catches
 BaseException. Outside the main thread (a thread of a Dask worker, say) no handler can be
-installed: signals reach the main thread's handlers and a loop has no time limit.
+installed: signals reach the main thread's handlers and a loop has no time limit, nor has
+it where there is no SIGALRM (Windows).
 """
 
 from __future__ import annotations
@@ -106,9 +107,10 @@ def closed_loop(limit: float | None = None) -> Iterator[None]:
 
 @contextmanager
 def _alarm_after(limit: float | None) -> Iterator[None]:
-    """SIGALRM at ``limit`` s from now (main thread only); an alarm that another loop or
-    another user of ITIMER_REAL had set is set again afterwards, less the time spent."""
-    if not _main_thread():
+    """SIGALRM at ``limit`` s from now (main thread only, where there is one: not on
+    Windows); an alarm that another loop or another user of ITIMER_REAL had set is set again
+    afterwards, less the time spent."""
+    if not (_main_thread() and hasattr(signal, "setitimer")):
         yield
         return
     outer = dict(_alarm)

@@ -11,8 +11,10 @@ from collections.abc import Callable
 
 import numpy as np
 
+from auvdp_cli.control import logged_entry
 from auvdp_cli.control.base import Controller, StepInput
-from auvdp_cli.experiment import interrupt
+from auvdp_cli.experiment import failures, interrupt
+from auvdp_cli.experiment.failures import Ending
 from auvdp_cli.experiment.trajectory import Trajectory, error_state
 from auvdp_cli.model.allocation import generalized_force
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
@@ -34,10 +36,11 @@ def simulate(
     Parameters
     ----------
     scenario : Scenario
-        Start, target, sampling period, plant, disturbance, noise and faults; its resolved
-        form is logged.
+        Start, target, sampling period, plant, disturbance, noise, faults and the run's
+        wall-clock limit; its resolved form, with the controller's own entry, is logged.
     controller : Controller
-        Built once by :func:`auvdp_cli.control.make_controller`; reset here.
+        Built once (by :func:`auvdp_cli.control.make_controller`, or by the caller); reset
+        here.
     vehicle : Vehicle, optional
         The controllers' (nominal) model, default the scenario's vehicle; the plant is this
         with ``plant.mismatch``.
@@ -47,56 +50,84 @@ def simulate(
     Returns
     -------
     Trajectory
-        With status ``"ok"``, or ``"diverged: ..."`` and the samples up to that point.
+        With status ``"ok"``, or the samples up to the step where the run ended and why:
+        ``"diverged: ..."``, ``"failed: ..."`` (the controller's reset or step raised, or a
+        step returned something other than m finite thrusts and a StepInfo) or
+        ``"timed out: ..."`` (:mod:`auvdp_cli.experiment.failures`; its ``log`` then holds
+        the traceback).
     """
-    K = scenario.steps
     vehicle = vehicle or vehicle_of(scenario)
+    log = _Log(scenario.steps, vehicle.n_thrusters)
+    n, ending = _closed_loop(scenario, controller, vehicle, log, progress)
+    return log.trajectory(n, scenario, controller, vehicle, ending)
+
+
+def _closed_loop(
+    scenario: Scenario,
+    controller: Controller,
+    vehicle: Vehicle,
+    log: _Log,
+    progress: Progress | None,
+) -> tuple[int, Ending]:
+    """Fill in ``log``; returns the steps taken and how the run ended."""
+    K, m, name = scenario.steps, vehicle.n_thrusters, controller.spec.name
     plant = Plant(scenario, vehicle)
     law = AuxiliaryLaw(vehicle, scenario.auxiliary)
     target = np.asarray(scenario.target, dtype=float)
     bound = scenario.metrics.divergence_bound
-    log = _Log(K, vehicle.n_thrusters)
     log.x[0] = scenario.x0
-    status = "ok"
-    controller.reset()
     plant.reset()
     reference = np.tile(target, (controller.preview + 1, 1))  # DP: the target, held
     reference.setflags(write=False)
     still = np.zeros_like(reference)
     still.setflags(write=False)
-    nothing = np.zeros(vehicle.n_thrusters)
-    k = 0
-    with interrupt.closed_loop():
-        for k in range(K):
-            t = k * scenario.dt
-            log.x_meas[k] = plant.measure(log.x[k])
-            e = error_state(log.x_meas[k], target)
-            delivered = log.u_delivered[k - 1] if k > 0 else nothing
-            inp = StepInput(t, log.x_meas[k].copy(), e, reference, still, delivered.copy())
-            log.u[k], info = controller.step(inp)
-            tau = generalized_force(vehicle, log.u[k])
-            log.V[k] = law.lyapunov(e)
-            log.rate[k] = law.lyapunov_rate(e, tau)
-            if info.w_hat is not None:
-                log.w_hat[k] = info.w_hat
-            log.h[k] = info.h  # the controller's own h(x)
-            log.rate_aux[k] = law.lyapunov_rate(e, info.h)
-            log.fallback[k], log.success[k] = info.fallback, info.success
-            log.backend[k] = info.backend
-            log.solve_time[k], log.iterations[k] = info.solve_time, info.iterations
-            log.u_delivered[k] = plant.delivered(t, log.u[k])
-            log.w[k] = plant.external_force(t, log.x[k])
-            log.x[k + 1] = plant.step(log.x[k], log.u_delivered[k], log.w[k])
-            interrupt.check()
-            if progress is not None:
-                progress(k + 1, K)
-            status = _diverged(log.x[k + 1], target, bound, t + scenario.dt)
-            if status != "ok":
-                break
-    n = k + 1  # steps taken
-    if status == "ok":
-        log.V[n] = law.lyapunov(error_state(log.x[n], target))
-    return log.trajectory(n, scenario, controller, vehicle, status)
+    nothing = np.zeros(m)
+    k, t = 0, 0.0
+    try:
+        with interrupt.closed_loop(scenario.run_timeout):
+            try:
+                controller.reset()
+            except Exception as exc:
+                return 0, failures.raised(f"{name}.reset", exc, 0.0)
+            for k in range(K):
+                t = k * scenario.dt
+                log.x_meas[k] = plant.measure(log.x[k])
+                e = error_state(log.x_meas[k], target)
+                delivered = log.u_delivered[k - 1] if k > 0 else nothing
+                inp = StepInput(t, log.x_meas[k].copy(), e, reference, still, delivered.copy())
+                try:
+                    out = controller.step(inp)
+                except Exception as exc:
+                    return k, failures.raised(f"{name}.step", exc, t)
+                except interrupt.TimedOut as exc:
+                    return k, failures.timed_out(name, exc, t, f"{name}.step")
+                wrong = failures.problem(out, m)
+                if wrong:
+                    return k, failures.returned(f"{name}.step", out, wrong, t)
+                log.u[k], info = out
+                tau = generalized_force(vehicle, log.u[k])
+                log.V[k] = law.lyapunov(e)
+                log.rate[k] = law.lyapunov_rate(e, tau)
+                if info.w_hat is not None:
+                    log.w_hat[k] = info.w_hat
+                log.h[k] = info.h  # the controller's own h(x)
+                log.rate_aux[k] = law.lyapunov_rate(e, info.h)
+                log.fallback[k], log.success[k] = info.fallback, info.success
+                log.backend[k] = info.backend
+                log.solve_time[k], log.iterations[k] = info.solve_time, info.iterations
+                log.u_delivered[k] = plant.delivered(t, log.u[k])
+                log.w[k] = plant.external_force(t, log.x[k])
+                log.x[k + 1] = plant.step(log.x[k], log.u_delivered[k], log.w[k])
+                interrupt.check()
+                if progress is not None:
+                    progress(k + 1, K)
+                status = _diverged(log.x[k + 1], target, bound, t + scenario.dt)
+                if status != "ok":
+                    return k + 1, Ending(status)
+    except interrupt.TimedOut as exc:  # in the loop's own code (or in reset)
+        return k, failures.timed_out(name, exc, t)
+    log.V[K] = law.lyapunov(error_state(log.x[K], target))
+    return K, Ending("ok")
 
 
 def _diverged(x: np.ndarray, target: np.ndarray, bound: float, t: float) -> str:
@@ -127,12 +158,14 @@ class _Log:
         self.rate_aux = np.zeros(K)
 
     def trajectory(
-        self, n: int, scenario: Scenario, controller: Controller, vehicle: Vehicle, status: str
+        self, n: int, scenario: Scenario, controller: Controller, vehicle: Vehicle, ending: Ending
     ) -> Trajectory:
-        """The first n steps as a Trajectory."""
+        """The first n steps as a Trajectory, its config the scenario with the controller's
+        own entry (:func:`auvdp_cli.control.logged_entry`)."""
+        entry = logged_entry(controller)
         return Trajectory(
-            name=controller.name,
-            controller=controller.kind,
+            name=entry.name,
+            controller=entry.kind,
             t=scenario.dt * np.arange(n + 1),
             x=self.x[: n + 1],
             u=self.u[:n],
@@ -146,8 +179,9 @@ class _Log:
             lyapunov_rate=self.rate[:n],
             lyapunov_rate_aux=self.rate_aux[:n],
             target=np.asarray(scenario.target, dtype=float),
-            config=scenario.only([controller.name]).to_dict(),
-            status=status,
+            config=scenario.model_copy(update={"controllers": [entry]}).to_dict(),
+            status=ending.status,
+            log=ending.log,
             x_meas=self.x_meas[:n],
             u_delivered=self.u_delivered[:n],
             w_hat=self.w_hat[:n],

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from auvdp_cli.analysis.check import check_run
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.bench.solvers import residuals, stage0_held
 from auvdp_cli.control import Controller, kind_named
@@ -100,6 +101,10 @@ def test_the_residuals_of_a_short_paper_run_hold_and_are_computed_by_hand(kind: 
     assert stage0_held(traj, s, spec).all()
     assert all(v <= 1e-6 for v in residuals(traj, s, spec).values())
     assert ("du" in residuals(traj, s, spec)) == (kind == "inmpc")  # only inmpc imposes it
+    logged = {k: traj.metrics[f"residual_{k}"] for k in per_step}  # the run's logs hold them
+    assert logged == {k: float(np.nanmax(v, initial=-np.inf)) for k, v in per_step.items()}
+    checked = check_run(traj)
+    assert checked.residuals == logged and checked.rows_hold
 
 
 def test_configs_keys_lists_the_kinds_and_a_kinds_keys() -> None:

@@ -55,7 +55,9 @@ def test_run_folder_summary_in_csv_and_hdf5(runs: list[Trajectory], tmp_path: Pa
     assert header(csv_path)[: len(leading)] == leading
     names = ("du_sign_flips", "u_total_variation")
     per_thruster = {f"{m}_{i}" for m in names for i in (1, 2, 3, 4)}
-    assert set(header(csv_path)[len(leading) :]) == per_thruster  # the other metrics, after
+    rows_of_kinds = {f"residual_{r}" for r in ("u", "contraction", "tau", "f", "dtau")}
+    extra = set(header(csv_path)[len(leading) :])  # the other metrics, after
+    assert extra == per_thruster | rows_of_kinds  # pd's u; inmpc's u and (19c-f)
     rows = read_summary_csv(csv_path)
     assert [r["name"] for r in rows] == ["pd", "inmpc"]
     assert [r["kind"] for r in rows] == ["pd", "inmpc"]

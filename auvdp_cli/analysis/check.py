@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -55,6 +55,11 @@ class RunCheck:
     theory : bool
         Whether the paper's conditions speak of the run's kind (``Controller.theory``);
         for another kind (a plug-in's) the values are measured, not judged by a theorem.
+    residuals : dict of str to float
+        The largest excess of each constraint the run's kind imposes at the measured state,
+        as the run logged them (its ``residual_*`` metrics; none in older files).
+    rows_hold : bool or None
+        Whether each of them is within 1e-6 (None without any).
     """
 
     name: str
@@ -71,10 +76,16 @@ class RunCheck:
     max_f_inf: float
     max_tau_deviation: float
     theory: bool = True
+    residuals: dict[str, float] = field(default_factory=dict)
+    rows_hold: bool | None = None
 
     def to_json_dict(self) -> dict[str, Any]:
         """The fields as plain data."""
         return asdict(self)
+
+
+#: a kind's own rows hold when their logged excess is at most this, in the rows' units
+ROW_TOLERANCE = 1e-6
 
 
 def check_runs(runs: Sequence[Trajectory]) -> list[RunCheck]:
@@ -93,6 +104,11 @@ def check_run(traj: Trajectory, vehicle: Vehicle | None = None) -> RunCheck:
     rise = np.diff(traj.V)
     allowed = RELATIVE_TOLERANCE * np.maximum(np.abs(traj.V[:-1]), np.abs(traj.V[1:]))
     f_inf, tau_dev = _measured_19(traj, vehicle)
+    rows = {
+        k.removeprefix("residual_"): float(v)
+        for k, v in traj.metrics.items()
+        if k.startswith("residual_")
+    }
     return RunCheck(
         name=traj.name,
         kind=traj.controller,
@@ -108,6 +124,8 @@ def check_run(traj: Trajectory, vehicle: Vehicle | None = None) -> RunCheck:
         max_f_inf=f_inf,
         max_tau_deviation=tau_dev,
         theory=_theory(traj.controller),
+        residuals=rows,
+        rows_hold=all(v <= ROW_TOLERANCE for v in rows.values()) if rows else None,
     )
 
 

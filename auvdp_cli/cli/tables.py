@@ -58,6 +58,7 @@ def runs_check_table(rows: Sequence[RunCheck]) -> Table:
         ("max residual W", "max_contraction_residual"),
         ("(4d)/(19f)", "contraction_holds"),
         ("V monotone", "V_monotone"),
+        ("own rows", "rows_hold"),
         ("fallbacks", "fallback_fraction"),
     ]
     for header, _ in columns:
@@ -65,7 +66,9 @@ def runs_check_table(rows: Sequence[RunCheck]) -> Table:
     for r in rows:
         table.add_row(
             *(
-                ("yes" if v else "NO")
+                "-"
+                if v is None
+                else ("yes" if v else "NO")
                 if isinstance(v, bool)
                 else cell(v)
                 if isinstance(v, float)

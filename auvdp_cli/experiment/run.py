@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
+
 from auvdp_cli.control import Controller, make_controller
 from auvdp_cli.experiment.metrics import compute_metrics
 from auvdp_cli.experiment.simulate import simulate
@@ -35,4 +37,17 @@ def run_controller(
     name = entry.spec.name
     step = None if progress is None else (lambda k, total: progress(name, k, total))
     traj = simulate(scenario, entry, vehicle, step)
-    return Trajectory(**{**traj.__dict__, "metrics": compute_metrics(traj)})
+    metrics = compute_metrics(traj) | residual_metrics(traj, scenario, entry)
+    return Trajectory(**{**traj.__dict__, "metrics": metrics})
+
+
+def residual_metrics(
+    traj: Trajectory, scenario: Scenario, controller: Controller
+) -> dict[str, float]:
+    """``residual_<row>``: the largest excess over the run of each constraint that the
+    controller's kind imposes on its input at the measured state (``Controller.residuals``;
+    <= 0: held at every step), in the row's units; none for a run without a step."""
+    if traj.u.shape[0] == 0:
+        return {}
+    rows = type(controller).residuals(traj, scenario, controller.spec)
+    return {f"residual_{k}": float(np.nanmax(v, initial=-np.inf)) for k, v in rows.items()}

@@ -40,7 +40,7 @@ class FlakySpec(ControllerSpec):
 
     kind: str = Field(description=f"`{KIND}`")
     gain: Positive = Field(20.0, description="thrust per metre and per m/s of error, N")
-    fault: Literal["none", "raise", "reset", "shape", "nan", "inf", "hang"] = Field(
+    fault: Literal["none", "build", "raise", "reset", "shape", "nan", "inf", "hang"] = Field(
         "none", description="how it fails"
     )
     at: NonNegative = Field(0.3, description="sample time from which it fails, s")
@@ -55,6 +55,8 @@ class Flaky(Controller):
         super().__init__(spec, scenario, vehicle)
         self.spec: FlakySpec = spec
         self.B_plus = np.linalg.pinv(vehicle.B_matrix)
+        if spec.fault == "build":
+            raise RuntimeError("no model to linearize")
 
     def reset(self) -> None:
         if self.spec.fault == "reset":
@@ -218,6 +220,19 @@ def test_a_kind_that_names_no_controller_stops_the_run_at_load(
 ) -> None:
     result = invoke(tmp_path, {"kind": kind, "name": "bad"})
     assert_refused_at_load(result, tmp_path, f"controllers.1: kind {kind!r}", problem)
+
+
+def test_a_controller_that_cannot_be_built_stops_the_command_in_one_line(tmp_path: Path) -> None:
+    """Its __init__ raises: exit 2, one error line naming the entry and the exception, no
+    traceback; the runs before it (pd's) are written and stay."""
+    result = invoke(tmp_path, flaky("build"))
+    assert result.exit_code == 2, result.output
+    assert "Traceback" not in result.output
+    (line,) = [line for line in result.output.splitlines() if line.startswith("error:")]
+    assert line == (
+        f"error: controllers.flaky: {KIND} could not be built: RuntimeError: no model to linearize"
+    )
+    assert (tmp_path / "out" / "pd.h5").exists()
 
 
 def test_an_entry_its_spec_refuses_stops_the_run_at_load(tmp_path: Path) -> None:

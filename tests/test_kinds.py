@@ -5,6 +5,7 @@ kind's name elsewhere in the package), and the kinds answer what the rest of the
 from __future__ import annotations
 
 import ast
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -122,3 +123,17 @@ def test_configs_keys_lists_the_kinds_and_a_kinds_keys() -> None:
     refused = runner.invoke(app, ["configs", "keys", "os:system"])
     assert refused.exit_code == 2
     assert "os:system is not an auvdp controller" in refused.output
+
+
+def test_module_class_imports_from_the_current_directory(tmp_path: Path, monkeypatch) -> None:
+    """``kind: module:Class`` finds a module in the current directory, as ``python -m``
+    would, though the ``auvdp`` script does not put it on the path."""
+    (tmp_path / "my_dp_law.py").write_text(
+        "from auvdp_cli.control import Controller\n\nclass Hold(Controller):\n    pass\n",
+        encoding="utf-8",
+    )
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", ".")])
+    cls = kinds.resolve("my_dp_law:Hold")
+    assert cls.__name__ == "Hold" and issubclass(cls, Controller)
+    assert str(tmp_path) not in sys.path  # only while importing

@@ -7,7 +7,7 @@ from __future__ import annotations
 import contextlib
 
 from auvdp_cli.control.base import Controller, StepInfo, StepInput
-from auvdp_cli.errors import ConfigError
+from auvdp_cli.errors import AuvdpError, ConfigError
 from auvdp_cli.model.vehicle import Vehicle, vehicle_of
 from auvdp_cli.scenario import kinds
 from auvdp_cli.scenario.controllers import ControllerSpec
@@ -41,7 +41,14 @@ def make_controller(
 ) -> Controller:
     """Build the controller a scenario entry describes (its solver is built here, once),
     for the scenario's vehicle unless another nominal model is given."""
-    return kind_of(spec)(spec, scenario, vehicle or vehicle_of(scenario))
+    cls = kind_of(spec)
+    try:
+        return cls(spec, scenario, vehicle or vehicle_of(scenario))
+    except AuvdpError:
+        raise
+    except Exception as exc:  # a plug-in's bug: one line, not a traceback
+        problem = f"{spec.kind} could not be built: {type(exc).__name__}: {exc}"
+        raise ConfigError([(f"controllers.{spec.name}", problem)]) from None
 
 
 def logged_entry(controller: Controller) -> ControllerSpec:

@@ -5,7 +5,8 @@ A ``kind`` in a controller entry names a class, the kind, in one of two ways:
 - a name (``pd``, ``lqr``): an entry point of the group ``auvdp.controllers`` of an
   installed package (``lqr = "mypkg.dp:LQR"``); the built-in kinds are listed the same way
   in auvdp's own ``pyproject.toml``;
-- ``module:Class`` (``mypkg.dp:SlidingMode``): a class of an importable module.
+- ``module:Class`` (``mypkg.dp:SlidingMode``): a class of an importable module (the
+  current directory included, as ``python -m`` has it).
 
 Either way the module is imported as with any ``import`` (its top-level code runs: a scenario
 names code, it never carries any), and the class must declare itself an auvdp controller
@@ -22,6 +23,9 @@ from __future__ import annotations
 import contextlib
 import importlib
 import importlib.metadata
+import os
+import sys
+from collections.abc import Iterator
 from functools import cache
 from typing import Any, ClassVar
 
@@ -79,7 +83,8 @@ def resolve(kind: str) -> type[ControllerKind]:
         raise KindError(unknown(kind))
     module_name, _, attribute = target.partition(":")
     try:
-        module = importlib.import_module(module_name)
+        with _current_directory_importable():
+            module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
         raise KindError(f"kind {kind!r}: no module {module_name!r} ({exc})") from None
     except Exception as exc:  # its top-level code failed: say how, in one line
@@ -96,6 +101,21 @@ def resolve(kind: str) -> type[ControllerKind]:
             "(a controller kind subclasses auvdp_cli.control.Controller)"
         )
     return cls
+
+
+@contextlib.contextmanager
+def _current_directory_importable() -> Iterator[None]:
+    """The current directory on the import path while a kind's module is imported, as
+    ``python -m`` has it (the ``auvdp`` script does not)."""
+    here = os.getcwd()
+    added = here not in sys.path and "" not in sys.path
+    if added:
+        sys.path.insert(0, here)
+    try:
+        yield
+    finally:
+        if added:
+            sys.path.remove(here)
 
 
 def spec_of(kind: str) -> type[ControllerSpec]:

@@ -8,6 +8,7 @@ share one bound; a rerun finds it on disk.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import casadi as ca
@@ -26,8 +27,15 @@ def with_time_bound(traj: Trajectory, scenario: Scenario) -> Trajectory:
     rather than every worker computing the same bound."""
     metrics = dict(traj.metrics)
     metrics["time_bound"] = time_bound(scenario)
-    metrics["settling_ratio"] = metrics["settling_time"] / metrics["time_bound"]
+    metrics["settling_ratio"] = settling_ratio(metrics["settling_time"], metrics["time_bound"])
     return Trajectory(**{**traj.__dict__, "metrics": metrics})
+
+
+def settling_ratio(settling_time: float, bound: float) -> float:
+    """The settling time over the minimum-time bound; NaN where it is not defined: a bound
+    of 0 (the vehicle starts at rest at its target, station keeping: there is nothing to
+    travel) or NaN (the bound's problem failed), and a run that never settles."""
+    return settling_time / bound if bound > 0 else math.nan
 
 
 #: the modules whose code computes :func:`time_bound` (part of its cache key)

@@ -63,8 +63,33 @@ def test_a_ceiling_can_be_raised(monkeypatch: pytest.MonkeyPatch) -> None:
     assert ceilings.HORIZON.value == 200
     result = runner.invoke(app, ["check", SMOKE, "--set", "controllers.nmpc.horizon=150"])
     assert result.exit_code == 0, result.output  # check builds no NLP
-    monkeypatch.setenv("AUVDP_MAX_HORIZON", "not a number")
-    assert ceilings.HORIZON.value == ceilings.HORIZON.default
+    monkeypatch.setenv("AUVDP_MAX_HORIZON", "inf")
+    assert ceilings.HORIZON.value == float("inf")
+
+
+@pytest.mark.parametrize("ceiling", [ceilings.SAMPLES, ceilings.RUN_MB, ceilings.HORIZON])
+@pytest.mark.parametrize("text", ["not a number", "0", "-5", "nan", "1e3x"])
+def test_a_ceiling_set_to_garbage_is_refused_in_one_line(
+    ceiling: ceilings.Ceiling, text: str, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """Any variable of a ceiling that a run consults, set to anything but a positive number,
+    is refused with one line naming it and its value, before anything is written (it was
+    silently replaced by the default)."""
+    monkeypatch.setenv(ceiling.variable, text)
+    out = tmp_path / "out"
+    args = ["run", SMOKE, "--set", "duration=0.3", "--no-plots", "--out", str(out)]
+    output = refused(args, f"environment: {ceiling.variable}: {text!r} is not a positive number")
+    assert len(output.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_the_sweep_ceiling_set_to_garbage_is_refused(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    monkeypatch.setenv("AUVDP_MAX_POINTS", "many")
+    args = ["sweep", SWEEP, "--out", str(tmp_path / "out")]
+    refused(args, "AUVDP_MAX_POINTS: 'many' is not a positive number")
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize(

@@ -3,7 +3,8 @@ NLP construction or run: a request past one is answered with one line that names
 the value, the ceiling and what it would cost.
 
 Each ceiling can be raised (or lowered) for a session by an environment variable, for the
-user who really needs more:
+user who really needs more (a positive number, or ``inf`` for none; anything else is refused
+with one line that names the variable):
 
 =================  ====================  ==========  =====================================
 ceiling            variable              default     what it bounds
@@ -17,8 +18,11 @@ sweep runs         AUVDP_MAX_POINTS      10000       runs of one sweep (points x
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
+
+from auvdp_cli.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -31,14 +35,25 @@ class Ceiling:
 
     @property
     def value(self) -> float:
-        """The ceiling in force: the variable's value if it is a positive number, else the
-        default."""
-        text = os.environ.get(self.variable, "")
+        """The ceiling in force: the variable's value when it is set (a positive number;
+        ``inf``: no ceiling), else the default.
+
+        Raises
+        ------
+        ConfigError
+            When the variable is set to anything else (a word, zero, a negative number, NaN).
+        """
+        text = os.environ.get(self.variable, "").strip()
+        if not text:
+            return self.default
         try:
             value = float(text)
         except ValueError:
-            return self.default
-        return value if value > 0 else self.default
+            value = math.nan
+        if not value > 0:  # NaN too
+            problem = f"{text!r} is not a positive number (the ceiling of {self.what}; inf: none)"
+            raise ConfigError([(self.variable, problem)], "environment")
+        return value
 
     def exceeded(self, key: str, value: float, cost: str = "") -> str:
         """The message for a value past the ceiling."""

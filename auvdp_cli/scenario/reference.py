@@ -346,7 +346,8 @@ def _ceilings() -> str:
         "",
         "Checked before anything is allocated, built or run: a request past one is answered",
         "with one line naming the key, the value, the ceiling and the estimate, and exit code 2.",
-        "An environment variable raises (or lowers) each one.",
+        "An environment variable raises (or lowers) each one: a positive number, or `inf` for "
+        "none; any other value is refused with one line that names the variable.",
         "",
         "| what | default | variable |",
         "|------|--------:|----------|",

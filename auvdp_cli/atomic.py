@@ -43,11 +43,57 @@ def write_text(path: str | Path, text: str) -> Path:
     return Path(path)
 
 
+def _check_length(folder: Path) -> None:
+    """Raise AuvdpError for a path the operating system refuses for its length or a NUL:
+    a part longer than its file system allows a file name (NAME_MAX, 255 bytes on most),
+    or a whole path longer than PATH_MAX."""
+    text = os.fsencode(folder.absolute())
+    if b"\0" in text:
+        raise AuvdpError(
+            f"{folder!s:.80}: a path cannot hold a NUL character: choose another --out"
+        )
+    existing = folder.absolute()
+    while not _exists(existing):
+        existing = existing.parent
+    name_max = _pathconf(existing, "PC_NAME_MAX", 255)
+    for part in folder.absolute().parts:
+        size = len(os.fsencode(part))
+        if size > name_max:
+            raise AuvdpError(
+                f"{part:.40}...: a name of {size} bytes in {folder!s:.80}... is longer than "
+                f"the {name_max} the file system allows: choose another --out"
+            )
+    path_max = _pathconf(existing, "PC_PATH_MAX", 4096)
+    if len(text) + 64 > path_max:  # room for the files written in it
+        raise AuvdpError(
+            f"{folder!s:.80}...: a path of {len(text)} bytes, too long for the files in it "
+            f"(the system allows {path_max}): choose another --out"
+        )
+
+
+def _exists(path: Path) -> bool:
+    """Whether the path exists; False too for one the system cannot even look up (a name
+    too long)."""
+    try:
+        path.stat()
+    except OSError:
+        return False
+    return True
+
+
+def _pathconf(path: Path, name: str, default: int) -> int:
+    try:
+        return int(os.pathconf(path, name))
+    except (OSError, ValueError, AttributeError):
+        return default
+
+
 def output_folder(path: str | Path) -> Path:
     """``path`` as an output folder, checked before any work: an existing folder, or one
     that can be made. Raises AuvdpError when it is a file, lies below a file, or its
     nearest existing folder cannot be written."""
     folder = Path(path)
+    _check_length(folder)
     if folder.exists() and not folder.is_dir():
         raise AuvdpError(f"{folder}: is a file, not a folder: choose another --out")
     parent = folder

@@ -45,7 +45,8 @@ def console(stderr: bool = False) -> Console:
 
 @contextmanager
 def reported() -> Iterator[None]:
-    """Turn the tool's own errors into one line per problem and exit code 2, and Ctrl-C or
+    """Turn the tool's own errors, and what the operating system refuses (an OSError: a
+    name too long, a full disk), into one line per problem and exit code 2, and Ctrl-C or
     SIGTERM into exit code 130 (also one that arrived where it could not be raised)."""
     interrupt.clear()
     try:
@@ -58,6 +59,11 @@ def reported() -> Iterator[None]:
         for line in str(exc).splitlines():
             errors.print(Text.assemble(("error: ", "bold red"), line), soft_wrap=True)
         raise typer.Exit(exc.exit_code) from None
+    except OSError as exc:  # what the system refuses (a name too long, a full disk): one line
+        where = f"{str(exc.filename)[:80]}{'...' if len(str(exc.filename)) > 80 else ''}: "
+        line = f"{where if exc.filename else ''}{exc.strerror or exc}"
+        console(stderr=True).print(Text.assemble(("error: ", "bold red"), line), soft_wrap=True)
+        raise typer.Exit(AuvdpError.exit_code) from None
     except KeyboardInterrupt:
         interrupt.clear()
         console(stderr=True).print("interrupted: finished run files are kept")

@@ -19,11 +19,21 @@ Matrix = list[Any]
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 
 
+#: the longest name that becomes a file name (``<name>.h5``, ``<name>.log``, a folder): well
+#: within the 255 bytes that file systems allow a file name
+MAX_NAME = 128
+
+
 def _safe_name(name: str) -> str:
-    """A name that becomes a file or folder name: no separators, no '..', not hidden."""
+    """A name that becomes a file or folder name: no separators, no '..', not hidden, at
+    most :data:`MAX_NAME` characters."""
     if not _SAFE_NAME.fullmatch(name) or ".." in name:
         raise ValueError(
             f"{name!r} cannot be used as a file name: use letters, digits, '_', '-', '.'"
+        )
+    if len(name) > MAX_NAME:
+        raise ValueError(
+            f"a name of {len(name)} characters cannot be used as a file name: at most {MAX_NAME}"
         )
     return name
 

@@ -510,7 +510,10 @@ def test_override_keys_absent_from_the_file() -> None:
 
 
 def test_override_mapping_value_and_equals_sign_in_value() -> None:
-    s = load("controllers.nmpc.solver_options={print_level: 0, tol: 1e-8, opt: a=b}")
+    s = load(  # IPOPT's options (the engine's are checked: see test_solver_option_ranges.py)
+        "controllers.nmpc.solver=ipopt",
+        "controllers.nmpc.solver_options={print_level: 0, tol: 1e-8, opt: a=b}",
+    )
     assert s.controllers[1].solver_options == {  # type: ignore[union-attr]
         "print_level": 0,
         "tol": 1e-8,

@@ -169,11 +169,11 @@ def test_rated_cost_and_options() -> None:
     assert ctrl.solver.ocp.nx == 9
     _, info = step(ctrl, STATES[1])
     assert info.success
-    from auvdp_cli.errors import SolverError
+    from auvdp_cli.errors import ConfigError
 
-    with pytest.raises(SolverError, match="unknown rti options"):
+    with pytest.raises(ConfigError, match="unknown rti options"):  # when the scenario loads
         build("inmpc", "controllers.inmpc.solver_options.bogus=1")
-    with pytest.raises(SolverError, match="hessian"):
+    with pytest.raises(ConfigError, match="hessian"):
         build("inmpc", "controllers.inmpc.solver_options.hessian=newton")
     ctrl, _ = build("nmpc", "controllers.nmpc.solver_options.hessian=exact")
     assert step(ctrl, STATES[1])[1].success

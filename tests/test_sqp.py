@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from auvdp_cli.api import load_scenario, run_controller
-from auvdp_cli.errors import SolverError
+from auvdp_cli.errors import ConfigError
 from auvdp_cli.model.allocation import scenario_box
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import FALCON
@@ -63,10 +63,11 @@ def test_every_applied_sqp_input_satisfies_the_exact_stage0_constraints(
 
 
 def test_sqp_options_are_checked() -> None:
-    """An unknown option or Hessian is refused with the known ones named."""
-    with pytest.raises(SolverError, match=r"unknown sqp options.*max_iter"):
+    """An unknown option or Hessian is refused with the known ones named, when the scenario
+    loads."""
+    with pytest.raises(ConfigError, match=r"unknown sqp options.*max_iter"):
         build("nmpc", "controllers.nmpc.solver_options.penalty=10")
-    with pytest.raises(SolverError, match="exact, convexified, gauss-newton"):
+    with pytest.raises(ConfigError, match="exact, convexified, gauss-newton"):
         build("nmpc", "controllers.nmpc.solver_options.hessian=bfgs")
     for hessian in ("convexified", "gauss-newton"):
         ctrl, _ = build("inmpc", f"controllers.inmpc.solver_options.hessian={hessian}")

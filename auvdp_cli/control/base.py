@@ -119,6 +119,12 @@ class Controller(ControllerKind):
     backends: ClassVar[tuple[str, ...]] = ()
 
     @classmethod
+    def reference(cls) -> str:
+        """More of the kind's configuration reference, in Markdown, after its keys' table
+        (the NMPCs' solver options, say); none by default."""
+        return ""
+
+    @classmethod
     def unused_keys(cls, entry: Mapping[str, Any]) -> dict[str, tuple[str, str]]:
         """The scenario keys that do not change the closed loop of this entry (a resolved
         entry, as plain data): the kind only measures its runs against them. Each key maps

@@ -30,6 +30,7 @@ B u = tau*(0) within the box.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -37,9 +38,10 @@ from typing import Any, ClassVar, Literal, Union
 
 import casadi as ca
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from auvdp_cli.control.base import Controller, StepInfo, StepInput
+from auvdp_cli.control.nlp import engine
 from auvdp_cli.control.nlp.backends import BACKENDS, NLPSolver, make_solver
 from auvdp_cli.control.nlp.ocp import StageOCP
 from auvdp_cli.control.observer import DisturbanceEstimate, DisturbanceObserver, body_force
@@ -126,6 +128,18 @@ class NMPCSpec(ControllerSpec):
         "step applies the auxiliary law and is logged as a fallback",
     )
 
+    @model_validator(mode="after")
+    def _solver_options(self) -> NMPCSpec:
+        """The engine's options checked with the entry (names, types, ranges), not only
+        when its solver is built, after the entries before it have run."""
+        if self.solver in engine.OPTIONS:
+            try:
+                engine.options_of(self.solver, self.solver_options)
+            except engine.OptionError as exc:
+                key = f"solver_options.{exc.option}" if exc.option else "solver_options"
+                raise ValueError(f"{key}: {exc}") from None
+        return self
+
 
 Symbolic = Any  # ca.SX or ca.MX expression
 
@@ -165,6 +179,22 @@ class NMPC(Controller):
     spec: NMPCSpec
     theory = True
     backends = BACKENDS
+
+    @classmethod
+    def reference(cls) -> str:
+        """The ``solver_options`` of the engine's backends: each option's default and valid
+        values (checked when the scenario loads)."""
+        parts = []
+        for backend, options in engine.OPTIONS.items():
+            rows = [
+                f"| `{f.name}` | `{getattr(options, f.name)!r}` | "
+                f"{engine.valid_values(options, f.name)} |"
+                for f in dataclasses.fields(options)
+            ]
+            head = "| option | default | valid values |\n|---|---|---|"
+            parts.append(f"`solver_options` of `solver: {backend}`:\n\n{head}\n" + "\n".join(rows))
+        ipopt = "`solver: ipopt` takes IPOPT's own options, which IPOPT checks."
+        return "\n\n".join([*parts, ipopt]) + "\n"
 
     @classmethod
     def unused_keys(cls, entry: Mapping[str, Any]) -> dict[str, tuple[str, str]]:

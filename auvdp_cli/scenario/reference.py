@@ -311,6 +311,9 @@ def _kind_section(
         name = next(k for k, v in known.items() if v is parent)
         yield f"Every key of `{name}`, and:\n"
     yield _table(own) if own else "No keys beyond `kind` and `name`.\n"
+    more = getattr(kinds.resolve(kind), "reference", lambda: "")()
+    if more and kind in known and parent is ControllerSpec:  # once, for the kind that adds it
+        yield more
 
 
 def kind_keys(kind: str) -> str:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ctypes
 import enum
+import math
 import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
@@ -152,32 +153,78 @@ Options = RTIOptions | SQPOptions
 OPTIONS: dict[str, type[RTIOptions] | type[SQPOptions]] = {"rti": RTIOptions, "sqp": SQPOptions}
 
 
+#: The valid values of each numeric option: (">=" or ">", bound), finite; an option out of
+#: its range would leave the solver nothing to do (``qp_iter_max = 0``: no QP iteration)
+RANGES: dict[str, tuple[str, float]] = {
+    "max_iter": (">=", 0),  # 0: no iteration, every step falls back to h(x), counted so
+    "max_iter_cold": (">=", 0),
+    "penalty": (">", 0.0),
+    "tol": (">", 0.0),
+    "tol_stage0": (">", 0.0),
+    "qp_iter_max": (">=", 1),
+    "qp_tol": (">", 0.0),
+}
+
+
+def valid_values(kind: type[RTIOptions] | type[SQPOptions], name: str) -> str:
+    """An option's valid values, as the reference shows them."""
+    if name == "hessian":
+        return " or ".join(f"`{h}`" for h in kind.hessians)
+    sign, bound = RANGES[name]
+    return (
+        f"{'an integer' if isinstance(getattr(kind, name), int) else 'a number'} {sign} {bound:g}"
+    )
+
+
 def options_of(backend: str, given: Mapping[str, object]) -> Options:
     """The backend's options from a scenario's ``solver_options``.
 
     Raises
     ------
     ValueError
-        For an unknown option, a value of the wrong type or an unknown Hessian.
+        For an unknown option, a value of the wrong type or out of its range
+        (:data:`RANGES`), or an unknown Hessian.
     """
     kind = OPTIONS[backend]
     names = [f.name for f in fields(kind)]
     unknown = sorted(set(given) - set(names))
     if unknown:
-        raise ValueError(f"unknown {backend} options {unknown}; known: {', '.join(names)}")
+        known = ", ".join(names)
+        option = unknown[0] if len(unknown) == 1 else ""
+        raise OptionError(f"unknown {backend} options {unknown}; known: {known}", option)
     values: dict[str, Any] = {}
     for name, value in given.items():
         default = getattr(kind, name)
         if isinstance(default, str):
             values[name] = str(value)
         elif isinstance(value, (int, float)) and not isinstance(value, bool):
-            values[name] = type(default)(value)
+            values[name] = _in_range(backend, name, value, type(default))
         else:
-            raise ValueError(f"{backend} option {name}: a number, not {value!r}")
+            raise OptionError(f"{backend} option {name}: a number, not {value!r}", name)
     options = kind(**values)
     if options.hessian not in kind.hessians:
-        raise ValueError(f"hessian {options.hessian!r}: use one of {', '.join(kind.hessians)}")
+        choices = ", ".join(kind.hessians)
+        raise OptionError(f"hessian {options.hessian!r}: use one of {choices}", "hessian")
     return options
+
+
+class OptionError(ValueError):
+    """An option the backend refuses; ``option`` names it ("" for several)."""
+
+    def __init__(self, message: str, option: str = "") -> None:
+        super().__init__(message)
+        self.option = option
+
+
+def _in_range(backend: str, name: str, value: float, kind: type) -> Any:
+    sign, bound = RANGES[name]
+    held = math.isfinite(value) and (value >= bound if sign == ">=" else value > bound)
+    if kind is int and held and value != int(value):
+        held = False
+    if not held:
+        wanted = f"{'an integer' if kind is int else 'a finite number'} {sign} {bound:g}"
+        raise OptionError(f"{backend} option {name}: {value!r} is not {wanted}", name)
+    return kind(value)
 
 
 # --- the C records, field for field ---------------------------------------------------------

@@ -468,3 +468,28 @@ def test_a_check_across_keys_names_set_for_the_key_it_names() -> None:
     assert str(info.value) == (
         "--set: limits.u_max: expected one value per thruster (4, the columns of vehicle B), got 2"
     )
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (["duration=0.05"], "duration 0.05 is shorter than one sample dt=0.1"),
+        (["controllers.nmpc.name=pd"], "controller names must be unique, repeated: pd"),
+    ],
+)
+def test_a_whole_scenario_problem_an_override_caused_names_set(
+    overrides: list[str], message: str
+) -> None:
+    """A check across keys (no key of its own) that fails only with the overrides is
+    theirs: it names --set, not the file."""
+    with pytest.raises(ConfigError) as info:
+        load_scenario(str(PAPER), overrides)
+    assert str(info.value) == f"--set: {message}"
+
+
+def test_a_whole_scenario_problem_of_the_file_names_the_file(tmp_path: Path) -> None:
+    data = parse_yaml(PAPER_TEXT)
+    data["duration"] = 0.05
+    with pytest.raises(ConfigError) as info:  # an unrelated override does not take it over
+        scenario_from_dict(data, ["auxiliary.kp=5"], "F.yaml")
+    assert str(info.value) == "F.yaml: duration 0.05 is shorter than one sample dt=0.1"

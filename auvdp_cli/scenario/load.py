@@ -126,11 +126,28 @@ def scenario_from_dict(
             [("", f"expected a mapping of keys at the top, got {type(data).__name__}")], source
         )
     data = _unshared(data)
+    given = _unshared(data) if overrides else data  # the file's own, for whole-scenario checks
     overridden = [apply_override(data, item) for item in overrides or []]
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
-        raise _config_error(problems(exc, data), source, overridden) from None
+        found = problems(exc, data)
+        from_file = _file_problems(given, found) if overridden else set()
+        raise _config_error(found, source, overridden, from_file) from None
+
+
+def _file_problems(given: dict[str, Any], found: list[Problem]) -> set[tuple[str, str]]:
+    """Which whole-scenario problems (a check across keys: no key of its own) the file has
+    without its overrides, by (path, message); the others came with an override."""
+    if not any(p.subject == () for p in found):
+        return set()
+    try:
+        Scenario.model_validate(given)
+    except ValidationError as exc:
+        return {(p.path, p.message) for p in problems(exc, given) if p.subject == ()}
+    except Exception:  # the file alone may fail in ways the overrides mend: no claim then
+        return {(p.path, p.message) for p in found}
+    return set()
 
 
 class SourcedConfigError(ConfigError):
@@ -154,13 +171,19 @@ def _sourced(parts: list[tuple[list[tuple[str, str]], str]]) -> SourcedConfigErr
 
 
 def _config_error(
-    problems: list[Problem], source: str, overridden: list[tuple[str, ...]]
+    problems: list[Problem],
+    source: str,
+    overridden: list[tuple[str, ...]],
+    from_file: set[tuple[str, str]] = frozenset(),  # type: ignore[assignment]
 ) -> ConfigError:
     """One ConfigError for the problems: those whose key is or lies below an overridden
-    key name ``--set``, the others ``source``."""
+    key name ``--set``, and so do whole-scenario ones (a check across keys) that the file
+    has not without its overrides; the others name ``source``."""
 
     def origin(problem: Problem) -> str:
         subject = tuple(str(p) for p in problem.subject)
+        if not subject and overridden:
+            return source if (problem.path, problem.message) in from_file else "--set"
         hit = any(subject[: len(key)] == key for key in overridden)
         return "--set" if hit else source
 

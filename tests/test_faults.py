@@ -141,13 +141,18 @@ def test_a_dying_worker_fails_its_point_and_the_others_finish(
 def test_a_worker_that_dies_once_costs_its_point_nothing(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A worker that dies on the point's first try only: the retry runs the point."""
+    """A worker that dies on the point's first try only: the retry runs the point, and its
+    row (the metric worker_retries) and the terminal say that it was run again."""
     axes, points = study(2)
     victim, log = points[0].run_id, tmp_path / "deaths.log"
     monkeypatch.setenv(DIE, f"{victim} exit-once {log}")
-    rows = unless_hung(lambda: run_sweep(points, axes, tmp_path, local_pool(2, dying)))
+    said: list[str] = []
+    pool = local_pool(2, dying)
+    rows = unless_hung(lambda: run_sweep(points, axes, tmp_path, pool, notify=said.append))
     assert [r["status"] for r in rows] == ["ok", "ok"]
-    assert read_run(tmp_path / "runs" / f"{victim}.h5").status == "ok"
+    assert [r.get("worker_retries") for r in rows] == [1, None]
+    assert read_run(tmp_path / "runs" / f"{victim}.h5").metrics["worker_retries"] == 1
+    assert f"runs/{victim}.h5: its worker died once; run again, complete" in said
     assert len(log.read_text().split()) == 2  # it did die once
 
 

@@ -5,6 +5,7 @@ processes); results come back to the caller, which writes the files."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import multiprocessing
 import os
 import signal
@@ -152,7 +153,8 @@ def local_pool(workers: int, call: Call = run_point) -> Executor:
                         else:
                             worker.stop()
                             pool.remove(worker)
-                        yield outcome
+                        retries = tries.get(outcome.run_id, 0)  # workers that died under it
+                        yield dataclasses.replace(outcome, retries=retries) if retries else outcome
                         continue
                     exitcode = _dead(worker)
                     if exitcode is None:

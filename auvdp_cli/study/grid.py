@@ -56,11 +56,14 @@ class Point:
 
 @dataclass(frozen=True)
 class Outcome:
-    """What a worker sends back: the run, or why there is none."""
+    """What a worker sends back: the run, or why there is none; ``retries``: how many
+    workers died under the point before this one ran it (a pool's, see
+    :func:`auvdp_cli.study.executors.local_pool`)."""
 
     run_id: str
     trajectory: Trajectory | None
     error: str = ""
+    retries: int = 0
 
 
 # --- the grid --------------------------------------------------------------------------

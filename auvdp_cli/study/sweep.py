@@ -98,9 +98,14 @@ def run_sweep(
     if notify:
         notify(_plan(len(points), len(done), len(todo), len(to_run)))
 
-    def measured(traj: Trajectory, group: Sequence[Point]) -> None:
+    def measured(traj: Trajectory, group: Sequence[Point], retries: int = 0) -> None:
         for p in group:
             run = _measured(traj, p)
+            if retries:  # said in its row (the metric worker_retries) and here
+                run = Trajectory(**{**run.__dict__, "metrics": {**run.metrics, RETRIES: retries}})
+                if notify:
+                    times = "once" if retries == 1 else f"{retries} times"
+                    notify(f"runs/{p.run_id}.h5: its worker died {times}; run again, complete")
             write_run(run, runs_dir / f"{p.run_id}.h5")
             done[p.run_id] = run
 
@@ -112,7 +117,7 @@ def run_sweep(
     for outcome in executor(to_run):
         group = groups[loop_of[outcome.run_id]]
         if outcome.trajectory is not None:
-            measured(outcome.trajectory, group)
+            measured(outcome.trajectory, group, outcome.retries)
         else:
             errors |= {p.run_id: outcome.error for p in group}
         if progress:
@@ -120,6 +125,10 @@ def run_sweep(
     rows = summary_rows(points, done, errors, flags)
     write_summary(rows, out_dir, hdf5=True)
     return rows
+
+
+#: the metric of a run whose point was run again after its worker died under it: how often
+RETRIES = "worker_retries"
 
 
 def _measured(traj: Trajectory, point: Point) -> Trajectory:

@@ -47,3 +47,18 @@ def test_relative_links_resolve(doc: Path) -> None:
         elif fragment and dest.suffix == ".md" and fragment not in anchors(dest):
             broken.append(f"{target}: no heading #{fragment} in {dest.name}")
     assert not broken, f"{doc.relative_to(ROOT)}: " + "; ".join(broken)
+
+
+def test_no_file_holds_a_merge_conflict_marker() -> None:
+    """A merge resolved by hand leaves none behind (one once did, in CHANGELOG.md)."""
+    root = Path(__file__).resolve().parents[1]
+    skip = {".venv", ".venv-acados", ".git", "results", ".mypy_cache", ".ruff_cache"}
+    found = [
+        f"{path.relative_to(root)}:{number}"
+        for pattern in ("*.md", "*.py", "*.toml", "*.yaml", "*.c", "Makefile")
+        for path in root.rglob(pattern)
+        if not skip & set(path.relative_to(root).parts)
+        for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+        if line.startswith(("<<<<<<< ", ">>>>>>> ")) or line == "======="
+    ]
+    assert found == []

@@ -1,5 +1,5 @@
-"""The project's few error types. The CLI prints them as one line per problem and exits
-non-zero; anything else escaping is a bug."""
+"""The project's few error types, and its warning type. The CLI prints an error as one line
+per problem and exits non-zero (anything else escaping is a bug), and a warning as one line."""
 
 from __future__ import annotations
 
@@ -43,6 +43,11 @@ class SolverError(AuvdpError):
 
 class StoreError(AuvdpError):
     """A run file is missing, unreadable or not of the auvdp run format."""
+
+
+class AuvdpWarning(UserWarning):
+    """Something the user should know that does not stop the work (a backend that falls
+    back, a cache that cannot be used): the CLI prints it as one ``warning:`` line."""
 
 
 def did_you_mean(word: str, choices: Sequence[str]) -> str:

@@ -1,7 +1,8 @@
 """The command line follows click's conventions (issue 12): help printed as written, with
 metavars, defaults and shell completion; a parser that refuses bad choices before any work;
 results on stdout, the rest on stderr; ``--json``, ``--quiet``, ``--verbose``; a summary
-table that fits in 80 columns; one warning line for the paper's conditions."""
+table that fits in 80 columns; one warning line for the paper's conditions, and for each of
+the tool's own warnings."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import json
 import math
 import re
 import shlex
+import warnings
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -22,6 +24,8 @@ from typer.testing import CliRunner, Result
 
 from auvdp_cli.cli import tables
 from auvdp_cli.cli.app import app
+from auvdp_cli.cli.output import Output, warnings_to
+from auvdp_cli.errors import AuvdpWarning
 from tests.conftest import CONFIGS
 
 SMOKE = str(CONFIGS / "smoke.yaml")
@@ -297,3 +301,16 @@ def test_no_warning_when_every_condition_holds(
 )
 def test_a_cell_holds_three_digits_in_six_characters_where_it_can(value: float, cell: str) -> None:
     assert tables.cell(value) == cell
+
+
+def test_the_tools_own_warnings_are_one_line_and_others_pass_through(
+    capsys: pytest.CaptureFixture[str], recwarn: pytest.WarningsRecorder
+) -> None:
+    """An AuvdpWarning (a backend that falls back, a cache that cannot be used) is one
+    'warning:' line, without Python's file, line and source; any other warning goes on to
+    Python's own printer (here pytest's recorder)."""
+    with warnings_to(Output()):
+        warnings.warn("the cache is damaged; compiling again", AuvdpWarning, stacklevel=1)
+        warnings.warn("overflow in exp", RuntimeWarning, stacklevel=1)
+    assert capsys.readouterr().err == "warning: the cache is damaged; compiling again\n"
+    assert [(w.category, str(w.message)) for w in recwarn] == [(RuntimeWarning, "overflow in exp")]

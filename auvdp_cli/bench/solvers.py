@@ -34,6 +34,7 @@ import numpy as np
 from auvdp_cli.control import kind_of, make_controller
 from auvdp_cli.control.base import Controller
 from auvdp_cli.control.nlp.backends import BACKENDS
+from auvdp_cli.errors import AuvdpWarning
 from auvdp_cli.experiment.metrics import compute_metrics
 from auvdp_cli.experiment.simulate import simulate
 from auvdp_cli.experiment.trajectory import Trajectory
@@ -263,6 +264,7 @@ def closed_loops(
             warnings.warn(
                 "a repeated closed loop applied other inputs than the first: its step times "
                 "are the first loop's",
+                AuvdpWarning,
                 stacklevel=2,
             )
             return first, wall, 1

@@ -12,9 +12,10 @@ import json
 import math
 import os
 import sys
+import warnings
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, TextIO
 
 import typer
 from rich.console import Console, RenderableType
@@ -30,7 +31,7 @@ from rich.progress import (
 )
 from rich.text import Text
 
-from auvdp_cli.errors import AuvdpError
+from auvdp_cli.errors import AuvdpError, AuvdpWarning
 from auvdp_cli.experiment import interrupt
 
 
@@ -69,11 +70,37 @@ def session(
     quiet: bool = False, verbose: bool = False, as_json: bool = False
 ) -> Iterator[tuple[Output, dict[str, float]]]:
     """A command's :class:`Output` and the wall seconds of its phases, which ``--verbose``
-    prints at the end; the tool's errors reported as by :func:`reported`."""
+    prints at the end; the tool's errors reported as by :func:`reported`, its warnings as
+    by :func:`warnings_to`."""
     output, seconds = Output(quiet, verbose, as_json), dict[str, float]()
-    with reported():
+    with reported(), warnings_to(output):
         yield output, seconds
         output.phases(seconds)
+
+
+@contextmanager
+def warnings_to(output: Output) -> Iterator[None]:
+    """The tool's own warnings (:class:`AuvdpWarning`) printed by ``output`` as one
+    ``warning:`` line each, not as Python prints a warning (file, line, source line);
+    other warnings as Python prints them."""
+    with warnings.catch_warnings():
+        python = warnings.showwarning
+
+        def show(
+            message: Warning | str,
+            category: type[Warning],
+            filename: str,
+            lineno: int,
+            file: TextIO | None = None,
+            line: str | None = None,
+        ) -> None:
+            if issubclass(category, AuvdpWarning):
+                output.warn(str(message))
+            else:
+                python(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
 
 
 def json_text(data: Any) -> str:

@@ -17,7 +17,7 @@ from auvdp_cli.control.nlp import engine
 from auvdp_cli.control.nlp.ipopt import IpoptSolver
 from auvdp_cli.control.nlp.ocp import StageOCP
 from auvdp_cli.control.nlp.solution import Solution
-from auvdp_cli.errors import SolverError
+from auvdp_cli.errors import AuvdpWarning, SolverError
 
 BACKENDS = ("sqp", "rti", "ipopt")
 DEFAULT_BACKEND = "sqp"
@@ -63,7 +63,9 @@ def make_solver(
             if built is not None:
                 return built
             warnings.warn(
-                f"{problem}: no C engine, so {name} runs ipopt, not {backend}", stacklevel=2
+                f"{problem}: no C engine, so {name} runs ipopt, not {backend}",
+                AuvdpWarning,
+                stacklevel=2,
             )
             options = {}
         return IpoptSolver(name, ocp, N, options)

@@ -2,8 +2,11 @@
 compiler once, and kept on disk under :func:`cache_dir`, keyed by a hash of the source.
 
 A second build of the same functions, in this process or another, loads the cached
-library. Without a working C compiler there is no library, and the callers say why (the
-NMPCs' ``sqp`` and ``rti`` then run as ``ipopt``).
+library. A library's name ends in the SHA-256 of its bytes, checked before it is handed to
+the loader: one that fails the check (cut short by a full disk or a crash, overwritten, not
+a file) is compiled again, with a warning, and never loaded. Without a working C compiler
+there is no library, and the callers say why (the NMPCs' ``sqp`` and ``rti`` then run as
+``ipopt``).
 """
 
 from __future__ import annotations
@@ -14,16 +17,21 @@ import platform
 import shutil
 import subprocess
 import tempfile
+import warnings
 from collections.abc import Sequence
+from contextlib import suppress
 from pathlib import Path
 
 import casadi as ca
 
 from auvdp_cli.atomic import atomic_path
+from auvdp_cli.errors import AuvdpWarning
 
 #: Compiler and flags; the hash of the cached libraries includes them.
 COMPILER = os.environ.get("CC", "gcc")
 CFLAGS = ("-O2", "-fPIC", "-shared")
+#: Hex digits of a SHA-256 in a library's name: of its source (the key), of its bytes.
+DIGITS = 20
 
 _compiled: list[Path] = []  # libraries this process compiled, in order
 
@@ -48,36 +56,115 @@ def source_of(functions: Sequence[ca.Function], name: str = "auvdp_nlp") -> str:
 
 def library(source: str, prefix: str, flags: Sequence[str] = ()) -> tuple[Path | None, str]:
     """The compiled library of a C source, from the cache or compiled now, and why not
-    (no compiler, gcc's message) when it is None; ``flags`` are the compiler's and
-    linker's beyond :data:`CFLAGS` (part of the hash)."""
+    (no compiler, gcc's message, nowhere to write it) when it is None; ``flags`` are the
+    compiler's and linker's beyond :data:`CFLAGS` (part of the key).
+
+    The library is ``<prefix>-<key>-<digest>.so``: the key hashes the source, the compiler,
+    the flags, CasADi's version and the machine; the digest is that of the file's bytes,
+    so a file whose bytes do not hash to it is damaged. A damaged file is compiled again
+    (with one warning each) and replaced, or removed when the new one has another name.
+    """
+    stem = f"{prefix}-{_key(source, flags)}"
+    found, damaged = _cached(cache_dir(), stem)
+    if found is not None:
+        return found, ""
+    compiler = shutil.which(COMPILER) is not None
+    for path, problem in damaged.items():
+        again = "compiling it again" if compiler else "no C compiler to build it again"
+        warnings.warn(
+            f"the compiled library {path} is damaged ({problem}), not loaded: {again}",
+            AuvdpWarning,
+            stacklevel=2,
+        )
+    if not compiler:
+        return None, f"no C compiler {COMPILER!r}"
+    built, problem = _compile(source, flags)
+    if built is None:
+        return None, problem
+    try:
+        path = _store(built, cache_dir() / f"{stem}-{_digest(built)}.so")
+    except OSError as exc:
+        return None, f"cannot write the compiled library: {exc}"
+    for old in damaged:
+        if old != path:
+            _discard(old)
+    _compiled.append(path)
+    return path, ""
+
+
+def _key(source: str, flags: Sequence[str]) -> str:
+    """The hash of what the library's bytes follow from (its name's key)."""
     tag = "\n".join(
         [source, COMPILER, *CFLAGS, *flags, ca.CasadiMeta.version(), platform.machine()]
     )
-    path = cache_dir() / f"{prefix}-{hashlib.sha256(tag.encode()).hexdigest()[:20]}.so"
-    if path.exists():
-        return path, ""
-    if shutil.which(COMPILER) is None:
-        return None, f"no C compiler {COMPILER!r}"
-    problem = _compile(source, path, flags)
-    return (None, problem) if problem else (path, "")
+    return hashlib.sha256(tag.encode()).hexdigest()[:DIGITS]
+
+
+def _digest(data: bytes) -> str:
+    """The hash of a library's bytes (its name's digest)."""
+    return hashlib.sha256(data).hexdigest()[:DIGITS]
+
+
+def _cached(folder: Path, stem: str) -> tuple[Path | None, dict[Path, str]]:
+    """The first cached library of this key whose bytes hash to the digest in its name, or
+    None; and what is wrong with each damaged one met on the way."""
+    damaged: dict[Path, str] = {}
+    for path in sorted(folder.glob(f"{stem}-*.so")):
+        problem = _damage(path)
+        if not problem:
+            return path, damaged
+        damaged[path] = problem
+    return None, damaged
+
+
+def _damage(path: Path) -> str:
+    """What is wrong with a cached library, or "" when its bytes hash to its name's digest."""
+    if path.is_dir():
+        return "a folder, not a file"
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        return f"unreadable: {exc.strerror}"
+    if _digest(data) != path.stem.rsplit("-", 1)[-1]:
+        return f"{len(data)} bytes that do not match the SHA-256 in its name"
+    return ""
 
 
 class _CompileError(Exception):
     """gcc refused the generated source (the message is gcc's)."""
 
 
-def _compile(source: str, path: Path, flags: Sequence[str] = ()) -> str:
-    """Compile into the cache under a temporary name, then rename, so that concurrent
-    builds of the same code are safe; the error message, or "" on success."""
+def _compile(source: str, flags: Sequence[str] = ()) -> tuple[bytes | None, str]:
+    """The library's bytes, compiled in a temporary folder, or None and the error message."""
     try:
-        with tempfile.TemporaryDirectory() as tmp, atomic_path(path) as partial:
-            code = Path(tmp, "auvdp_nlp.c")
+        with tempfile.TemporaryDirectory() as tmp:
+            code, built = Path(tmp, "auvdp_nlp.c"), Path(tmp, "auvdp_nlp.so")
             code.write_text(source)
-            command = [COMPILER, *CFLAGS, str(code), "-o", str(partial), *flags, "-lm"]
+            command = [COMPILER, *CFLAGS, str(code), "-o", str(built), *flags, "-lm"]
             done = subprocess.run(command, capture_output=True, text=True, check=False)
             if done.returncode != 0:
                 raise _CompileError(done.stderr.strip()[:300])
-    except _CompileError as exc:
-        return f"compiling the NLP functions failed: {exc}"
-    _compiled.append(path)
-    return ""
+            return built.read_bytes(), ""
+    except (_CompileError, OSError) as exc:
+        return None, f"compiling the NLP functions failed: {exc}"
+
+
+def _store(data: bytes, path: Path) -> Path:
+    """Write a library under its name in the cache, atomically: concurrent builds of the
+    same code write the same bytes under the same name, and a damaged file there is
+    replaced whole. An empty folder in the way is removed first."""
+    if path.is_dir():
+        with suppress(OSError):
+            path.rmdir()
+    with atomic_path(path) as partial:
+        partial.write_bytes(data)
+    return path
+
+
+def _discard(path: Path) -> None:
+    """Remove a damaged library (a file, or an empty folder), if this process may."""
+    with suppress(OSError):
+        if path.is_dir():
+            path.rmdir()
+        else:
+            path.unlink()

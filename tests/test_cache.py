@@ -1,0 +1,255 @@
+"""The compiled-code cache survives damage (issue 27): a cached library is checked against
+the SHA-256 in its name before it is loaded, and a damaged one (cut short, overwritten,
+empty, not a library, a folder) is compiled again with one warning, in this process and in
+a fresh one; it is never handed to the loader, which would end the process (SIGBUS, or a
+failing dlopen)."""
+
+from __future__ import annotations
+
+import csv
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from auvdp_cli.control.nlp import cache
+from auvdp_cli.control.nlp.engine import Engine
+from auvdp_cli.errors import AuvdpWarning
+from tests.conftest import CONFIGS, ROOT, STATES, step
+
+pytestmark = pytest.mark.skipif(shutil.which(cache.COMPILER) is None, reason="no C compiler")
+
+SMOKE = str(CONFIGS / "smoke.yaml")
+#: a library that compiles in a blink, for the cache's own behaviour
+ANSWER = "int auvdp_answer(void) { return 42; }\n"
+
+
+def answer(path: Path) -> int:
+    """What the small library's function returns, loaded by ctypes."""
+    return int(ctypes.CDLL(str(path)).auvdp_answer())
+
+
+def cut_short(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def overwritten(path: Path) -> None:
+    """Bytes in the middle flipped: the size kept, the content not."""
+    data = bytearray(path.read_bytes())
+    middle = len(data) // 2
+    data[middle : middle + 64] = bytes(b ^ 0xFF for b in data[middle : middle + 64])
+    path.write_bytes(bytes(data))
+
+
+def emptied(path: Path) -> None:
+    path.write_bytes(b"")
+
+
+def not_a_library(path: Path) -> None:
+    path.write_text("not a shared library\n", encoding="utf-8")
+
+
+def a_folder(path: Path) -> None:
+    path.unlink()
+    path.mkdir()
+
+
+DAMAGES: dict[str, Callable[[Path], None]] = {
+    "cut short": cut_short,
+    "overwritten": overwritten,
+    "empty": emptied,
+    "not a library": not_a_library,
+    "a folder": a_folder,
+}
+
+
+def replaced(path: Path, damage: Callable[[Path], None]) -> None:
+    """A damaged copy renamed onto ``path``: the file this process may have mapped stays
+    whole (damaging a mapped library in place would end this process too)."""
+    copy = path.with_name("copy")
+    shutil.copyfile(path, copy)
+    damage(copy)
+    os.replace(copy, path)
+
+
+def libraries(folder: Path) -> list[tuple[str, bool]]:
+    """Each library of the cache, by its name without the digest, and whether its bytes
+    hash to the digest in its name."""
+    return sorted(
+        (p.stem.rsplit("-", 1)[0], p.stem.endswith(hashlib.sha256(p.read_bytes()).hexdigest()[:20]))
+        for p in folder.glob("*.so")
+    )
+
+
+@pytest.fixture(scope="module")
+def warm(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A cache holding smoke.yaml's inmpc (sqp): its stage library and the engine."""
+    folder = tmp_path_factory.mktemp("warm")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("AUVDP_CACHE_DIR", str(folder))
+        assert isinstance(build_inmpc().solver, Engine)
+    assert [name.split("-")[0] for name, _ in libraries(folder)] == ["engine", "stages"]
+    return folder
+
+
+def build_inmpc():
+    from auvdp_cli.control import make_controller
+    from auvdp_cli.scenario.load import load_scenario
+
+    scenario = load_scenario(SMOKE)
+    (spec,) = scenario.only(["inmpc"]).controllers
+    return make_controller(spec, scenario)
+
+
+def copy_of(warm: Path, folder: Path, monkeypatch: pytest.MonkeyPatch | None = None) -> Path:
+    """A copy of the warm cache (files this process has never loaded), used from now on
+    when ``monkeypatch`` is given."""
+    shutil.copytree(warm, folder)
+    if monkeypatch is not None:
+        monkeypatch.setenv("AUVDP_CACHE_DIR", str(folder))
+    return folder
+
+
+# --- the cache's own behaviour, on a small library -----------------------------------------
+
+
+@pytest.mark.parametrize("damage", DAMAGES.values(), ids=list(DAMAGES))
+def test_a_damaged_library_is_compiled_again_with_one_warning(
+    damage: Callable[[Path], None], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
+    path, _ = cache.library(ANSWER, "answer")
+    assert path is not None
+    damage(path)
+    with pytest.warns(AuvdpWarning) as caught:
+        again, problem = cache.library(ANSWER, "answer")
+    (warning,) = caught  # one, and no other
+    assert f"the compiled library {path} is damaged" in str(warning.message)
+    assert "compiling it again" in str(warning.message)
+    assert again is not None and problem == ""
+    assert libraries(tmp_path) == [(path.stem.rsplit("-", 1)[0], True)]  # sound, and alone
+    assert answer(again) == 42
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        compiled = cache.compiled_libraries()
+        assert cache.library(ANSWER, "answer") == (again, "")  # sound now: loaded as it is
+        assert cache.compiled_libraries() == compiled
+
+
+def test_a_damaged_library_under_another_digest_is_removed_once_rebuilt(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """What a toolchain that does not give the same bytes twice would leave: a damaged file
+    whose digest is not that of the new build; it goes once the new one is written."""
+    monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
+    path, _ = cache.library(ANSWER, "answer")
+    assert path is not None
+    stale = path.with_name(f"{path.stem.rsplit('-', 1)[0]}-{'0' * cache.DIGITS}.so")
+    path.rename(stale)
+    with pytest.warns(AuvdpWarning, match=f"{stale.name} is damaged"):
+        again, _ = cache.library(ANSWER, "answer")
+    assert again == path and not stale.exists()
+    assert libraries(tmp_path) == [(path.stem.rsplit("-", 1)[0], True)]
+
+
+def test_a_damaged_library_without_a_compiler_is_not_loaded(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
+    path, _ = cache.library(ANSWER, "answer")
+    assert path is not None
+    cut_short(path)
+    monkeypatch.setattr(shutil, "which", lambda name: None)  # the compiler gone since
+    with pytest.warns(AuvdpWarning, match="damaged .*not loaded: no C compiler to build it again"):
+        assert cache.library(ANSWER, "answer") == (None, f"no C compiler {cache.COMPILER!r}")
+
+
+#: a fresh process that builds the small library and calls it
+BUILD_AND_CALL = (
+    "import ctypes, sys\n"
+    "from auvdp_cli.control.nlp import cache\n"
+    "path, problem = cache.library(sys.argv[1], 'answer')\n"
+    "print(ctypes.CDLL(str(path)).auvdp_answer())\n"
+)
+
+
+@pytest.mark.parametrize("start", ["empty", "damaged"])
+def test_processes_building_at_once_each_load_a_sound_library(
+    start: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Three processes build one library at once, into an empty cache or over a damaged
+    copy: each loads a sound one, and one file is left, with no temporary file beside it."""
+    monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
+    if start == "damaged":
+        path, _ = cache.library(ANSWER, "answer")
+        assert path is not None
+        cut_short(path)
+    env = {**os.environ, "AUVDP_CACHE_DIR": str(tmp_path)}
+    command = [sys.executable, "-c", BUILD_AND_CALL, ANSWER]
+    pipe = subprocess.PIPE
+    runs = [
+        subprocess.Popen(command, cwd=ROOT, env=env, stdout=pipe, stderr=pipe, text=True)
+        for _ in range(3)
+    ]
+    outputs = [run.communicate() for run in runs]
+    assert [run.returncode for run in runs] == [0, 0, 0]
+    assert [out for out, _ in outputs] == ["42\n"] * 3
+    assert all(err.count("is damaged") <= 1 for _, err in outputs)
+    (library,) = tmp_path.iterdir()
+    assert libraries(tmp_path) == [(library.stem.rsplit("-", 1)[0], True)]
+
+
+# --- a controller's libraries ---------------------------------------------------------------
+
+
+def test_a_damaged_stage_library_is_rebuilt_by_the_next_build_in_this_process(
+    warm: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    folder = copy_of(warm, tmp_path / "cache", monkeypatch)
+    assert isinstance(build_inmpc().solver, Engine)  # loads the copy's libraries
+    (stages,) = folder.glob("stages-*.so")
+    replaced(stages, overwritten)
+    with pytest.warns(AuvdpWarning) as caught:
+        ctrl = build_inmpc()
+    (warning,) = caught
+    assert f"{stages} is damaged" in str(warning.message)
+    assert isinstance(ctrl.solver, Engine) and step(ctrl, STATES[1])[1].success
+    assert libraries(folder) == libraries(warm)
+
+
+def test_a_fresh_process_rebuilds_both_libraries_and_the_cli_run_completes(
+    warm: Path, tmp_path: Path
+) -> None:
+    """The stage library cut short (SIGBUS in the loader before), the engine overwritten
+    at its size: ``auvdp run`` in a fresh process says so in one line each, compiles both
+    again and runs; no traceback, exit 0."""
+    folder = copy_of(warm, tmp_path / "cache")
+    (stages,), (engine,) = folder.glob("stages-*.so"), folder.glob("engine-*.so")
+    cut_short(stages)
+    overwritten(engine)
+    sizes = {path: path.stat().st_size for path in (stages, engine)}
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [sys.executable, "-m", "auvdp_cli", "run", SMOKE, "--set", "duration=0.5",
+         "--only", "inmpc", "--no-plots", "--out", str(out)],
+        cwd=ROOT, env={**os.environ, "AUVDP_CACHE_DIR": str(folder)},
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr + done.stdout
+    damaged = [line for line in done.stderr.splitlines() if "damaged" in line]
+    assert sorted(damaged) == sorted(
+        f"warning: the compiled library {path} is damaged ({size} bytes that do not match "
+        "the SHA-256 in its name), not loaded: compiling it again"
+        for path, size in sizes.items()
+    )
+    assert libraries(folder) == libraries(warm)
+    with (out / "summary.csv").open(newline="", encoding="utf-8") as f:
+        assert [(r["name"], r["status"]) for r in csv.DictReader(f)] == [("inmpc", "ok")]

@@ -2,7 +2,8 @@
 the SHA-256 in its name before it is loaded, and a damaged one (cut short, overwritten,
 empty, not a library, a folder) is compiled again with one warning, in this process and in
 a fresh one; it is never handed to the loader, which would end the process (SIGBUS, or a
-failing dlopen)."""
+failing dlopen). A cache folder that cannot be used (a file, below a file, read-only, one that
+cannot be made) gives one warning and a temporary folder of the process, removed at exit."""
 
 from __future__ import annotations
 
@@ -251,5 +252,145 @@ def test_a_fresh_process_rebuilds_both_libraries_and_the_cli_run_completes(
         for path, size in sizes.items()
     )
     assert libraries(folder) == libraries(warm)
+    with (out / "summary.csv").open(newline="", encoding="utf-8") as f:
+        assert [(r["name"], r["status"]) for r in csv.DictReader(f)] == [("inmpc", "ok")]
+
+
+# --- a cache folder that cannot be used ------------------------------------------------------
+
+
+def a_file(tmp_path: Path) -> Path:
+    (tmp_path / "file").write_text("", encoding="utf-8")
+    return tmp_path / "file"
+
+
+def below_a_file(tmp_path: Path) -> Path:
+    return a_file(tmp_path) / "cache"
+
+
+def read_only(tmp_path: Path) -> Path:
+    folder = tmp_path / "read-only"
+    folder.mkdir()
+    folder.chmod(0o555)
+    return folder
+
+
+def in_proc(tmp_path: Path) -> Path:
+    return Path("/proc/auvdp-cache")  # not even root can make a folder there
+
+
+def sysfs(tmp_path: Path) -> Path:
+    return Path("/sys")  # a folder in which not even root can make a file
+
+
+UNUSABLE = [
+    pytest.param(a_file, id="a file"),
+    pytest.param(below_a_file, id="below a file"),
+    pytest.param(
+        read_only,
+        id="read-only",
+        marks=pytest.mark.skipif(os.geteuid() == 0, reason="root writes into any folder"),
+    ),
+    pytest.param(
+        in_proc,
+        id="cannot be made",
+        marks=pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="no /proc"),
+    ),
+    pytest.param(
+        sysfs,
+        id="refuses files",
+        marks=pytest.mark.skipif(not Path("/sys/kernel").is_dir(), reason="no /sys"),
+    ),
+]
+
+
+@pytest.mark.parametrize("unusable", UNUSABLE)
+def test_a_cache_folder_that_cannot_be_used_gives_one_warning_and_a_temporary_one(
+    unusable: Callable[[Path], Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    setting = unusable(tmp_path)
+    monkeypatch.setenv("AUVDP_CACHE_DIR", str(setting))
+    with pytest.warns(AuvdpWarning) as caught:
+        path, problem = cache.library(ANSWER, "answer")
+        assert cache.library(ANSWER, "answer") == (path, problem)
+    (warning,) = caught
+    assert path is not None and problem == ""
+    assert str(warning.message).startswith(
+        f"the cache folder AUVDP_CACHE_DIR={setting} cannot be used ("
+    )
+    assert path.parent == cache.cache_dir() != setting
+    assert f"this process caches in {path.parent} instead" in str(warning.message)
+    assert answer(path) == 42
+
+
+def test_without_a_home_folder_the_cache_is_a_temporary_one(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def no_home(cls: type) -> Path:
+        raise RuntimeError("Could not determine home directory.")
+
+    monkeypatch.delenv("AUVDP_CACHE_DIR", raising=False)
+    monkeypatch.setattr(cache, "_folders", {})  # ~/.cache/auvdp not yet looked at
+    monkeypatch.setattr(Path, "home", classmethod(no_home))
+    message = r"~/.cache/auvdp cannot be used \(Could not determine home directory.\)"
+    with pytest.warns(AuvdpWarning, match=message):
+        folder = cache.cache_dir()
+    assert folder.is_dir() and folder.name.startswith("auvdp-cache-")
+
+
+def test_a_library_the_cache_cannot_take_is_kept_in_a_temporary_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A folder with files in it where the library should be: the user's files are left
+    alone, and this process loads the library from its temporary folder."""
+    monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
+    path, _ = cache.library(ANSWER, "answer")
+    assert path is not None
+    a_folder(path)
+    (path / "kept").write_text("", encoding="utf-8")
+    with pytest.warns(AuvdpWarning) as caught:
+        again, _ = cache.library(ANSWER, "answer")
+    damaged, refused = (str(w.message) for w in caught)
+    assert f"{path} is damaged (a folder, not a file)" in damaged
+    assert refused.startswith(f"cannot write {path} (")
+    assert again is not None and again.parent != tmp_path and answer(again) == 42
+    assert (path / "kept").is_file()
+
+
+def temporary_folder_of_a_spawned_process(setting: str) -> str:
+    """What a sweep's worker does: a process of multiprocessing's spawn context."""
+    os.environ["AUVDP_CACHE_DIR"] = setting
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", AuvdpWarning)
+        return str(cache.cache_dir())
+
+
+def test_the_temporary_folder_is_removed_when_a_spawned_worker_exits(tmp_path: Path) -> None:
+    """A spawned worker ends through os._exit, past atexit: the folder goes all the same."""
+    import multiprocessing
+
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        folder = Path(pool.apply(temporary_folder_of_a_spawned_process, (str(a_file(tmp_path)),)))
+        assert folder.is_dir()
+    assert not folder.exists()
+
+
+def test_auvdp_run_with_a_cache_folder_that_is_a_file(tmp_path: Path) -> None:
+    """One warning line, the run done in a temporary cache that is gone after, exit 0."""
+    blocked, out = a_file(tmp_path), tmp_path / "out"
+    done = subprocess.run(
+        [sys.executable, "-m", "auvdp_cli", "run", SMOKE, "--set", "duration=0.5",
+         "--only", "inmpc", "--no-plots", "--out", str(out)],
+        cwd=ROOT, env={**os.environ, "AUVDP_CACHE_DIR": str(blocked)},
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr + done.stdout
+    (warning,) = [line for line in done.stderr.splitlines() if "cannot be used" in line]
+    assert warning.startswith(
+        f"warning: the cache folder AUVDP_CACHE_DIR={blocked} cannot be used (a file, not a "
+        "folder): this process caches in "
+    )
+    assert not Path(warning.split(" caches in ")[1].split(" instead")[0]).exists()
     with (out / "summary.csv").open(newline="", encoding="utf-8") as f:
         assert [(r["name"], r["status"]) for r in csv.DictReader(f)] == [("inmpc", "ok")]

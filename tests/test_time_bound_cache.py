@@ -12,6 +12,7 @@ import pytest
 
 from auvdp_cli.analysis import disk_cache, time_bound
 from auvdp_cli.analysis.minimum_time import minimum_time
+from auvdp_cli.errors import AuvdpWarning
 from auvdp_cli.model.plant import plant_vehicle
 from auvdp_cli.scenario.load import load_scenario
 from tests.conftest import CONFIGS
@@ -110,13 +111,31 @@ def test_nan_is_kept_and_a_damaged_file_is_computed_again(cache: Path) -> None:
     assert disk_cache.number("kind", {"a": 1}, lambda: 3.0) == 2.0  # and written again
 
 
-def test_a_cache_that_cannot_be_written_still_gives_the_value(
+def test_a_cache_folder_that_cannot_be_used_still_gives_the_value(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    """AUVDP_CACHE_DIR below a file: one warning, and the value is kept for the rest of the
+    process in its temporary cache folder (tests/test_cache.py tests that folder)."""
     blocked = tmp_path / "file"
     blocked.write_text("", encoding="utf-8")
     monkeypatch.setenv("AUVDP_CACHE_DIR", str(blocked / "below-a-file"))
     monkeypatch.setattr(disk_cache, "_MEMORY", {})
+    inputs = {"a": str(tmp_path)}  # the temporary folder is the process's: inputs of its own
+    with pytest.warns(AuvdpWarning, match="below-a-file cannot be used"):
+        assert disk_cache.number("kind", inputs, lambda: 4.0) == 4.0
+    assert disk_cache.path("kind", inputs).is_file()
+    disk_cache._MEMORY.clear()
+    assert disk_cache.number("kind", inputs, lambda: 5.0) == 4.0  # read back from it
+
+
+def test_a_value_that_cannot_be_written_is_still_given(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A folder in the way of the file (as a full disk would refuse it): not kept, given."""
+    monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(disk_cache, "_MEMORY", {})
+    disk_cache.path("kind", {"a": 1}).mkdir(parents=True)
+    (disk_cache.path("kind", {"a": 1}) / "kept").write_text("", encoding="utf-8")
     assert disk_cache.number("kind", {"a": 1}, lambda: 4.0) == 4.0
 
 

@@ -1,7 +1,8 @@
 """Numbers that take seconds to compute and depend on a few inputs only, kept across runs:
 one JSON file per distinct input under ``cache_dir()/<kind>/`` (beside the compiled NLP
-libraries: ``$AUVDP_CACHE_DIR``, else ``~/.cache/auvdp``), written atomically, and in
-memory for the rest of the process.
+libraries: ``$AUVDP_CACHE_DIR``, else ``~/.cache/auvdp``, else, when that cannot be used, a
+temporary folder of the process), written atomically, and in memory for the rest of the
+process.
 
 The file is named by the SHA-256 of the inputs, which the caller must make complete: every
 value the computation reads, and the code that computes it (:func:`source_hash`). A file

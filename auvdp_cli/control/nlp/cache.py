@@ -6,7 +6,8 @@ library. A library's name ends in the SHA-256 of its bytes, checked before it is
 the loader: one that fails the check (cut short by a full disk or a crash, overwritten, not
 a file) is compiled again, with a warning, and never loaded. Without a working C compiler
 there is no library, and the callers say why (the NMPCs' ``sqp`` and ``rti`` then run as
-``ipopt``).
+``ipopt``). A cache folder that cannot be used (a file, or a folder that cannot be made or
+written) is replaced, with a warning, by a temporary folder of the process.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ import tempfile
 import warnings
 from collections.abc import Sequence
 from contextlib import suppress
+from functools import cache
+from multiprocessing.util import Finalize
 from pathlib import Path
 
 import casadi as ca
@@ -34,11 +37,64 @@ CFLAGS = ("-O2", "-fPIC", "-shared")
 DIGITS = 20
 
 _compiled: list[Path] = []  # libraries this process compiled, in order
+_folders: dict[str, Path] = {}  # the folder in use for each value of $AUVDP_CACHE_DIR
 
 
 def cache_dir() -> Path:
-    """Folder of the compiled libraries: ``$AUVDP_CACHE_DIR``, else ``~/.cache/auvdp``."""
-    return Path(os.environ.get("AUVDP_CACHE_DIR") or Path.home() / ".cache" / "auvdp")
+    """Folder of the compiled libraries (and of :mod:`auvdp_cli.analysis.disk_cache`):
+    ``$AUVDP_CACHE_DIR``, else ``~/.cache/auvdp``, made if missing. When that cannot be used
+    (a file, a folder that cannot be made, read or written, no home folder), a temporary
+    folder of this process instead, removed when the process exits, with one warning."""
+    setting = os.environ.get("AUVDP_CACHE_DIR", "")
+    if setting not in _folders:
+        _folders[setting] = _usable(setting)
+    return _folders[setting]
+
+
+def _usable(setting: str) -> Path:
+    """The folder ``$AUVDP_CACHE_DIR`` names (``setting``, the default when empty) when it
+    can hold the cache, else :func:`_temporary`, with a warning."""
+    try:
+        folder = Path(setting) if setting else Path.home() / ".cache" / "auvdp"
+    except RuntimeError as exc:  # Path.home(): no $HOME, no entry in the password database
+        problem = str(exc)
+    else:
+        problem = _unusable(folder)
+        if not problem:
+            return folder
+    name = f"AUVDP_CACHE_DIR={setting}" if setting else "~/.cache/auvdp"
+    temporary = _temporary()
+    warnings.warn(
+        f"the cache folder {name} cannot be used ({problem}): this process caches in "
+        f"{temporary} instead, removed when it exits",
+        AuvdpWarning,
+        stacklevel=3,
+    )
+    return temporary
+
+
+def _unusable(folder: Path) -> str:
+    """Why a folder cannot hold the cache (made if missing), or "" when a file can be made
+    in it and its names read."""
+    try:
+        if folder.exists() and not folder.is_dir():
+            return "a file, not a folder"
+        folder.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()  # a file can be made in it
+        os.listdir(folder)  # and its names read
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    return ""
+
+
+@cache
+def _temporary() -> Path:
+    """This process's own cache folder, removed when it exits: by multiprocessing's exit
+    hook, which runs at exit in this process and also in a sweep's spawned worker (one that
+    ends through os._exit, past atexit)."""
+    folder = tempfile.mkdtemp(prefix="auvdp-cache-")
+    Finalize(None, shutil.rmtree, args=(folder,), kwargs={"ignore_errors": True}, exitpriority=0)
+    return Path(folder)
 
 
 def compiled_libraries() -> tuple[Path, ...]:
@@ -82,7 +138,7 @@ def library(source: str, prefix: str, flags: Sequence[str] = ()) -> tuple[Path |
     if built is None:
         return None, problem
     try:
-        path = _store(built, cache_dir() / f"{stem}-{_digest(built)}.so")
+        path = _store(built, f"{stem}-{_digest(built)}.so")
     except OSError as exc:
         return None, f"cannot write the compiled library: {exc}"
     for old in damaged:
@@ -149,10 +205,31 @@ def _compile(source: str, flags: Sequence[str] = ()) -> tuple[bytes | None, str]
         return None, f"compiling the NLP functions failed: {exc}"
 
 
-def _store(data: bytes, path: Path) -> Path:
-    """Write a library under its name in the cache, atomically: concurrent builds of the
-    same code write the same bytes under the same name, and a damaged file there is
-    replaced whole. An empty folder in the way is removed first."""
+def _store(data: bytes, name: str) -> Path:
+    """Write a library into the cache under its name; when the cache refuses it (a full
+    disk, a folder in the way), into this process's temporary folder, with a warning.
+    Raises OSError when that fails too."""
+    path = cache_dir() / name
+    try:
+        return _write(data, path)
+    except OSError as exc:
+        temporary = _temporary()
+        if path.parent == temporary:
+            raise
+        fallback = _write(data, temporary / name)
+        warnings.warn(
+            f"cannot write {path} ({exc.strerror or exc}): this process loads the library "
+            f"from {fallback}, removed when it exits",
+            AuvdpWarning,
+            stacklevel=3,
+        )
+        return fallback
+
+
+def _write(data: bytes, path: Path) -> Path:
+    """Write a library atomically: concurrent builds of the same code write the same bytes
+    under the same name, and a damaged file there is replaced whole. An empty folder in the
+    way is removed first."""
     if path.is_dir():
         with suppress(OSError):
             path.rmdir()

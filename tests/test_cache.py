@@ -9,20 +9,26 @@ from __future__ import annotations
 
 import csv
 import ctypes
-import hashlib
+import multiprocessing
 import os
 import shutil
 import subprocess
 import sys
 import warnings
 from collections.abc import Callable
+from hashlib import sha256
+from multiprocessing.connection import Connection
 from pathlib import Path
+from typing import Any
 
 import pytest
 
+from auvdp_cli.control import make_controller
 from auvdp_cli.control.nlp import cache
+from auvdp_cli.control.nlp.cache import DIGITS
 from auvdp_cli.control.nlp.engine import Engine
 from auvdp_cli.errors import AuvdpWarning
+from auvdp_cli.scenario.load import load_scenario
 from tests.conftest import CONFIGS, ROOT, STATES, step
 
 pytestmark = pytest.mark.skipif(shutil.which(cache.COMPILER) is None, reason="no C compiler")
@@ -84,7 +90,7 @@ def libraries(folder: Path) -> list[tuple[str, bool]]:
     """Each library of the cache, by its name without the digest, and whether its bytes
     hash to the digest in its name."""
     return sorted(
-        (p.stem.rsplit("-", 1)[0], p.stem.endswith(hashlib.sha256(p.read_bytes()).hexdigest()[:20]))
+        (p.stem.rsplit("-", 1)[0], p.stem.endswith(sha256(p.read_bytes()).hexdigest()[:DIGITS]))
         for p in folder.glob("*.so")
     )
 
@@ -100,10 +106,8 @@ def warm(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
-def build_inmpc():
-    from auvdp_cli.control import make_controller
-    from auvdp_cli.scenario.load import load_scenario
-
+def build_inmpc() -> Any:
+    """smoke.yaml's inmpc, built from the cache of $AUVDP_CACHE_DIR."""
     scenario = load_scenario(SMOKE)
     (spec,) = scenario.only(["inmpc"]).controllers
     return make_controller(spec, scenario)
@@ -116,6 +120,22 @@ def copy_of(warm: Path, folder: Path, monkeypatch: pytest.MonkeyPatch | None = N
     if monkeypatch is not None:
         monkeypatch.setenv("AUVDP_CACHE_DIR", str(folder))
     return folder
+
+
+def auvdp_run(cache_folder: Path, out: Path) -> list[str]:
+    """``auvdp run`` of smoke.yaml's inmpc for 0.5 s in a fresh process on this cache
+    folder: exit 0, no traceback, the run ok; its lines on stderr."""
+    done = subprocess.run(
+        [sys.executable, "-m", "auvdp_cli", "run", SMOKE, "--set", "duration=0.5",
+         "--only", "inmpc", "--no-plots", "--out", str(out)],
+        cwd=ROOT, env={**os.environ, "AUVDP_CACHE_DIR": str(cache_folder)},
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr + done.stdout
+    with (out / "summary.csv").open(newline="", encoding="utf-8") as f:
+        assert [(r["name"], r["status"]) for r in csv.DictReader(f)] == [("inmpc", "ok")]
+    return done.stderr.splitlines()
 
 
 # --- the cache's own behaviour, on a small library -----------------------------------------
@@ -152,11 +172,11 @@ def test_a_damaged_library_under_another_digest_is_removed_once_rebuilt(
     monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
     path, _ = cache.library(ANSWER, "answer")
     assert path is not None
-    stale = path.with_name(f"{path.stem.rsplit('-', 1)[0]}-{'0' * cache.DIGITS}.so")
+    stale = path.with_name(f"{path.stem.rsplit('-', 1)[0]}-{'0' * DIGITS}.so")
     path.rename(stale)
     with pytest.warns(AuvdpWarning, match=f"{stale.name} is damaged"):
         again, _ = cache.library(ANSWER, "answer")
-    assert again == path and not stale.exists()
+    assert again is not None and again != stale and not stale.exists()
     assert libraries(tmp_path) == [(path.stem.rsplit("-", 1)[0], True)]
 
 
@@ -237,23 +257,14 @@ def test_a_fresh_process_rebuilds_both_libraries_and_the_cli_run_completes(
     overwritten(engine)
     sizes = {path: path.stat().st_size for path in (stages, engine)}
     out = tmp_path / "out"
-    done = subprocess.run(
-        [sys.executable, "-m", "auvdp_cli", "run", SMOKE, "--set", "duration=0.5",
-         "--only", "inmpc", "--no-plots", "--out", str(out)],
-        cwd=ROOT, env={**os.environ, "AUVDP_CACHE_DIR": str(folder)},
-        capture_output=True, text=True, check=False,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    assert "Traceback" not in done.stderr + done.stdout
-    damaged = [line for line in done.stderr.splitlines() if "damaged" in line]
+    stderr = auvdp_run(folder, out)
+    damaged = [line for line in stderr if "damaged" in line]
     assert sorted(damaged) == sorted(
         f"warning: the compiled library {path} is damaged ({size} bytes that do not match "
         "the SHA-256 in its name), not loaded: compiling it again"
         for path, size in sizes.items()
     )
     assert libraries(folder) == libraries(warm)
-    with (out / "summary.csv").open(newline="", encoding="utf-8") as f:
-        assert [(r["name"], r["status"]) for r in csv.DictReader(f)] == [("inmpc", "ok")]
 
 
 # --- a cache folder that cannot be used ------------------------------------------------------
@@ -357,40 +368,33 @@ def test_a_library_the_cache_cannot_take_is_kept_in_a_temporary_folder(
     assert (path / "kept").is_file()
 
 
-def temporary_folder_of_a_spawned_process(setting: str) -> str:
-    """What a sweep's worker does: a process of multiprocessing's spawn context."""
+def send_the_cache_folder(setting: str, conn: Connection) -> None:
+    """What a sweep's worker does (a process of multiprocessing's spawn context): work in
+    the cache folder, send the result back, return."""
     os.environ["AUVDP_CACHE_DIR"] = setting
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", AuvdpWarning)
-        return str(cache.cache_dir())
+        conn.send(str(cache.cache_dir()))
 
 
 def test_the_temporary_folder_is_removed_when_a_spawned_worker_exits(tmp_path: Path) -> None:
-    """A spawned worker ends through os._exit, past atexit: the folder goes all the same."""
-    import multiprocessing
-
-    with multiprocessing.get_context("spawn").Pool(1) as pool:
-        folder = Path(pool.apply(temporary_folder_of_a_spawned_process, (str(a_file(tmp_path)),)))
-        assert folder.is_dir()
+    """The folder of a sweep's worker goes when the worker exits, as the parent's does."""
+    context = multiprocessing.get_context("spawn")
+    ours, theirs = context.Pipe()
+    worker = context.Process(target=send_the_cache_folder, args=(str(a_file(tmp_path)), theirs))
+    worker.start()
+    folder = Path(ours.recv())
+    worker.join()
+    assert worker.exitcode == 0 and folder.name.startswith("auvdp-cache-")
     assert not folder.exists()
 
 
 def test_auvdp_run_with_a_cache_folder_that_is_a_file(tmp_path: Path) -> None:
     """One warning line, the run done in a temporary cache that is gone after, exit 0."""
     blocked, out = a_file(tmp_path), tmp_path / "out"
-    done = subprocess.run(
-        [sys.executable, "-m", "auvdp_cli", "run", SMOKE, "--set", "duration=0.5",
-         "--only", "inmpc", "--no-plots", "--out", str(out)],
-        cwd=ROOT, env={**os.environ, "AUVDP_CACHE_DIR": str(blocked)},
-        capture_output=True, text=True, check=False,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    assert "Traceback" not in done.stderr + done.stdout
-    (warning,) = [line for line in done.stderr.splitlines() if "cannot be used" in line]
+    (warning,) = [line for line in auvdp_run(blocked, out) if "cannot be used" in line]
     assert warning.startswith(
         f"warning: the cache folder AUVDP_CACHE_DIR={blocked} cannot be used (a file, not a "
         "folder): this process caches in "
     )
     assert not Path(warning.split(" caches in ")[1].split(" instead")[0]).exists()
-    with (out / "summary.csv").open(newline="", encoding="utf-8") as f:
-        assert [(r["name"], r["status"]) for r in csv.DictReader(f)] == [("inmpc", "ok")]

@@ -12,6 +12,7 @@ written) is replaced, with a warning, by a temporary folder of the process.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import os
 import platform
@@ -22,7 +23,6 @@ import warnings
 from collections.abc import Sequence
 from contextlib import suppress
 from functools import cache
-from multiprocessing.util import Finalize
 from pathlib import Path
 
 import casadi as ca
@@ -89,11 +89,10 @@ def _unusable(folder: Path) -> str:
 
 @cache
 def _temporary() -> Path:
-    """This process's own cache folder, removed when it exits: by multiprocessing's exit
-    hook, which runs at exit in this process and also in a sweep's spawned worker (one that
-    ends through os._exit, past atexit)."""
+    """This process's own cache folder, removed when it exits (at exit, as a sweep's
+    spawned workers exit too; not when it is killed)."""
     folder = tempfile.mkdtemp(prefix="auvdp-cache-")
-    Finalize(None, shutil.rmtree, args=(folder,), kwargs={"ignore_errors": True}, exitpriority=0)
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
     return Path(folder)
 
 

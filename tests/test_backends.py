@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from auvdp_cli import cache
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.control import make_controller
-from auvdp_cli.control.nlp import cache
 from auvdp_cli.control.nlp.backends import BACKENDS, DEFAULT_BACKEND
 from auvdp_cli.control.nlp.engine import Engine
 from auvdp_cli.control.nlp.ipopt import IpoptSolver

@@ -85,7 +85,7 @@ def test_bench_cli_json_and_bad_input() -> None:
 def test_bench_cold_cache_compiles_afresh(tmp_path: Path) -> None:
     """--cold-cache builds on an empty cache: the stage code of rti is compiled again even
     though the cache of this process already holds it."""
-    from auvdp_cli.control.nlp import cache
+    from auvdp_cli import cache
 
     if not shutil.which(cache.COMPILER):
         pytest.skip("no C compiler")

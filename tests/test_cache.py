@@ -23,9 +23,9 @@ from typing import Any
 
 import pytest
 
+from auvdp_cli import cache
+from auvdp_cli.cache import DIGITS
 from auvdp_cli.control import make_controller
-from auvdp_cli.control.nlp import cache
-from auvdp_cli.control.nlp.cache import DIGITS
 from auvdp_cli.control.nlp.engine import Engine
 from auvdp_cli.errors import AuvdpWarning
 from auvdp_cli.scenario.load import load_scenario
@@ -195,7 +195,7 @@ def test_a_damaged_library_without_a_compiler_is_not_loaded(
 #: a fresh process that builds the small library and calls it
 BUILD_AND_CALL = (
     "import ctypes, sys\n"
-    "from auvdp_cli.control.nlp import cache\n"
+    "from auvdp_cli import cache\n"
     "path, problem = cache.library(sys.argv[1], 'answer')\n"
     "print(ctypes.CDLL(str(path)).auvdp_answer())\n"
 )
@@ -245,6 +245,7 @@ def test_a_damaged_stage_library_is_rebuilt_by_the_next_build_in_this_process(
     assert libraries(folder) == libraries(warm)
 
 
+@pytest.mark.slow  # a fresh interpreter and a cold build: seconds
 def test_a_fresh_process_rebuilds_both_libraries_and_the_cli_run_completes(
     warm: Path, tmp_path: Path
 ) -> None:
@@ -389,6 +390,7 @@ def test_the_temporary_folder_is_removed_when_a_spawned_worker_exits(tmp_path: P
     assert not folder.exists()
 
 
+@pytest.mark.slow  # a fresh interpreter and a cold build: seconds
 def test_auvdp_run_with_a_cache_folder_that_is_a_file(tmp_path: Path) -> None:
     """One warning line, the run done in a temporary cache that is gone after, exit 0."""
     blocked, out = a_file(tmp_path), tmp_path / "out"

@@ -13,9 +13,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from auvdp_cli import cache
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.control import make_controller
-from auvdp_cli.control.nlp import cache
 from auvdp_cli.control.nlp.engine import Engine
 from auvdp_cli.control.nlp.ocp import transcription
 from auvdp_cli.model.allocation import scenario_box

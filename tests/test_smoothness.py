@@ -13,7 +13,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from auvdp_cli.control.nlp import cache
+from auvdp_cli import cache
 from auvdp_cli.experiment.run import run_controller
 from auvdp_cli.experiment.smoothness import (
     high_frequency_share,

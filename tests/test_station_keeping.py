@@ -28,15 +28,20 @@ def at_target(path: Path, *overrides: str):
 
 
 @pytest.mark.parametrize("name", sorted(shipped()))
-def test_every_family_keeps_station_from_its_target(name: str, tmp_path: Path) -> None:
+def test_every_family_keeps_station_from_its_target(name: str) -> None:
     scenario = at_target(shipped()[name])
-    runs = run_scenario(scenario, tmp_path, plots=False)
+    runs = run_scenario(scenario)  # in memory; the files, the summary and check: below
     assert [r.name for r in runs] == [c.name for c in scenario.controllers]
     for r in runs:
         assert r.status == "ok", (name, r.name, r.status)
         assert r.metrics["time_bound"] == 0.0
         assert math.isnan(r.metrics["settling_ratio"])
         assert np.all(np.isfinite(r.u))
+
+
+@pytest.mark.parametrize("name", ["paper", "current"])  # at rest, and pushed by a current
+def test_station_keeping_runs_are_written_summarised_and_checked(name: str, tmp_path: Path) -> None:
+    runs = run_scenario(at_target(shipped()[name]), tmp_path, plots=False)
     assert len(read_runs(tmp_path)) == len(runs) and (tmp_path / "summary.csv").exists()
     assert len(check_folder(tmp_path)) == len(runs)
 

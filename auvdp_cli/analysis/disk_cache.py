@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from auvdp_cli.atomic import write_text
-from auvdp_cli.control.nlp.cache import cache_dir
+from auvdp_cli.cache import cache_dir
 
 _MEMORY: dict[str, float] = {}
 

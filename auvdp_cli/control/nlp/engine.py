@@ -1,5 +1,5 @@
 """The NLP engine of the ``sqp`` and ``rti`` backends: the stage-wise SQP iteration in C
-(``engine.c``, compiled once into the cache of :mod:`.cache` for every controller, horizon
+(``engine.c``, compiled once into the cache of :mod:`auvdp_cli.cache` for every controller, horizon
 and dt), behind a typed façade: options records, the C records mirrored as ctypes
 structures field for field, named statistics, enums for the codes.
 
@@ -25,7 +25,7 @@ from typing import Any, ClassVar
 import casadi as ca
 import numpy as np
 
-from auvdp_cli.control.nlp import cache
+from auvdp_cli import cache
 from auvdp_cli.control.nlp.ocp import SLACK_REGULARIZATION, StageCode, StageOCP, compile_stages
 from auvdp_cli.control.nlp.solution import Solution
 

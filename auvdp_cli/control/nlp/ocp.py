@@ -7,7 +7,7 @@ them). Every solver is built from it:
 
 - the C engine (:mod:`.engine`, the ``sqp`` and ``rti`` backends) evaluates
   :func:`compile_stages`: C code for these functions and their derivatives, generated
-  once, compiled into the cache of :mod:`.cache`, keyed by a hash that holds no horizon
+  once, compiled into the cache of :mod:`auvdp_cli.cache`, keyed by a hash that holds no horizon
   and no dt;
 - IPOPT (:mod:`.ipopt`, the reference) solves :func:`transcription`, the NLP of a
   horizon N chained from the same stage functions.
@@ -34,7 +34,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from auvdp_cli.control.nlp import cache
+from auvdp_cli import cache
 
 
 @dataclass(frozen=True)

@@ -56,4 +56,5 @@ def test_the_cli_runs_station_keeping(plots: bool, tmp_path: Path) -> None:
     )
     assert done.exit_code == 0, done.output
     assert "Traceback" not in done.output
+    assert "settling_ratio is not defined (NaN): the vehicle starts at rest" in done.output
     assert (tmp_path / "fig1_footprints.png").exists() == plots

@@ -137,6 +137,11 @@ def run(
         if as_json:
             output.json({"out": str(out_dir), "runs": api.summary_rows(runs)})
         output.result(tables.summary_table(runs, f"{scenario.name}: {out_dir}", out_dir))
+        if any(r.metrics.get("time_bound") == 0 for r in runs):
+            output.note(
+                "settling_ratio is not defined (NaN): the vehicle starts at rest at its target, "
+                "so the minimum-time bound is 0"
+            )
         figures = ""
         if plots:
             from auvdp_cli.viz.figures import has_disturbance

@@ -8,8 +8,8 @@ import numpy as np
 
 from auvdp_cli.scenario.load import load_scenario
 from auvdp_cli.study.smoothness import (
+    ENTRIES,
     HELD,
-    KINDS,
     compare_row,
     entry_overrides,
     held_cell,
@@ -25,7 +25,7 @@ def test_turn_angles_of_known_velocities() -> None:
 
 
 def test_every_variant_is_a_scenario_of_public_overrides() -> None:
-    for kind in KINDS:
+    for kind in ENTRIES:
         for _, config, overrides in variants(kind):
             scenario = load_scenario(config, entry_overrides(kind, overrides))
             (spec,) = scenario.only([kind]).controllers

@@ -278,8 +278,8 @@ def _built_in() -> dict[str, type[ControllerSpec]]:
 
 
 def _controller_sections() -> Iterator[str]:
-    KINDS = _built_in()
-    choices = " or ".join(f"`{k}`" for k in KINDS) + " (or a plug-in's, or `module:Class`)"
+    built_in = _built_in()
+    choices = " or ".join(f"`{k}`" for k in built_in) + " (or a plug-in's, or `module:Class`)"
     field = Scenario.model_fields["controllers"]
     yield f"## `controllers` entries\n\n{_sentence(field.description)} Keys of every entry:\n"
     head = [
@@ -291,8 +291,8 @@ def _controller_sections() -> Iterator[str]:
         "An installed plug-in's kinds and keys: `auvdp configs keys` and `auvdp configs keys "
         "KIND` ([extending auvdp](../how-to/extending.md)).\n"
     )
-    for kind, spec in KINDS.items():
-        yield from _kind_section(kind, spec, KINDS)
+    for kind, spec in built_in.items():
+        yield from _kind_section(kind, spec, built_in)
 
 
 def _kind_section(

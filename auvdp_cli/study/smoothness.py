@@ -29,7 +29,7 @@ from auvdp_cli.scenario.schema import Scenario
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 PAPER, SMOOTH, BLUEROV2 = (CONFIGS / f"{n}.yaml" for n in ("paper", "smooth", "bluerov2"))
-KINDS = ("nmpc", "inmpc")
+ENTRIES = ("nmpc", "inmpc")  # configs/smooth.yaml's NMPC entries, by name
 WINDOW = 150  # samples replayed: the first 15 s, where the paper's runs chatter most
 #: the first rate weight tried, the paper's cost otherwise: X and Y as R, yaw 6 R
 FIRST_RATE = [0.005, 0.005, 0.3]
@@ -184,7 +184,7 @@ def bluerov2_rows(kind: str) -> list[Row]:
 
 
 def evidence(
-    kinds: Sequence[str] = KINDS, replay: bool = True
+    kinds: Sequence[str] = ENTRIES, replay: bool = True
 ) -> tuple[SmoothnessEvidence, dict[str, dict[str, Trajectory]]]:
     """Every table, and the paper's and the smooth runs by config and kind (for the
     figures). ``replay=False`` leaves out the tight re-solves (the slowest part)."""

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from auvdp_cli.experiment.trajectory import Trajectory
-from auvdp_cli.study.smoothness import FIRST_RATE, evidence
+from auvdp_cli.study.smoothness import ENTRIES, FIRST_RATE, evidence
 
 
 def increments_figure(runs: Mapping[str, Mapping[str, Trajectory]], path: Path) -> None:
@@ -21,7 +21,7 @@ def increments_figure(runs: Mapping[str, Mapping[str, Trajectory]], path: Path) 
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True, layout="constrained")
-    for row, kind in enumerate(("nmpc", "inmpc")):
+    for row, kind in enumerate(ENTRIES):
         for col, folder in enumerate(("paper", "smooth")):
             tr, ax = runs[folder][kind], axes[row, col]
             du, du_max = tr.du, tr.du_max
@@ -58,7 +58,7 @@ def tradeoff_figure(
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4), layout="constrained")
-    for kind, marker in (("nmpc", "o"), ("inmpc", "s")):
+    for kind, marker in zip(ENTRIES, ("o", "s"), strict=True):
         key = f"controllers.{kind}.R_delta.2"
         mine = sorted((r for r in rows if r["kind"] == kind), key=lambda r: r[key])
         tv = [r["u_total_variation"] for r in mine]

@@ -192,6 +192,9 @@ from auvdp_cli.experiment import interrupt
 
 armed, marker, signum = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3])
 sys.argv = ["auvdp", *sys.argv[4:]]
+# Ctrl-C as a terminal delivers it: a process started with SIGINT ignored (it inherits
+# that from whoever started it) rightly never sees it, and the test would measure nothing
+signal.signal(signal.SIGINT, signal.default_int_handler)
 state = {"armed": False, "done": False}
 closed_loop, check = interrupt.closed_loop, interrupt.check
 

@@ -415,7 +415,7 @@ def test_sigterm_during_run_keeps_finished_files_and_no_traceback(tmp_path: Path
         finally:
             stop(proc)
     err = log.read_text(encoding="utf-8")
-    assert proc.returncode == 130, err
+    assert proc.returncode == 130, f"stderr:\n{err}\nstdout:\n{out}"
     assert "Traceback" not in err and "interrupted" in err
     assert sorted(p.name for p in out.iterdir()) == ["pd.h5"]
     assert read_run(out / "pd.h5").status == "ok"

@@ -360,7 +360,7 @@ def test_ctrl_c_keeps_finished_runs_and_a_rerun_completes_them(tmp_path: Path) -
         out, err = proc.communicate(timeout=HANG)
     finally:
         stop(proc)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 130, f"stderr:\n{err}\nstdout:\n{out}"
     assert "Traceback" not in err + out and "interrupted" in err
     kept = list(runs.glob("*.h5"))
     assert 1 <= len(kept) < 4 and not list(runs.glob(".*.tmp"))

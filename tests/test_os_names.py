@@ -6,26 +6,19 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
 
 from tests.conftest import CONFIGS
+from tests.test_ceilings import refused as refused_by_cli
 
 SMOKE = str(CONFIGS / "smoke.yaml")
 SWEEP = str(CONFIGS / "paper-sweep.yaml")
 LONG = "a" * 300  # a file name longer than the 255 bytes of common file systems
-runner = CliRunner()
 
 
 def refused(args: list[str], *words: str) -> str:
-    from auvdp_cli.cli.app import app
-
-    result = runner.invoke(app, args)
-    assert result.exit_code == 2, result.output
-    assert result.exception is None or isinstance(result.exception, SystemExit)
-    assert "Traceback" not in result.output
-    (line,) = [line for line in result.output.splitlines() if line.startswith("error:")]
-    for word in words:
-        assert word in line, line
+    """The one error line of a refused command (exit 2, no traceback: test_ceilings')."""
+    (line,) = [line for line in refused_by_cli(args).splitlines() if line.startswith("error:")]
+    assert all(word in line for word in words), line
     return line
 
 

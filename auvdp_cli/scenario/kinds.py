@@ -123,9 +123,11 @@ def spec_of(kind: str) -> type[ControllerSpec]:
     return resolve(kind).Spec
 
 
+@cache  # packages_distributions() reads every installed package's metadata: ~0.2 s
 def origin(cls: type) -> dict[str, str]:
     """Where a kind's class comes from, for the run file: its module and the version of the
-    installed package that holds it ("" when none does, as for a module on the path)."""
+    installed package that holds it ("" when none does, as for a module on the path).
+    Once per class and process (the caller must not change the record)."""
     top = cls.__module__.split(".")[0]
     dists = importlib.metadata.packages_distributions().get(top, [])
     version = ""

@@ -123,14 +123,17 @@ def spec_of(kind: str) -> type[ControllerSpec]:
     return resolve(kind).Spec
 
 
-@cache  # packages_distributions() reads every installed package's metadata: ~0.2 s
 def origin(cls: type) -> dict[str, str]:
     """Where a kind's class comes from, for the run file: its module and the version of the
-    installed package that holds it ("" when none does, as for a module on the path).
-    Once per class and process (the caller must not change the record)."""
-    top = cls.__module__.split(".")[0]
-    dists = importlib.metadata.packages_distributions().get(top, [])
-    version = ""
-    with contextlib.suppress(importlib.metadata.PackageNotFoundError, IndexError):
-        version = importlib.metadata.version(dists[0])
+    installed package that holds it ("" when none does, as for a module on the path)."""
+    version = _version(cls.__module__.split(".")[0])
     return {"module": cls.__module__, "class": cls.__qualname__, "version": version}
+
+
+@cache  # packages_distributions() reads every installed package's metadata: ~0.2 s
+def _version(top: str) -> str:
+    """The version of the installed package that holds the top-level module ``top``."""
+    dists = importlib.metadata.packages_distributions().get(top, [])
+    with contextlib.suppress(importlib.metadata.PackageNotFoundError, IndexError):
+        return importlib.metadata.version(dists[0])
+    return ""

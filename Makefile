@@ -28,6 +28,7 @@ install: $(STAMP)   ## create .venv and install auvdp with the dev extras
 
 run: $(STAMP)       ## the paper scenario, end to end
 	$(BIN)/auvdp run configs/paper.yaml --force
+	@command -v auvdp > /dev/null || echo "auvdp is installed in $(BIN)/: '. $(BIN)/activate' puts it on PATH"
 
 smoke: $(STAMP)     ## a 3-second run of the three controllers
 	$(BIN)/auvdp run configs/smoke.yaml --out results/smoke --force

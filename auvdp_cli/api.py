@@ -8,11 +8,13 @@
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, MutableMapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from auvdp_cli.analysis import verdicts
 from auvdp_cli.analysis.check import RunCheck, check_runs
 from auvdp_cli.analysis.conditions import check_scenario
 from auvdp_cli.analysis.minimum_time import minimum_time
@@ -20,6 +22,7 @@ from auvdp_cli.analysis.time_bound import with_time_bound
 from auvdp_cli.analysis.verdicts import CONSEQUENCE, FLAG_COLUMNS, condition_flags
 from auvdp_cli.atomic import output_folder
 from auvdp_cli.control import Controller, logged_entry
+from auvdp_cli.control.incremental import INMPCSpec
 from auvdp_cli.errors import AuvdpError, ConfigError
 from auvdp_cli.experiment.run import RunProgress
 from auvdp_cli.experiment.run import run_controller as experiment_run
@@ -306,6 +309,20 @@ def sweep_failures(
     return [f for f in failures if f[1]]
 
 
+def first_failing_point(
+    scenario: Scenario, grids: Sequence[str] = (), zips: Sequence[str] = ()
+) -> list[str]:
+    """The axis values of the study's first point where one of the paper's conditions fails,
+    as ``KEY=VALUE`` overrides (``[]`` if they hold at every point): what ``auvdp check``
+    needs, beside the scenario, to say why and how to fix them there."""
+    _, points = plan_sweep(scenario, grids, zips)
+    for point in points:
+        flags = point_conditions(point)
+        if flags and not all(flags.values()):
+            return [f"{key}={json.dumps(value)}" for key, value in point.values.items()]
+    return []
+
+
 def sweep_notes(
     scenario: Scenario, grids: Sequence[str] = (), zips: Sequence[str] = ()
 ) -> list[str]:
@@ -362,7 +379,28 @@ def check_folder(path: str | Path) -> list[RunCheck]:
     return check_runs(runs)
 
 
+#: The conditions that concern problem (19) alone: of no matter to a scenario without an
+#: inmpc entry (say after ``--only nmpc``).
+INMPC_CONDITIONS = frozenset({"(11)", "(21)", "(21) bound", "(31)", "(32)"})
+
+
 def failing_conditions(scenario: Scenario) -> list[str]:
-    """The equations of the paper's conditions that the scenario violates, e.g.
-    ``["(21)", "(32)"]``."""
-    return [c.eq for c in check_scenario(scenario).violated]
+    """The equations of the paper's conditions that the scenario violates and that concern
+    one of its controllers, e.g. ``["(21)", "(32)"]``: those of (19) only with an inmpc
+    entry."""
+    failing = [c.eq for c in check_scenario(scenario).violated]
+    if not any(isinstance(c, INMPCSpec) for c in scenario.controllers):
+        failing = [eq for eq in failing if eq not in INMPC_CONDITIONS]
+    return failing
+
+
+def consequences(failing: Sequence[str]) -> str:
+    """What the failing conditions cost, in a phrase: see
+    :func:`auvdp_cli.analysis.verdicts.consequences`."""
+    return verdicts.consequences(failing)
+
+
+def increment_verdicts(scenario: Scenario, runs: Sequence[Trajectory]) -> list[tuple[bool, str]]:
+    """What each run of an inmpc entry did with du_max against what (21) guarantees:
+    ``(is_warning, line)`` pairs, see :func:`auvdp_cli.analysis.verdicts.increment_verdicts`."""
+    return verdicts.increment_verdicts(scenario, runs)

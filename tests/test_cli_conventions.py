@@ -187,12 +187,12 @@ def test_sweep_json_is_one_document_on_stdout(tmp_path: Path) -> None:
 
 def test_quiet_prints_only_the_warning(tmp_path: Path) -> None:
     result = invoke(
-        "run", SMOKE, *SHORT, "--only", "pd", "--no-plots", "-q", "--out", str(tmp_path)
+        "run", SMOKE, *SHORT, "--only", "inmpc", "--no-plots", "-q", "--out", str(tmp_path)
     )
     assert result.exit_code == 0, result.output
     assert result.stdout == ""
     assert [line.split(":")[0] for line in result.stderr.splitlines()] == ["warning"]
-    assert (tmp_path / "pd.h5").exists()
+    assert (tmp_path / "inmpc.h5").exists()
 
 
 @pytest.mark.slow  # a run that draws its figures, for the names of the phases
@@ -266,6 +266,7 @@ def test_the_conditions_warning_is_one_line_that_check_explains(tmp_path: Path) 
     assert result.exit_code == 0, result.output
     (warning,) = [line for line in result.stderr.splitlines() if "warning" in line]
     assert warning.startswith("warning: the paper's conditions (21), (21) bound, (32) do not hold")
+    assert "so the increment bound of Theorem 2 is not guaranteed" in warning
     command = shlex.split(warning.split("how to fix them: ")[1])
     assert command == ["auvdp", "check", *args]
     report = json.loads(invoke(*command[1:], "--json").stdout)

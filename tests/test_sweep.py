@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -452,6 +453,8 @@ def test_the_sweep_command_reports_plan_conditions_and_violations(tmp_path: Path
     assert first.exit_code == 0, first.output
     (warning,) = [line for line in first.stderr.splitlines() if line.startswith("warning:")]
     assert "(21) at 2 of 2 runs" in warning and "auvdp check" in warning  # one line
+    check = shlex.split(warning.split("at the first point where they fail: ")[1])
+    assert check[-4:] == ["--set", "duration=0.3", "--set", "limits.du_max=50"]  # not the base
     assert "2 to run" in first.output
     assert "Δu>max" in first.output and "status" in first.output
     again = runner.invoke(app, args)

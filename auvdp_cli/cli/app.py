@@ -64,12 +64,24 @@ def _folder(out: Path | None, default: str) -> Path:
     return output_folder(out if out is not None else Path("results") / default)
 
 
-def _warn_conditions(output: Output, which: str, config: str, overrides: list[str] | None) -> None:
-    """One warning line: which of the paper's conditions fail, and the ``auvdp check``
-    command that says why and how to fix them."""
+def _warn_conditions(
+    output: Output,
+    which: str,
+    cost: str,
+    config: str,
+    overrides: list[str] | None,
+    where: str = "",
+) -> None:
+    """One warning line: which of the paper's conditions fail, what that costs, and the
+    ``auvdp check`` command that says why and how to fix them (``where``: at which point of
+    a sweep, e.g. "the first")."""
     sets = [a for item in overrides or [] for a in ("--set", item)]
     check = shlex.join(["auvdp", "check", config, *sets])
-    output.warn(f"the paper's conditions {which} do not hold; why, and how to fix them: {check}")
+    at = f" at {where} point where they fail" if where else ""
+    output.warn(
+        f"the paper's conditions {which} do not hold, so {cost}; why, and how to fix them"
+        f"{at}: {check}"
+    )
 
 
 def _version(value: bool) -> None:
@@ -123,7 +135,8 @@ def run(
                 api.refuse_foreign_results(scenario, out_dir)
             failing = api.failing_conditions(scenario)
         if failing:
-            _warn_conditions(output, ", ".join(failing), config, overrides)
+            cost = api.consequences(failing)
+            _warn_conditions(output, ", ".join(failing), cost, config, overrides)
         with output.run_progress() as advance:
             runs = api.run_scenario(
                 scenario,
@@ -137,6 +150,8 @@ def run(
         if as_json:
             output.json({"out": str(out_dir), "runs": api.summary_rows(runs)})
         output.result(tables.summary_table(runs, f"{scenario.name}: {out_dir}", out_dir))
+        for warning, line in api.increment_verdicts(scenario, runs):
+            (output.warn if warning else output.note)(line)
         if any(r.metrics.get("time_bound") == 0 for r in runs):
             output.note(
                 "settling_ratio is not defined (NaN): the vehicle starts at rest at its target, "
@@ -229,7 +244,9 @@ def sweep(
             notes = api.sweep_notes(scenario, grid or [], zipped or [])
         if failing:
             where = ", ".join(f"{eq} at {n} of {runs} runs" for eq, n, runs in failing)
-            _warn_conditions(output, where, config, overrides)
+            cost = api.consequences([eq for eq, _, _ in failing])
+            at = api.first_failing_point(scenario, grid or [], zipped or [])
+            _warn_conditions(output, where, cost, config, [*(overrides or []), *at], "the first")
         for note in notes:
             output.note(note)
         with phase(seconds, "runs, bound, files and figures"), output.sweep_progress() as advance:

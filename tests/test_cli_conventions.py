@@ -314,3 +314,29 @@ def test_the_tools_own_warnings_are_one_line_and_others_pass_through(
         warnings.warn("overflow in exp", RuntimeWarning, stacklevel=1)
     assert capsys.readouterr().err == "warning: the cache is damaged; compiling again\n"
     assert [(w.category, str(w.message)) for w in recwarn] == [(RuntimeWarning, "overflow in exp")]
+
+
+# --- progress bars ------------------------------------------------------------------------
+
+#: a clock of rich's time columns: elapsed 0:00:01, remaining 0:00:09 or -:--:-- (unknown)
+CLOCK = re.compile(r"(?:\d+|-):(?:\d\d|--):(?:\d\d|--)")
+
+
+def test_a_single_runs_bar_shows_the_remaining_time_as_the_sweeps_does() -> None:
+    """Each controller's bar of ``auvdp run`` has an ETA beside the elapsed time (issue 28,
+    item 15), as the sweep's has: two clocks on each bar's line."""
+    output = Output()
+    output.stderr = Console(file=io.StringIO(), force_terminal=True, width=100, record=True)
+    with output.run_progress() as advance:
+        assert advance is not None
+        for name in ("pd", "inmpc"):
+            advance(name, 0, 600)
+            advance(name, 300, 600)
+    with output.sweep_progress() as sweep_advance:
+        assert sweep_advance is not None
+        sweep_advance(3, 8, 0)
+    bars = [line for line in output.stderr.export_text().splitlines() if "/" in line]
+    assert {line.split()[0] for line in bars} == {"pd", "inmpc", "sweep"}
+    for line in bars:  # a line holds each refresh of the bar; the last: done/total, clocks
+        last = re.split(r"\d+/\d+", line)[-1]
+        assert len(CLOCK.findall(last)) == 2, line

@@ -190,14 +190,15 @@ class Output:
 
     @contextmanager
     def run_progress(self) -> Iterator[Callable[[str, int, int], None] | None]:
-        """A progress bar per controller (see :meth:`_bars`); yields the api's progress
-        callback, or None."""
+        """A progress bar per controller (see :meth:`_bars`): steps done / total, the
+        elapsed time and the remaining one, estimated from the speed of the simulated time
+        (steps) so far; yields the api's progress callback, or None."""
         if not self._bars():
             yield None
             return
         bar = self._bar(
             TextColumn("{task.description:>8}"), BarColumn(), MofNCompleteColumn(),
-            TimeElapsedColumn(),
+            TimeElapsedColumn(), TimeRemainingColumn(),
         )  # fmt: skip
         tasks: dict[str, TaskID] = {}
 

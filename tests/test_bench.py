@@ -2,19 +2,24 @@
 
 from __future__ import annotations
 
+import io
 import json
+import re
 import shutil
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from rich.console import Console
 from typer.testing import CliRunner
 
 from auvdp_cli.api import load_scenario, run_controller
 from auvdp_cli.bench import solvers
 from auvdp_cli.bench import sweep as bench_sweep
+from auvdp_cli.bench.columns import MEANING
 from auvdp_cli.bench.solvers import (
+    BenchResult,
     closed_loop_cost,
     closed_loops,
     format_bench,
@@ -24,10 +29,16 @@ from auvdp_cli.bench.solvers import (
     stage0_held,
 )
 from auvdp_cli.cli.app import app
+from auvdp_cli.cli.bench_tables import BENCH_COLUMNS, bench_tables
+from auvdp_cli.cli.output import json_text
 from auvdp_cli.control import make_controller
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, ROOT
 
 SMOKE = str(CONFIGS / "smoke.yaml")
+#: the committed result of `make results-bench`: every backend, N = 5..40, the sweep
+MEASURED = ROOT / "docs" / "data" / "bench.json"
+#: the smoke scenario's PD law alone, 3 steps: a bench that runs in milliseconds
+PD_ONLY = ["--set", "duration=0.3", "--set", "controllers=[{kind: pd}]", "--horizons", "2"]
 
 
 @pytest.mark.slow
@@ -37,11 +48,13 @@ def test_report_of_every_backend_and_horizon() -> None:
     law = result.runs.pop("pd")  # a control law: timed as it is, no backends, no scaling
     assert set(law) == {"closed-form"} and law["closed-form"].solve_ms.median > 0
     assert law["closed-form"].residuals["u"] <= 0 and "pd" not in result.scaling
+    assert law["closed-form"].horizon is None
     for kind, runs in result.runs.items():
         assert set(runs) == {"sqp", "rti", "ipopt"}
         for r in runs.values():
             assert r.status == "ok" and r.fallbacks == 0 and r.stage0_share == 1.0
             assert r.build_s > 0 and r.max_du > 0
+            assert r.horizon == load_scenario(SMOKE).only([kind]).controllers[0].horizon
             assert all(v <= 1e-6 for v in r.residuals.values()), (kind, r.residuals)
         assert runs["ipopt"].speedup == pytest.approx(1.0)
         scaling = result.scaling[kind]["sqp"]
@@ -132,6 +145,7 @@ def test_stage0_share_checks_each_constraint() -> None:
     assert stage0_held(traj, s, spec).tolist() == [k != 2 for k in range(len(traj.u))]
     r = run_summary(s.only(["inmpc"]), "inmpc")
     assert r.stage0_share == 1.0 and r.build_s > 0 and r.fallbacks == 0
+    assert r.horizon == spec.horizon
 
 
 def test_repeated_closed_loops_keep_each_steps_smallest_time(monkeypatch) -> None:
@@ -179,3 +193,121 @@ def test_bench_cli_repeat() -> None:
     assert {r["repeats"] for r in data["runs"]["inmpc"].values()} == {2}
     bad = runner.invoke(app, ["bench", SMOKE, "--repeat", "0"])
     assert bad.exit_code == 2 and "--repeat" in bad.output
+
+
+# --- the report: 80 columns, every header explained (issue 28, item 10) -------------------
+
+
+def rendered(result: BenchResult, width: int) -> list[str]:
+    """The default report's lines on a console ``width`` wide (as the CLI's: no markup)."""
+    console = Console(width=width, record=True, file=io.StringIO(), markup=False)
+    console.print(bench_tables(result))
+    return console.export_text().splitlines()
+
+
+def measured() -> BenchResult:
+    return BenchResult.from_json_dict(json.loads(MEASURED.read_text(encoding="utf-8")))
+
+
+@pytest.mark.parametrize("width", [80, 120])  # a terminal; a pipe or a log (120 wide)
+def test_the_default_report_fits_80_columns_and_explains_each_header(width: int) -> None:
+    """The whole bench of the docs (3 backends, the PD law, 4 horizons, the sweep) within 80
+    columns, no cell cut into an ellipsis, and a legend entry for every header shown and
+    for the marks ``ref`` (the reference row) and ``-`` (a control law's row)."""
+    lines = rendered(measured(), width)
+    assert max(map(len, lines)) <= 80 and not any("…" in line for line in lines)
+    text = "\n".join(lines)
+    flat = " ".join(text.split())
+    headers = [line.split() for line in lines if line.startswith("controller ")]
+    assert headers[0] == [h for h in BENCH_COLUMNS if h != "N"]  # the file records no N
+    assert headers[1] == ["controller", "backend", "N=5", "N=10", "N=20", "N=40", "p"]
+    for header in [*headers[0], "N=n", "p", "ref", "-"]:
+        assert f"{header}: {' '.join(MEANING[header].split())}" in flat, header
+    rows: dict[tuple[str, ...], list[str]] = {}
+    for line in lines:  # the step table's rows: the first of each pair
+        if line.startswith("nmpc "):
+            rows.setdefault(tuple(line.split()[:2]), line.split())
+    assert rows[("nmpc", "ipopt")][4:6] == ["ref", "ref"]  # the reference itself
+    assert rows[("nmpc", "rti")][4:6] == ["35.1x", "-36.83%"]
+    (pd,) = [line.split() for line in lines if line.startswith("pd ")]
+    assert pd[4:6] == ["-", "-"]
+    assert "ratio: the time on 2 workers over the time on 1" in flat
+
+
+def test_without_the_reference_the_report_says_why_there_is_no_speed_up() -> None:
+    """With no ipopt run (``--backend sqp``) speed-up and cost are left out, and a line
+    says why and how to have them; the horizon column shows each entry's N."""
+    result = measured()
+    for kind, runs in result.runs.items():
+        result.runs[kind] = {b: replace(r, speedup=None, cost_change=None, horizon=5)
+                             for b, r in runs.items() if b != "ipopt"}  # fmt: skip
+    result.runs["pd"]["closed-form"].horizon = None
+    lines = rendered(result, 80)
+    assert max(map(len, lines)) <= 80
+    header = next(line.split() for line in lines if line.startswith("controller "))
+    assert header == [h for h in BENCH_COLUMNS if h not in ("speed-up", "cost")]
+    assert [line.split()[2] for line in lines if line.startswith(("nmpc ", "inmpc "))][:4] == [
+        "5"
+    ] * 4
+    flat = " ".join(" ".join(lines).split())
+    assert "no ipopt run to compare with (add --backend ipopt)" in flat
+    assert "ref:" not in flat and "-: does not apply: a control law" in flat
+
+
+def test_a_result_reads_back_from_its_json() -> None:
+    """BenchResult.from_json_dict inverts to_json_dict through the JSON text (NaN: null)."""
+    data = json.loads(MEASURED.read_text(encoding="utf-8"))
+    data.pop("recorded", None)
+    again = json.loads(json_text(BenchResult.from_json_dict(data).to_json_dict()))
+    for kind, runs in data["runs"].items():  # the file predates the horizon of each row
+        for backend, r in runs.items():
+            assert again["runs"][kind][backend] == {**r, "horizon": None}
+    assert (
+        again["scaling"]["inmpc"]["rti"]["median_ms"]
+        == data["scaling"]["inmpc"]["rti"]["median_ms"]
+    )
+    assert again["sweep"] == data["sweep"] and again["machine"] == data["machine"]
+
+
+def test_every_header_is_documented_in_the_how_to() -> None:
+    """docs/how-to/benchmarks.md explains each header of the default and -v tables."""
+    page = (ROOT / "docs" / "how-to" / "benchmarks.md").read_text(encoding="utf-8")
+    missing = [h for h in MEANING if f"`{h}`" not in page]
+    assert missing == []
+
+
+def test_bench_set_applies_as_on_run_and_the_report_fits() -> None:
+    """--set changes the bench's scenario as it changes run's (here: 0.3 s of the PD law
+    alone), is recorded in the JSON and the report's first line; the default report fits
+    80 columns, -v prints every column."""
+    runner = CliRunner()
+    done = runner.invoke(app, ["bench", SMOKE, *PD_ONLY, "--json"])
+    assert done.exit_code == 0, done.output
+    data = json.loads(done.stdout)
+    assert data["scenario"]["duration_s"] == 0.3 and list(data["runs"]) == ["pd"]
+    assert data["scenario"]["overrides"] == ["duration=0.3", "controllers=[{kind: pd}]"]
+    assert len(data["runs"]["pd"]["closed-form"]["residuals"]) == 1 and data["scaling"] == {}
+    done = runner.invoke(app, ["bench", SMOKE, *PD_ONLY], env={"COLUMNS": "80"})
+    assert done.exit_code == 0, done.output
+    lines = done.stdout.splitlines()
+    assert " ".join(lines[0:2]).startswith(f"scenario: {SMOKE} (0.3 s) --set duration=0.3")
+    assert max(map(len, lines)) <= 80
+    assert [line.split()[:2] for line in lines if line.startswith("pd ")] == [["pd", "closed-form"]]
+    wide = runner.invoke(app, ["bench", SMOKE, *PD_ONLY, "-v"], env={"COLUMNS": "80"})
+    assert wide.exit_code == 0, wide.output
+    assert any(
+        re.match(r"controller +backend +N +median +p95 +p99", x) for x in wide.stdout.splitlines()
+    )
+
+
+def test_a_bad_set_is_the_same_one_line_error_as_on_run() -> None:
+    """A wrong key in bench's --set is refused before any run, in run's words."""
+    runner = CliRunner()
+    args = [SMOKE, "--set", "controllers.1.horizn=3"]
+    bench = runner.invoke(app, ["bench", *args])
+    run = runner.invoke(app, ["run", *args, "--no-plots", "--out", "/nonexistent/never"])
+    assert bench.exit_code == run.exit_code == 2
+    assert bench.stderr == run.stderr
+    assert bench.stderr.startswith("error: --set: controllers.1.horizn: ")
+    assert "did you mean 'horizon'" in bench.stderr and len(bench.stderr.splitlines()) == 1
+    assert bench.stdout == "" and "Traceback" not in bench.output

@@ -328,12 +328,14 @@ def add_peers(
     options: dict[str, Any] | None = None,
     venv: Path | None = None,
     repeat: int = 1,
+    overrides: Sequence[str] = (),
 ) -> BenchResult:
     """Run the peers on the scenario's NMPC entries at the scenario's horizon and at each
     of ``horizons``, in one peer process after auvdp's own runs, and add their rows to
     ``result`` (``runs[kind][peer]``, ``scaling[kind][peer]``), compared to the reference
     as auvdp's backends are (a new result when ``result`` is None: the peers alone);
-    ``repeat`` closed loops of each job, as :func:`~auvdp_cli.bench.solvers.closed_loops`.
+    ``repeat`` closed loops of each job, as :func:`~auvdp_cli.bench.solvers.closed_loops`;
+    ``overrides``: the ``--set`` items, applied here and in the peer's process alike.
 
     Raises
     ------
@@ -341,15 +343,15 @@ def add_peers(
         Before anything runs, when the peer's environment is not there.
     """
     peer_python(venv)  # fail early, naming `make acados`
-    scenario = load_scenario(config)
+    scenario = load_scenario(config, list(overrides))
     if result is None:
-        result = new_result(config, scenario, [], repeat)
+        result = new_result(config, scenario, [], repeat, overrides)
     if not peers:
         return result
     names = controller_names(scenario)
     own = {s.name: int(getattr(s, "horizon", 0)) for s in scenario.controllers}
     jobs = peer_jobs(names, peers, [*horizons, *(own[n] for n in names.values())])
-    answer = run_peer(config, jobs, options, venv, repeat=repeat)
+    answer = run_peer(config, jobs, options, venv, overrides=overrides, repeat=repeat)
     rows = {
         (r["name"], r["peer"], int(r["horizon"])): bench_run_of(r, scenario) for r in answer["runs"]
     }

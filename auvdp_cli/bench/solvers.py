@@ -20,7 +20,9 @@ from __future__ import annotations
 import math
 import os
 import platform
+import re
 import tempfile
+import textwrap
 import time
 import warnings
 from collections.abc import Iterator, Sequence
@@ -31,6 +33,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from auvdp_cli.bench.columns import LAW, REFERENCE, legend, scenario_line
 from auvdp_cli.control import kind_of, make_controller
 from auvdp_cli.control.base import Controller
 from auvdp_cli.control.nlp.backends import BACKENDS
@@ -41,8 +44,6 @@ from auvdp_cli.experiment.trajectory import Trajectory
 from auvdp_cli.model.vehicle import vehicle_of
 from auvdp_cli.scenario.load import load_scenario
 from auvdp_cli.scenario.schema import Scenario, as_matrix
-
-REFERENCE = "ipopt"
 
 
 @dataclass(frozen=True)
@@ -96,6 +97,8 @@ class BenchRun:
     repeats : int
         How many identical closed loops each step's time is the smallest of
         (:func:`closed_loops`).
+    horizon : int or None
+        The entry's horizon N (None for a control law, which has none).
     """
 
     solve_ms: StepTimes
@@ -115,6 +118,15 @@ class BenchRun:
     max_du: float = 0.0
     peer: dict[str, Any] = field(default_factory=dict)
     repeats: int = 1
+    horizon: int | None = None
+
+    @classmethod
+    def from_json_dict(cls, data: dict[str, Any]) -> BenchRun:
+        """The row back from its JSON (null for a NaN cost; keys it does not know ignored)."""
+        known = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
+        cost = known.get("closed_loop_cost")
+        known["closed_loop_cost"] = math.nan if cost is None else cost
+        return cls(**{**known, "solve_ms": StepTimes(**data["solve_ms"])})
 
 
 @dataclass(frozen=True)
@@ -129,6 +141,12 @@ class HorizonScaling:
     exponent: float | None
     build_s: list[float] = field(default_factory=list)
     runs: list[BenchRun] = field(default_factory=list)
+
+    @classmethod
+    def from_json_dict(cls, data: dict[str, Any]) -> HorizonScaling:
+        """The scaling back from its JSON."""
+        runs = [BenchRun.from_json_dict(r) for r in data.get("runs", [])]
+        return cls(**{**data, "runs": runs})
 
 
 @dataclass
@@ -153,6 +171,24 @@ class BenchResult:
             del data["sweep"]
         return data
 
+    @classmethod
+    def from_json_dict(cls, data: dict[str, Any]) -> BenchResult:
+        """The result back from the JSON of ``auvdp bench --json`` (docs/data/bench.json)."""
+        return cls(
+            machine=dict(data["machine"]),
+            scenario=dict(data["scenario"]),
+            backends=list(data["backends"]),
+            runs={
+                kind: {b: BenchRun.from_json_dict(r) for b, r in table.items()}
+                for kind, table in data["runs"].items()
+            },
+            scaling={
+                kind: {b: HorizonScaling.from_json_dict(s) for b, s in table.items()}
+                for kind, table in data.get("scaling", {}).items()
+            },
+            sweep=data.get("sweep"),
+        )
+
 
 def run_bench(
     config_path: str = "configs/paper.yaml",
@@ -160,6 +196,7 @@ def run_bench(
     horizons: Sequence[int] = (5, 10, 20, 40),
     cold_cache: bool = False,
     repeat: int = 1,
+    overrides: Sequence[str] = (),
 ) -> BenchResult:
     """Run every NMPC of the scenario with every backend.
 
@@ -177,10 +214,14 @@ def run_bench(
     repeat : int
         Closed loops of each run; each step's time is the smallest of them
         (:func:`closed_loops`).
+    overrides : sequence of str
+        ``KEY=VALUE`` overrides of the scenario, as ``auvdp run --set`` applies them
+        (:func:`~auvdp_cli.scenario.load.load_scenario`); the backend and the horizons of
+        the bench replace an entry's ``solver`` and, in the scaling, its ``horizon``.
     """
     chosen = list(backends or BACKENDS)
-    scenario = load_scenario(config_path)
-    result = new_result(config_path, scenario, chosen, repeat)
+    scenario = load_scenario(config_path, list(overrides))
+    result = new_result(config_path, scenario, chosen, repeat, overrides)
     for kind, name in controller_names(scenario).items():
         result.runs[kind] = {
             b: run_summary(with_backend(scenario, name, b), name, cold_cache, repeat)
@@ -197,18 +238,25 @@ def run_bench(
 
 
 def new_result(
-    config: str, scenario: Scenario, backends: Sequence[str], repeat: int
+    config: str,
+    scenario: Scenario,
+    backends: Sequence[str],
+    repeat: int,
+    overrides: Sequence[str] = (),
 ) -> BenchResult:
-    """An empty :class:`BenchResult`: the machine now, the scenario's file, duration, dt and
-    the bench's ``repeat``."""
+    """An empty :class:`BenchResult`: the machine now, the scenario's file, duration, dt,
+    the bench's ``repeat`` and the ``--set`` overrides applied (when any)."""
+    described: dict[str, Any] = {
+        "config": config,
+        "duration_s": scenario.duration,
+        "dt_s": scenario.dt,
+        "repeat": repeat,
+    }
+    if overrides:
+        described["overrides"] = list(overrides)
     return BenchResult(
         machine=machine(),
-        scenario={
-            "config": config,
-            "duration_s": scenario.duration,
-            "dt_s": scenario.dt,
-            "repeat": repeat,
-        },
+        scenario=described,
         backends=list(backends),
     )
 
@@ -319,11 +367,8 @@ def summarize(
         stage0_share=float(stage0_held(traj, scenario, spec).mean()),
         max_du=float(np.abs(traj.du).max(initial=0.0)),
         repeats=repeats,
+        horizon=getattr(spec, "horizon", None),
     )
-
-
-#: the backend column of a control law's row (what its steps report as their backend)
-LAW = "closed-form"
 
 
 def stage0_held(traj: Trajectory, scenario: Scenario, spec: Any, tol: float = 1e-6) -> np.ndarray:
@@ -430,48 +475,67 @@ def compare_to_reference(result: BenchResult) -> None:
 
 
 def format_bench(result: BenchResult) -> str:
-    """The report as plain-text tables."""
+    """The whole report as plain-text tables, every column (``auvdp bench -v``; wide), each
+    table followed by the legend of its headers (:mod:`auvdp_cli.bench.columns`)."""
     m = result.machine
     header = [
         f"machine: {m['cpu_model']}, {m['cpu_count']} CPUs, {m['platform']}, casadi {m['casadi']}",
         f"load average at start/end: {_fmt_load(m['load_average_start'])} / "
         f"{_fmt_load(m.get('load_average_end'))}",
-        f"scenario: {result.scenario['config']} ({result.scenario['duration_s']:g} s)",
+        f"scenario: {scenario_line(result.scenario)}",
     ]
     repeat = int(result.scenario.get("repeat", 1))
     if repeat > 1:
         header.append(f"step times: each the smallest of {repeat} identical closed loops")
-    blocks = [
-        _time_lines(result),
-        _residual_lines(result),
-        _scaling_lines(result),
-        _horizon_lines(result),
-    ]
+    blocks = [_time_lines(result), _residual_lines(result)]
+    if any(result.scaling.values()):
+        blocks += [_scaling_lines(result), _horizon_lines(result)]
     peers = _peer_lines(result)
     if len(peers) > 1:
         blocks.append(peers)
     return "\n\n".join("\n".join(b) for b in [header, *blocks])
 
 
+def _legend(headers: Sequence[str]) -> list[str]:
+    """The legend of a table's headers, wrapped at 80 columns."""
+    return textwrap.wrap(legend(headers), 80, break_on_hyphens=False)
+
+
+#: the headers of -v's first table, in its order
+_TIME_HEADERS = ("controller", "backend", "N", "median", "p95", "p99", "max", "first",
+                 "speed-up", "iter", "fb", "cost J", "cost", "realtime", "held", "max|Δu|",
+                 "settle", "build")  # fmt: skip
+
+
 def _time_lines(result: BenchResult) -> list[str]:
+    h = _TIME_HEADERS
     lines = [
-        "solve time per step [ms] (first step apart), closed loop",
-        f"{'ctrl':6} {'backend':11} {'median':>7} {'p95':>7} {'p99':>7} {'max':>7} {'first':>7}"
-        f" {'speedup':>8} {'iter':>5} {'fb':>3} {'cost J':>13} {'dJ/J_ref':>9}"
-        f" {'RTF':>6} {'stage0':>7} {'max|du|':>8} {'settle':>7} {'build':>7}",
+        "solve time per step [ms] (first step apart), closed loop at each entry's horizon",
+        f"{h[0]:10} {h[1]:11} {h[2]:>3} {h[3]:>7} {h[4]:>7} {h[5]:>7} {h[6]:>7} {h[7]:>7}"
+        f" {h[8]:>8} {h[9]:>5} {h[10]:>3} {h[11]:>13} {h[12]:>9} {h[13]:>8} {h[14]:>7}"
+        f" {h[15]:>8} {h[16]:>7} {h[17]:>7}",
     ]
     for kind, runs in result.runs.items():
         for backend, r in runs.items():
             t = r.solve_ms
+            cost = "-" if math.isnan(r.closed_loop_cost) else f"{r.closed_loop_cost:.1f}"
             lines.append(
-                f"{kind:6} {backend:11} {t.median:7.3f} {t.p95:7.3f} {t.p99:7.3f}"
-                f" {t.max:7.2f} {t.first:7.2f} {_fmt(r.speedup, '8.1f', 'x')}"
+                f"{kind:10} {backend:11} {_fmt(r.horizon, '3d')} {t.median:7.3f} {t.p95:7.3f}"
+                f" {t.p99:7.3f} {t.max:7.2f} {t.first:7.2f} {_fmt(r.speedup, '7.1f', 'x')}"
                 f" {r.iterations_mean:5.2f} {r.fallbacks:3d}"
-                f" {r.closed_loop_cost:13.1f} {_fmt(r.cost_change, '+9.2e')}"
-                f" {r.real_time_factor:6.0f} {100 * r.stage0_share:6.1f}% {r.max_du:8.1f}"
+                f" {cost:>13} {_fmt(r.cost_change, '+9.2%')}"
+                f" {r.real_time_factor:8.0f} {100 * r.stage0_share:6.1f}% {r.max_du:8.1f}"
                 f" {_fmt(r.settling_time_s, '7.1f')} {r.build_s:6.2f}s"
             )
-    return lines
+    return [*lines, *_legend([*h, "-"]), *_no_reference(result)]
+
+
+def _no_reference(result: BenchResult) -> list[str]:
+    """Why speed-up and cost show ``-`` on every row: no run of the reference."""
+    if any(REFERENCE in runs for runs in result.runs.values()) or not result.scaling:
+        return []
+    return [f"speed-up and cost: - on every row, no {REFERENCE} run to compare with "
+            f"(add --backend {REFERENCE})"]  # fmt: skip
 
 
 def _residual_lines(result: BenchResult) -> list[str]:
@@ -479,8 +543,13 @@ def _residual_lines(result: BenchResult) -> list[str]:
     for kind, runs in result.runs.items():
         for backend, r in runs.items():
             cells = "  ".join(f"{k} {v:+.3g}" for k, v in r.residuals.items())
-            lines.append(f"{kind:6} {backend:11} {cells}")
-    return lines
+            lines.append(f"{kind:10} {backend:11} {cells}")
+    meaning = (
+        "u: thrust box (4c), N; contraction: (4d)/(19f) against the h(x) of the step, W, "
+        "over the steps that did not fall back; tau: (19c), N; f: (19d); dtau: (19e) at "
+        "stage 0, N; du: max|Δu_i| - du_max, N (for a kind that imposes du_max)"
+    )
+    return [*lines, *textwrap.wrap(meaning, 80, break_on_hyphens=False)]
 
 
 def _scaling_lines(result: BenchResult) -> list[str]:
@@ -493,26 +562,32 @@ def _scaling_lines(result: BenchResult) -> list[str]:
             notes = [f"fallbacks {s.fallbacks}"] if any(s.fallbacks) else []
             notes.append("build [s] " + ", ".join(f"{b:.2f}" for b in s.build_s))
             tail = f"  ({'; '.join(notes)})" if notes else ""
-            lines.append(f"{kind:6} {backend:11} {cells}  exponent {_fmt(s.exponent, '.2f')}{tail}")
-    return lines
+            lines.append(f"{kind:10} {backend:11} {cells}  p {_fmt(s.exponent, '.2f')}{tail}")
+    return [*lines, *_legend(["N=n", "p", "build"])]
+
+
+#: the headers of -v's per-horizon table, in its order
+_HORIZON_HEADERS = ("controller", "backend", "N", "median", "p99", "held", "cost", "settle",
+                    "max|Δu|", "fb", "iter")  # fmt: skip
 
 
 def _horizon_lines(result: BenchResult) -> list[str]:
+    h = _HORIZON_HEADERS
     lines = [
         "per horizon: step time [ms], exact stage 0, cost against the reference at the same N",
-        f"{'ctrl':6} {'backend':11} {'N':>3} {'median':>7} {'p99':>7} {'stage0':>7}"
-        f" {'dJ/J_ref':>9} {'settle':>7} {'max|du|':>8} {'fb':>3} {'iter':>5}",
+        f"{h[0]:10} {h[1]:11} {h[2]:>3} {h[3]:>7} {h[4]:>7} {h[5]:>7} {h[6]:>9} {h[7]:>7}"
+        f" {h[8]:>8} {h[9]:>3} {h[10]:>5}",
     ]
     for kind, table in result.scaling.items():
         for backend, s in table.items():
             for n, r in zip(s.horizons, s.runs, strict=True):
                 lines.append(
-                    f"{kind:6} {backend:11} {n:3d} {r.solve_ms.median:7.3f} {r.solve_ms.p99:7.3f}"
-                    f" {100 * r.stage0_share:6.1f}% {_fmt(r.cost_change, '+9.2%')}"
-                    f" {_fmt(r.settling_time_s, '7.1f')} {r.max_du:8.1f} {r.fallbacks:3d}"
-                    f" {r.iterations_mean:5.2f}"
+                    f"{kind:10} {backend:11} {n:3d} {r.solve_ms.median:7.3f}"
+                    f" {r.solve_ms.p99:7.3f} {100 * r.stage0_share:6.1f}%"
+                    f" {_fmt(r.cost_change, '+9.2%')} {_fmt(r.settling_time_s, '7.1f')}"
+                    f" {r.max_du:8.1f} {r.fallbacks:3d} {r.iterations_mean:5.2f}"
                 )
-    return lines
+    return [*lines, *_legend(h)]
 
 
 def _peer_lines(result: BenchResult) -> list[str]:
@@ -601,7 +676,7 @@ def _number(value: float) -> float | None:
 
 
 def _fmt(value: float | None, spec: str, suffix: str = "") -> str:
-    width = int(spec.split(".")[0].lstrip("+") or 0)
+    width = int(re.match(r"\+?(\d*)", spec).group(1) or 0)  # type: ignore[union-attr]
     return f"{value:{spec}}{suffix}" if value is not None else "-".rjust(width + len(suffix))
 
 

@@ -16,7 +16,7 @@ import typer
 
 from auvdp_cli import __version__
 from auvdp_cli.atomic import output_folder
-from auvdp_cli.cli import configs, tables
+from auvdp_cli.cli import bench_tables, configs, tables
 from auvdp_cli.cli.command import (
     Command,
     ConfigArg,
@@ -307,7 +307,19 @@ def bench(
             autocompletion=complete,
         ),
     ] = "paper",
-    as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False,
+    overrides: SetOpt = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="One JSON object on stdout: every measured number.")
+    ] = False,
+    verbose: Annotated[
+        bool,
+        typer.Option(
+            "--verbose",
+            "-v",
+            help="Every column (wide): percentiles, first step, iterations, cost J, build "
+            "times, constraint residuals and each horizon's row.",
+        ),
+    ] = False,
     sweep: Annotated[
         bool,
         typer.Option(
@@ -364,7 +376,8 @@ def bench(
     ] = 1,
 ) -> None:
     """Per-step solve times of each NMPC backend on a scenario, side by side, and the
-    horizon scaling (timing lives here, never in the tests)."""
+    horizon scaling (timing lives here, never in the tests): a table of 80 columns with
+    its legend; -v every column, --json every number."""
     with session(as_json=as_json) as (output, _):
         from auvdp_cli.bench.peer import PEERS, add_peers, parse_options, peer_python
         from auvdp_cli.bench.solvers import format_bench, run_bench
@@ -374,6 +387,7 @@ def bench(
         path = resolve(config)
         if not path.is_file():
             raise AuvdpError(f"{config}: file not found")
+        _scenario(config, overrides, None)  # a bad key or value stops it before any run
         try:
             ns = [int(n) for n in horizons.split(",")]
         except ValueError:
@@ -396,14 +410,19 @@ def bench(
         result = (
             None
             if backends and not own
-            else run_bench(str(path), own or None, ns, cold_cache, repeat)
+            else run_bench(str(path), own or None, ns, cold_cache, repeat, overrides or [])
         )
         if asked or result is None:
-            result = add_peers(result, str(path), asked, ns, options, repeat=repeat)
+            result = add_peers(
+                result, str(path), asked, ns, options, repeat=repeat, overrides=overrides or []
+            )
         if sweep:
             result.sweep = parallel_speedup(str(resolve("paper-sweep")))
         if as_json:
             output.json(result.to_json_dict())
+            return
+        if not verbose:
+            output.result(bench_tables.bench_tables(result))
             return
         output.stdout.out(format_bench(result), highlight=False)
         if result.sweep is not None:

@@ -86,3 +86,18 @@ def test_unknown_renderer_is_an_error(tmp_path: Path) -> None:
 
 def test_markdown_table_aligns_and_escapes() -> None:
     assert markdown_table(["a", "b|c"], [["x", "1"]]) == "| a | b\\|c |\n| --- | --: |\n| x | 1 |"
+
+
+def test_the_bench_sweep_block_shows_the_measured_times_and_ratios() -> None:
+    """The sweep's block of docs/results/bench.md gives its seconds and ratios (it once
+    listed the settings alone: runs, duration, workers, repeats)."""
+    data = json.loads((ROOT / "docs" / "data" / "bench.json").read_text(encoding="utf-8"))
+    text = RENDERERS["bench-sweep"](data, [])
+    for way in ("run_phase", "command"):
+        r = data["sweep"][way]
+        assert (
+            f"| {r['seconds_1_worker']:.1f} | {r['seconds_2_workers']:.1f} | {r['ratio']:.2f} |"
+            in text
+        )
+    assert "the median of 5" in text
+    assert "not measured" in RENDERERS["bench-sweep"]({"sweep": None}, [])

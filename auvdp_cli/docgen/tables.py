@@ -161,17 +161,29 @@ def bench_horizons(data: Any, args: list[str]) -> str:
 
 
 def bench_sweep(data: Any, args: list[str]) -> str:
-    """``bench-sweep``: the sweep's 1- and 2-worker timing of ``auvdp bench --sweep``, or a
+    """``bench-sweep``: the sweep's 1- and n-worker timing of ``auvdp bench --sweep`` (the
+    run phase and the whole command, each the median of its repeats, and their ratio), or a
     line saying that the file has none."""
     sweep_data = data.get("sweep")
     if not sweep_data:
         return "(not measured in this file: `make results-bench` with `BENCH_ARGS=--sweep`)"
-    rows = [
-        [str(k), _number(v) if isinstance(v, int | float) else str(v)]
-        for k, v in sweep_data.items()
-        if not isinstance(v, dict | list)
+    n = sweep_data["workers"]
+    header = ["timed", "1 worker [s]", f"{n} workers [s]", f"ratio ({n} over 1)"]
+    body = [
+        [
+            what,
+            f"{r['seconds_1_worker']:.1f}",
+            f"{r[f'seconds_{n}_workers']:.1f}",
+            f"{r['ratio']:.2f}",
+        ]
+        for way, what in (("run_phase", "run phase"), ("command", "whole `auvdp sweep`"))
+        if (r := sweep_data.get(way))
     ]
-    return markdown_table(["what", "value"], rows, left=1)
+    setting = (
+        f"{sweep_data['runs']} runs of {_number(sweep_data['duration_s'])} s of "
+        f"`paper-sweep`, each time the median of {sweep_data['repeats']}."
+    )
+    return markdown_table(header, body, left=1) + "\n\n" + setting
 
 
 def rows(data: Any, args: list[str]) -> str:

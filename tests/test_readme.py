@@ -30,7 +30,6 @@ NOT_RUN = {
     ),
     "auvdp bench": "every backend's timing loops at N = 5..40: minutes (make bench)",
     "auvdp bench --sweep --repeat 3": "= make bench: minutes of timing loops",
-    "auvdp bench --repeat 3": "every backend's timing loops, three times: minutes",
     "auvdp bench --backend rti --backend ipopt --peer acados-rti --peer acados-sqp": (
         "needs the acados peer's own environment (make acados)"
     ),

@@ -557,8 +557,36 @@ def test_override_unknown_path_suggests() -> None:
 def test_override_key_of_another_kind() -> None:
     assert set_error("controllers.pd.horizon=3") == (
         "controllers.pd.horizon",
-        "no key 'horizon' at controllers.pd",
+        "no key 'horizon' at controllers.pd; known: kind, name",  # the keys of pd
     )
+
+
+@pytest.mark.parametrize(
+    "key",
+    ["disturbance.current", "limits.zzz", "zzz", "controllers.0.zzz", "controllers.2.zzz"],
+)
+def test_an_unknown_key_lists_the_same_known_keys_in_set_and_in_the_file(key: str) -> None:
+    """No near miss: ``--set`` and the file list the same keys, those of the mapping the
+    key is in (of a controller entry: its kind's)."""
+    *above, unknown = key.split(".")
+    data = paper()
+    node: Any = data
+    for part in above:  # the key put in the file's mapping (pd, inmpc: entries 0 and 2)
+        node = node[int(part)] if isinstance(node, list) else node.setdefault(part, {})
+    node[unknown] = 0.3
+    path, in_file = only_problem(data)
+    assert path == key and in_file.startswith("unknown key; known: ")
+    where = ".".join(above) or "the top level"
+    assert set_error(f"{key}=0.3") == (key, f"no key {unknown!r} at {where}" + in_file[11:])
+
+
+def test_the_known_keys_of_a_controller_entry_are_its_kinds() -> None:
+    def known(item: str) -> set[str]:
+        return set(set_error(item)[1].split("; known: ")[1].split(", "))
+
+    assert known("controllers.pd.zzz=1") == set(PDSpec.model_fields)
+    assert known("controllers.nmpc.zzz=1") == set(NMPCSpec.model_fields)
+    assert known("disturbance.current=1") == {"constant", "frame", "noise_std", "seed", "waves"}
 
 
 def test_override_into_a_scalar() -> None:

@@ -16,7 +16,14 @@ import yaml
 from pydantic import ValidationError
 
 from auvdp_cli.errors import ConfigError, did_you_mean
-from auvdp_cli.scenario.messages import Problem, key_text, model_at, one_line, problems
+from auvdp_cli.scenario.messages import (
+    Problem,
+    key_text,
+    known_keys,
+    model_at,
+    one_line,
+    problems,
+)
 from auvdp_cli.scenario.schema import Scenario
 from auvdp_cli.scenario.values import _show
 from auvdp_cli.scenario.yamlio import RefusedDocument, parse_yaml
@@ -253,8 +260,8 @@ def set_path(data: dict[str, Any], key: str, value: Any, source: str = "--set") 
             raise ConfigError([(shown, f"{where} is {_show(node)}, not a mapping")], source)
         model = model_at(path, data)
         if model is not None and part not in model.model_fields:
-            hint = did_you_mean(part, sorted(model.model_fields))
             where = key_text(".".join(parts[:i])) or "the top level"
+            hint = known_keys(part, model)
             raise ConfigError([(shown, f"no key {part!r} at {where}{hint}")], source)
         path.append(part)
         if last:

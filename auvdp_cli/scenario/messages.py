@@ -264,6 +264,15 @@ def _by_index(key: tuple[str, ...], data: dict[str, Any]) -> tuple[Any, ...]:
 _NAMED_KEY = re.compile(r"([A-Za-z_]\w*(?:\.\w+)*): ")
 
 
+def known_keys(key: str, model: type[BaseModel] | None) -> str:
+    """What a message of an unknown ``key`` of ``model``'s mapping adds, the same in a file
+    and in ``--set``: `` (did you mean 'kp'?)`` for a near miss, else ``; known: `` and the
+    model's keys (for a controller entry, its kind's), sorted; "" for a free mapping."""
+    known = sorted(model.model_fields) if model is not None else []
+    hint = did_you_mean(key, known)
+    return hint or (f"; known: {', '.join(known)}" if known else "")
+
+
 def _path_text(keys: Sequence[Any]) -> str:
     return ".".join(key_text(str(k)) for k in keys)
 
@@ -288,9 +297,7 @@ def _message(err: Any, loc: list[Any], data: dict[str, Any]) -> str:
     value = err.get("input")
     if kind == "extra_forbidden":
         model = model_at(loc[:-1], data)
-        known = sorted(model.model_fields) if model else []
-        hint = did_you_mean(str(loc[-1]), known)
-        return f"unknown key{hint}" + ("" if hint or not known else f"; known: {', '.join(known)}")
+        return f"unknown key{known_keys(str(loc[-1]), model)}"
     if kind == "missing":
         return "required key is missing"
     if kind == KIND_ERROR:

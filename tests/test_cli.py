@@ -121,6 +121,26 @@ def test_set_changes_the_number_of_samples(tmp_path: Path) -> None:
     assert run.config["duration"] == 0.3
 
 
+def test_set_adds_a_controller_entry_and_only_runs_it(tmp_path: Path) -> None:
+    entry = "controllers.3={kind: pd, name: pd2}"  # smoke has 3 entries
+    args = ("--set", entry, "--only", "pd2", "--no-plots")
+    result = invoke("run", SMOKE, "-o", tmp_path, *SHORT, *args)
+    assert result.exit_code == 0, result.output
+    assert names(tmp_path) == {"pd2.h5"} | SUMMARY
+    run = read_run(tmp_path / "pd2.h5")
+    assert (run.name, run.controller) == ("pd2", "pd")
+
+
+def test_set_past_the_end_of_the_controllers_names_the_index_that_adds(tmp_path: Path) -> None:
+    result = invoke("run", SMOKE, "-o", tmp_path, "--set", "controllers.4={kind: pd, name: b}")
+    assert_clean_error(
+        result,
+        "--set: controllers.4: no entry '4' at controllers.4: use an index below 3 or a name, "
+        "or controllers.3={kind: ..., name: ...} to add an entry",
+    )
+    assert not list(tmp_path.iterdir())
+
+
 def test_no_plots(tmp_path: Path) -> None:
     result = invoke("run", SMOKE, "--out", tmp_path, *SHORT, "--only", "pd", "--no-plots")
     assert result.exit_code == 0, result.output

@@ -615,6 +615,42 @@ def test_override_index_out_of_range(item: str, where: str, below: int) -> None:
     assert f"use an index below {below} or a name" in msg
 
 
+def test_override_adds_a_controller_entry_at_the_index_past_the_last() -> None:
+    s = load(
+        "controllers.3={kind: nmpc, name: n10, horizon: 10}", "controllers.n10.P=[1, 1, 1, 1, 1, 1]"
+    )
+    assert [c.name for c in s.controllers] == ["pd", "nmpc", "inmpc", "n10"]
+    added = s.controllers[3]
+    assert isinstance(added, NMPCSpec) and added.horizon == 10 and added.P == [1] * 6
+    assert load("controllers.-1={kind: pd, name: p}").controllers[-1].name == "p"  # replaced
+
+
+@pytest.mark.parametrize(
+    ("items", "message"),
+    [
+        (["controllers.3={kind: pd}"], "controller names must be unique, repeated: pd"),
+        (["controllers.3={kind: pdd, name: a}"], "kind 'pdd' is not one of"),
+        (["controllers.3={kind: pd, name: a, horizon: 5}"], "unknown key"),
+    ],
+)
+def test_an_added_entry_is_validated_as_any_entry(items: list[str], message: str) -> None:
+    path, msg = set_error(*items)
+    assert message in msg, (path, msg)
+
+
+@pytest.mark.parametrize("item", ["controllers.4={kind: pd}", "controllers.3.kind=pd"])
+def test_only_the_index_past_the_last_adds_and_only_a_whole_entry(item: str) -> None:
+    path, msg = set_error(item)
+    assert path == item.partition("=")[0]
+    assert msg.endswith(
+        ": use an index below 3 or a name, or controllers.3={kind: ..., name: ...} to add an entry"
+    )
+
+
+def test_no_other_list_grows() -> None:
+    assert set_error("x0.6=1") == ("x0.6", "no entry '6' at x0.6: use an index below 6 or a name")
+
+
 def test_override_does_not_touch_the_input() -> None:
     data = paper()
     before = copy.deepcopy(data)

@@ -235,12 +235,19 @@ def apply_override(data: dict[str, Any], item: str) -> tuple[str, ...]:
         raise ConfigError([(key_text(key.strip()), str(exc))], "--set") from None
     except yaml.YAMLError:
         value = text  # not YAML: take it as the string it is
-    return set_path(data, key.strip(), value)
+    return set_path(data, key.strip(), value, add_entries=True)
 
 
-def set_path(data: dict[str, Any], key: str, value: Any, source: str = "--set") -> tuple[str, ...]:
+def set_path(
+    data: dict[str, Any], key: str, value: Any, source: str = "--set", add_entries: bool = False
+) -> tuple[str, ...]:
     """Set a dotted key of a raw scenario mapping to a value, in place (see
-    :func:`apply_override`); returns the key resolved, as the parts of its path."""
+    :func:`apply_override`); returns the key resolved, as the parts of its path.
+
+    With ``add_entries`` (``--set``), ``controllers.N`` with N the number of entries adds
+    the value as a new entry (validated as any entry). No other list grows: their lengths
+    are fixed (x0, target) or their entries are records of the file (waves, faults).
+    """
     node: Any = data
     path: list[Any] = []
     parts = key.split(".")
@@ -248,7 +255,13 @@ def set_path(data: dict[str, Any], key: str, value: Any, source: str = "--set") 
     for i, part in enumerate(parts):
         last = i == len(parts) - 1
         if isinstance(node, list):
-            index = _list_index(node, part, ".".join(parts[: i + 1]), shown, source)
+            grows = add_entries and path == ["controllers"]
+            if grows and last and part == str(len(node)):
+                node.append(value)
+                path.append(len(node) - 1)
+                break
+            here = ".".join(parts[: i + 1])
+            index = _list_index(node, part, here, shown, source, grows)
             path.append(index)
             if last:
                 node[index] = value
@@ -273,15 +286,20 @@ def set_path(data: dict[str, Any], key: str, value: Any, source: str = "--set") 
     return tuple(str(p) for p in path)
 
 
-def _list_index(node: list[Any], part: str, here: str, key: str, source: str) -> int:
+def _list_index(
+    node: list[Any], part: str, here: str, key: str, source: str, grows: bool = False
+) -> int:
+    """The index of an existing entry named by its index or its name; ``grows``: the list
+    is one that ``controllers.N={...}`` adds to, which the message says."""
     if re.fullmatch(r"-?[0-9]+", part) and -len(node) <= int(part) < len(node):
         return int(part) % len(node)
     names = [str(e.get("name") or e.get("kind")) if isinstance(e, dict) else "" for e in node]
     if part and part in names:
         return names.index(part)
     hint = did_you_mean(part, [n for n in names if n])
-    here = key_text(here)
-    raise ConfigError(
-        [(key, f"no entry {part!r} at {here}{hint}: use an index below {len(node)} or a name")],
-        source,
-    )
+    where = key_text(here)
+    n = len(node)
+    use = f"use an index below {n} or a name"
+    if grows:  # controllers.N: the whole new entry, N = the number of entries
+        use += f", or {here.rpartition('.')[0]}.{n}={{kind: ..., name: ...}} to add an entry"
+    raise ConfigError([(key, f"no entry {part!r} at {where}{hint}: {use}")], source)

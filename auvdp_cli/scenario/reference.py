@@ -60,8 +60,9 @@ A scenario is a YAML mapping: `configs/paper.yaml` holds Section V of the paper,
 - `--set KEY=VALUE` (of `auvdp run`, `sweep` and `check`) overrides any key by its dotted
   path; the value is read as YAML (`5`, `1e-3`, `[1, 2]`, `null`). List entries are named by
   index (`x0.2=0`, `faults.0.start=5`), controller entries by name or by index
-  (`controllers.inmpc.H=150`, `controllers.1.horizon=10`). In the tables below `<i>` stands
-  for an index and `<name>` for a controller entry's name.
+  (`controllers.inmpc.H=150`, `controllers.1.horizon=10`); `controllers.N={kind: pd, name:
+  pd2}`, N the number of entries, adds one (no other list grows). In the tables below `<i>`
+  stands for an index and `<name>` for a controller entry's name.
 """
 
 

@@ -129,6 +129,60 @@ def test_exponent_without_dot_is_a_number(tmp_path: Path) -> None:
     assert s.controllers[1].Q[:2] == [1e4, 1e4]  # type: ignore[union-attr]
 
 
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.name)
+def test_plain_safe_load_data_validates_as_the_file(path: Path) -> None:
+    """yaml.safe_load (YAML 1.1) leaves paper.yaml's 1.0e4 as text; the numbers' places
+    read it as the number, as load_scenario reads the file."""
+    plain = yaml.safe_load(path.read_text(encoding="utf-8"))
+    assert scenario_from_dict(plain) == load_scenario(path)
+
+
+#: each form of a YAML 1.2 float that YAML 1.1 reads as text, in each kind of number's place
+#: (a number, a gain, a list, a per-thruster list, a matrix, a solver option); names that
+#: look like numbers stay names
+YAML12_NUMBERS = """\
+name: '1e4'
+duration: 1e0
+dt: 1.0e-1
+x0: [-2E-3, .5, -.5, +1e-1, 0, 1_0.0e-1]
+auxiliary: {kp: 1e1, kd: [1e1, 1.0e1, 1E1]}
+limits: {u_max: [5e2, 5e2, 5e2, 5e2], du_max: 1.0e2}
+disturbance: {constant: [5e1, 0, 0]}
+controllers:
+  - {kind: pd, name: '2e-3'}
+  - kind: nmpc
+    Q: [1e4, 1.0e4, 1E2, 1e1, 1e1, 1e1]
+    R: [[5e-3, 0, 0], [0, 5e-3, 0], [0, 0, 5e-2]]
+    solver: ipopt
+    solver_options: {tol: 1e-6, linear_solver: mumps}
+"""
+
+
+def test_each_yaml12_number_form_reads_as_a_number_from_plain_safe_load(tmp_path: Path) -> None:
+    plain = yaml.safe_load(YAML12_NUMBERS)
+    assert plain["duration"] == "1e0" and plain["x0"][:3] == ["-2E-3", 0.5, "-.5"]  # PyYAML
+    s = scenario_from_dict(plain)
+    assert s == load_scenario(write(tmp_path, YAML12_NUMBERS))
+    assert (s.name, s.duration, s.dt) == ("1e4", 1.0, 0.1)
+    assert s.x0 == [-2e-3, 0.5, -0.5, 0.1, 0.0, 1.0]
+    assert s.auxiliary.kp == 10.0 and s.auxiliary.kd == [10.0] * 3
+    assert s.limits.u_max == [500.0] * 4 and s.limits.du_max == 100.0
+    pd, nmpc = s.controllers
+    assert pd.name == "2e-3"
+    assert isinstance(nmpc, NMPCSpec) and nmpc.Q[:3] == [1e4, 1e4, 1e2]
+    assert nmpc.R[2] == [0, 0, 5e-2]
+    assert nmpc.solver_options == {"tol": 1e-6, "linear_solver": "mumps"}
+
+
+@pytest.mark.parametrize("text", ["'0.1'", "'fast'", "'1e-1x'"])
+def test_a_quoted_yaml11_number_or_a_word_is_still_no_number(text: str) -> None:
+    """A text that YAML 1.1 reads as a number too was quoted on purpose: still refused."""
+    assert only_problem(paper(dt=yaml.safe_load(text))) == (
+        "dt",
+        f"expected a number, got {text}",
+    )
+
+
 # --- bad documents -------------------------------------------------------------------
 
 

@@ -34,7 +34,7 @@ import dataclasses
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal, Union
+from typing import Annotated, Any, ClassVar, Literal, Union
 
 import casadi as ca
 import numpy as np
@@ -54,7 +54,7 @@ from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import NTAU, NX, Vehicle
 from auvdp_cli.scenario.controllers import ControllerSpec
 from auvdp_cli.scenario.schema import Scenario, as_matrix
-from auvdp_cli.scenario.values import P6, Q6, R3, Positive, R3Semi, Record
+from auvdp_cli.scenario.values import P6, Q6, R3, Positive, R3Semi, Record, YamlNumber
 
 
 class Prediction(Record):
@@ -105,7 +105,7 @@ class NMPCSpec(ControllerSpec):
         "with fallback to h(x); without a C compiler they run `ipopt`, with a warning. See "
         "auvdp_cli/control/nlp/backends.py",
     )
-    solver_options: dict[str, Union[bool, int, float, str]] = Field(
+    solver_options: dict[str, Annotated[Union[bool, int, float, str], YamlNumber]] = Field(
         default_factory=dict,
         description="options of the backend's solver, e.g. for `ipopt` `{max_iter: 50, tol: "
         "1e-6}`; for `sqp` `max_iter` (iterations a sample, default 4), `max_iter_cold` "

@@ -42,7 +42,7 @@ class DisturbanceEstimate(Record):
     """An estimate w_hat of a constant external force, fed to the NMPC's prediction model
     and h(x) for offset-free DP (see auvdp_cli/control/observer.py)."""
 
-    gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = Field(
+    gain: Annotated[Positive, Field(le=1)] = Field(
         0.2, description="observer gain L in (0, 1]; 1: a constant force in one sample"
     )
     limit: Positive | None = Field(

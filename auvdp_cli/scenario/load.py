@@ -121,7 +121,10 @@ def _read_text(path: Path, source: str) -> str:
 def scenario_from_dict(
     data: Any, overrides: list[str] | None = None, source: str = "<config>"
 ) -> Scenario:
-    """Validate a scenario given as plain data (a parsed YAML document).
+    """Validate a scenario given as plain data (a parsed YAML document: of
+    :func:`~auvdp_cli.scenario.yamlio.parse_yaml`, or of plain ``yaml.safe_load``, whose
+    YAML 1.1 leaves ``1e4`` and ``1.0e4`` as text: where a number is expected, such a text
+    is read as the number, as :func:`load_scenario` reads the same file).
 
     A problem in a value an override set (its key, or a key below it) is reported against
     ``--set``, the others against ``source``.

@@ -56,7 +56,8 @@ A scenario is a YAML mapping: `configs/paper.yaml` holds Section V of the paper,
 - Matrices (`Q`, `P`, `R`) are written as a list of diagonal entries or as a full list of
   rows.
 - YAML numbers such as `1e4` or `5e-3` are read as numbers (plain YAML 1.1 reads them as
-  text).
+  text; where a number is expected, `scenario_from_dict(yaml.safe_load(text))` takes such a
+  text as the number, as the file would be read).
 - `--set KEY=VALUE` (of `auvdp run`, `sweep` and `check`) overrides any key by its dotted
   path; the value is read as YAML (`5`, `1e-3`, `[1, 2]`, `null`). List entries are named by
   index (`x0.2=0`, `faults.0.start=5`), controller entries by name or by index

@@ -57,7 +57,7 @@ class Auxiliary(Record):
         description="integral gain K_i of the PID-type law: a number or 3 diagonal entries "
         "(0: the paper's PD law)",
     )
-    integral_limit: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
+    integral_limit: Positive = Field(
         100.0,
         description="anti-windup clamp of the integral term, |K_i zeta| <= limit per axis, "
         "N and N m",
@@ -166,7 +166,7 @@ class Fault(Record):
 
     thruster: int = Field(ge=1, description="the faulty thruster, 1..m (the vehicle's B column)")
     start: NonNegative = Field(0.0, description="time from which the fault acts, s")
-    capacity: Annotated[float, Field(ge=0, le=1)] = Field(
+    capacity: Annotated[NonNegative, Field(le=1)] = Field(
         0.0,
         description="the thruster delivers capacity x its command from `start`, 0..1 (0: dead)",
     )

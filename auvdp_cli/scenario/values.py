@@ -10,10 +10,32 @@ import re
 from typing import Annotated, Any, Union
 
 import numpy as np
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+from auvdp_cli.scenario.yamlio import yaml12_number
+
+#: A number's place takes a text that YAML 1.2 reads as a number (``'1e4'``, which
+#: ``yaml.safe_load``, YAML 1.1, leaves as text) as that number; the rest stays strict.
+YamlNumber = BeforeValidator(yaml12_number)
+
+
+def _yaml12_numbers(value: Any) -> Any:
+    """:func:`yaml12_number` on a value, the entries of a list and of its rows (a matrix)."""
+    if not isinstance(value, list):
+        return yaml12_number(value)
+    return [
+        [yaml12_number(e) for e in v] if isinstance(v, list) else yaml12_number(v) for v in value
+    ]
+
+
+def _yaml_numbers() -> BeforeValidator:
+    """The same for a number, a list of them or a list of rows of them; a validator of its
+    own for each type (the configuration reference names a type by its validators)."""
+    return BeforeValidator(_yaml12_numbers)
+
+
+Finite = Annotated[float, Field(allow_inf_nan=False), YamlNumber]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False), YamlNumber]
 Matrix = list[Any]
 
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
@@ -125,16 +147,16 @@ def _per_thruster_check(value: Any) -> float | list[float]:
 
 #: a number for every thruster, or a list of one per thruster (the length is checked
 #: against the vehicle by the scenario)
-PerThruster = Annotated[Any, AfterValidator(_per_thruster_check)]
-Q6 = Annotated[Matrix, _matrix_check(6, definite=False)]
-P6 = Annotated[Matrix, _matrix_check(6, definite=False)]
-R3 = Annotated[Matrix, _matrix_check(3, definite=True)]
+PerThruster = Annotated[Any, _yaml_numbers(), AfterValidator(_per_thruster_check)]
+Q6 = Annotated[Matrix, _yaml_numbers(), _matrix_check(6, definite=False)]
+P6 = Annotated[Matrix, _yaml_numbers(), _matrix_check(6, definite=False)]
+R3 = Annotated[Matrix, _yaml_numbers(), _matrix_check(3, definite=True)]
 #: a 3x3 weight that may be zero (the rate weight R_delta)
-R3Semi = Annotated[Matrix, _matrix_check(3, definite=False)]
+R3Semi = Annotated[Matrix, _yaml_numbers(), _matrix_check(3, definite=False)]
 
 
-Ki = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Ki = Annotated[float, Field(ge=0, allow_inf_nan=False), YamlNumber]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False), YamlNumber]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 Scale3 = Union[Positive, Annotated[list[Positive], Field(min_length=3, max_length=3)]]
 ScaleM = Union[Positive, Annotated[list[Positive], Field(min_length=1)]]  # one per thruster

@@ -152,6 +152,29 @@ _FLOAT = re.compile(
 _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 
 
+#: PyYAML's own resolver (YAML 1.1), what ``yaml.safe_load`` resolves plain scalars by
+_YAML11 = yaml.resolver.Resolver()
+_TEXT = "tag:yaml.org,2002:str"
+
+
+def yaml12_number(value: Any) -> Any:
+    """``value`` as a float if it is a text that :func:`parse_yaml` (YAML 1.2) reads as a
+    number and ``yaml.safe_load`` (YAML 1.1) leaves as text: ``1e4``, ``1.0e4`` (an exponent
+    without a dot or without a sign), ``-2E-3``, ``-.5``; any other value as it is.
+
+    The number validators of :mod:`auvdp_cli.scenario.values` apply it, so that plain data
+    from ``yaml.safe_load`` validates as the same text through :func:`parse_yaml`. A text
+    that YAML 1.1 reads as a number too (``'0.1'``) was quoted on purpose: it stays text.
+    """
+    if (
+        isinstance(value, str)
+        and _FLOAT.match(value)
+        and _YAML11.resolve(yaml.ScalarNode, value, (True, False)) == _TEXT
+    ):
+        return float(value.replace("_", ""))
+    return value
+
+
 def parse_yaml(text: str) -> Any:
     """Parse YAML text with the safe loader (no Python object is ever constructed).
 

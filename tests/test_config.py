@@ -252,8 +252,8 @@ def test_missing_required_key() -> None:
         (
             "x0",
             "origin",
-            "expected a list of 6 numbers [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s), "
-            "got 'origin'",
+            "expected a list of 6 numbers [x, y, psi, surge, sway, yaw_rate] (m, m, rad, m/s, "
+            "m/s, rad/s), got 'origin'",
         ),
     ],
 )
@@ -321,7 +321,8 @@ def test_x0_of_wrong_length(x0: list[float]) -> None:
     path, msg = only_problem(paper(x0=x0))
     assert path == "x0"
     assert msg == (
-        f"expected 6 numbers [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s), got {len(x0)}"
+        "expected 6 numbers [x, y, psi, surge, sway, yaw_rate] (m, m, rad, m/s, m/s, rad/s), "
+        f"got {len(x0)}"
     )
 
 

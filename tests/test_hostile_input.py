@@ -263,7 +263,8 @@ def one_problem(overrides: list[str]) -> tuple[str, str]:
         (
             "x0=[1, 2]",
             "x0",
-            "expected 6 numbers [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s), got 2",
+            "expected 6 numbers [x, y, psi, surge, sway, yaw_rate] (m, m, rad, m/s, m/s, "
+            "rad/s), got 2",
         ),
         ("target=[1, 2, 3, 4]", "target", "expected 3 numbers [x, y, psi] (m, m, rad), got 4"),
         (
@@ -421,8 +422,8 @@ def test_file_and_set_problems_each_name_their_source(tmp_path: Path) -> None:
     result = check(path, "--set", "x0=[1, 2]", "--set", "controllers.nmpc.horizon=abc")
     assert errors_of(result) == [
         f"error: {path}: dt: Input should be greater than 0 (got -0.1)",
-        "error: --set: x0: expected 6 numbers [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, "
-        "rad/s), got 2",
+        "error: --set: x0: expected 6 numbers [x, y, psi, surge, sway, yaw_rate] (m, m, rad, "
+        "m/s, m/s, rad/s), got 2",
         "error: --set: controllers.1.horizon: expected a whole number, got 'abc'",
     ]
     with pytest.raises(SourcedConfigError) as info:

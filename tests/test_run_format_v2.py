@@ -4,7 +4,8 @@ docs/reference/run-format.md generated from the writer's own table; and its gold
 ``tests/data/smoke-{pd,inmpc}.auvdp-run-2.h5``, written by ``auvdp run configs/smoke.yaml
 --only pd --only inmpc`` (3 s, K = 30 samples), before ``rescue`` was retired: they also
 show that such files still read. Do not regenerate them: a change that needs that is a
-change of the format.
+change of the format. ``auvdp-run/3``, written today, is ``/2`` with the body velocities
+labelled ``surge sway yaw_rate`` instead of ``u v r`` along ``state`` (the last tests).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from auvdp_cli.errors import StoreError
 from auvdp_cli.experiment.arrays import ARRAYS, DIMS
 from auvdp_cli.experiment.trajectory import Trajectory
 from auvdp_cli.store import reference
-from auvdp_cli.store.runs import FORMAT, RETIRED, read_run, write_run
+from auvdp_cli.store.runs import FORMAT, READ_FORMATS, RETIRED, read_run, write_run
 from tests.conftest import DATA, ROOT
 
 NAMES = ("pd", "inmpc")
@@ -60,7 +61,7 @@ def stored(request: pytest.FixtureRequest) -> tuple[Path, Trajectory]:
 def test_the_golden_files_are_of_the_format_and_read(stored: tuple[Path, Trajectory]) -> None:
     path, run = stored
     with h5py.File(path, "r") as f:
-        assert f.attrs["format"] == FORMAT == "auvdp-run/2"
+        assert f.attrs["format"] == "auvdp-run/2" != FORMAT and "auvdp-run/2" in READ_FORMATS
     assert run.status == "ok" and run.config["name"] == "smoke"
     assert run.t.shape == (K + 1,) and run.x.shape == (K + 1, 6) and run.u.shape == (K, M)
     assert run.du.shape == (K - 1, M)
@@ -89,18 +90,17 @@ def test_xarray_opens_a_run_with_named_dimensions(stored: tuple[Path, Trajectory
         np.testing.assert_array_equal(ds.t.values, run.t)
         np.testing.assert_array_equal(ds.t_input.values, run.t[:K])
         np.testing.assert_array_equal(ds.t_increment.values, run.t[1:K])
-        assert list(ds.state.values) == ["x", "y", "psi", "u", "v", "r"]
+        assert list(ds.state.values) == ["x", "y", "psi", "u", "v", "r"]  # the labels of /2
         np.testing.assert_array_equal(ds.x.sel(state="psi").values, run.x[:, 2])
         np.testing.assert_array_equal(ds.u.sel(thruster=2, t_input=0.1).values, run.u[1, 1])
         np.testing.assert_array_equal(ds.du.values, np.diff(run.u, axis=0))
         assert ds.success.dtype == np.bool_  # uint8 in the file, marked dtype = "bool"
         assert ds.t.attrs["units"] == "s" and ds.t.dtype == np.float64  # not a timedelta
-        assert ds.attrs["format"] == FORMAT and ds.attrs["status"] == "ok"
-        # the record's own Dataset is what xarray reads from the file
+        assert ds.attrs["format"] == "auvdp-run/2" and ds.attrs["status"] == "ok"
+        # the record's own Dataset is what xarray reads from the file, but for the labels
         mine = run.to_xarray()
-        xr.testing.assert_equal(ds[list(mine.data_vars)].reset_coords(drop=True), mine)
-        for name, variable in mine.variables.items():
-            assert ds[name].attrs.items() >= variable.attrs.items(), name
+        theirs = ds[list(mine.data_vars)].reset_coords(drop=True)
+        xr.testing.assert_equal(theirs.assign_coords(state=mine.state), mine)
 
 
 def test_every_dataset_has_units_and_a_description(stored: tuple[Path, Trajectory]) -> None:
@@ -113,7 +113,7 @@ def test_every_dataset_has_units_and_a_description(stored: tuple[Path, Trajector
         if key not in {"state", "force", "pose"}:  # labels: text without units
             assert "units" in attrs, key
     assert found["x"]["units"] == "m, m, rad, m/s, m/s, rad/s"
-    assert found["x"]["columns"] == "x, y, psi, u, v, r"
+    assert found["x"]["columns"] == "x, y, psi, u, v, r"  # the labels of /2
     assert found["tau"]["units"] == "N, N, N m" and found["u"]["units"] == "N"
     assert found["solve_time"]["units"] == "s" and found["V"]["units"] == "J"
 
@@ -198,3 +198,51 @@ def test_the_reference_check_flags_a_stale_file(tmp_path: Path) -> None:
     assert reference.main(["--check", "--path", str(stale)]) == 0
     with pytest.raises(ValueError, match="markers"):
         reference.updated("no markers here")
+
+
+# --- auvdp-run/3: the state's velocities by name --------------------------------------
+
+
+@pytest.fixture(scope="module")
+def rewritten(
+    stored: tuple[Path, Trajectory], tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, Trajectory]:
+    """The golden run read from its auvdp-run/2 file and written again, as auvdp-run/3."""
+    _, run = stored
+    return write_run(run, tmp_path_factory.mktemp("v3") / f"{run.name}.h5"), run
+
+
+def test_a_v3_file_is_what_the_record_gives_to_xarray(rewritten: tuple[Path, Trajectory]) -> None:
+    path, run = rewritten
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        assert ds.attrs["format"] == FORMAT == "auvdp-run/3"
+        mine = run.to_xarray()
+        xr.testing.assert_equal(ds[list(mine.data_vars)].reset_coords(drop=True), mine)
+        for name, variable in mine.variables.items():
+            assert ds[name].attrs.items() >= variable.attrs.items(), name
+        assert list(ds.state.values) == ["x", "y", "psi", "surge", "sway", "yaw_rate"]
+        assert ds.x.attrs["columns"] == "x, y, psi, surge, sway, yaw_rate"
+        np.testing.assert_array_equal(ds.x.sel(state="surge").values, run.x[:, 3])
+
+
+def test_v2_and_v3_files_of_one_run_read_the_same(rewritten: tuple[Path, Trajectory]) -> None:
+    """Only the labels differ, and the reader takes none from a file."""
+    path, run = rewritten
+    again = read_run(path)
+    for field in dataclasses.fields(Trajectory):
+        a, b = getattr(again, field.name), getattr(run, field.name)
+        if isinstance(a, np.ndarray):
+            np.testing.assert_array_equal(a, b, err_msg=field.name)
+        else:  # the metrics hold NaN: compared as JSON text
+            assert json.dumps(a) == json.dumps(b), field.name
+    old, new = datasets(golden(run.name)), datasets(path)
+    assert set(old) - set(RETIRED) == set(new)
+
+    def described(attrs: dict[str, Any]) -> dict[str, Any]:  # not HDF5's references
+        return {k: v for k, v in attrs.items() if k in ("long_name", "units", "columns")}
+
+    for key, attrs in new.items():  # the same descriptions but those of the labels
+        if key not in ("x", "x_meas", "state"):
+            assert described(old[key]) == described(attrs), key
+        else:
+            assert described(old[key]) != described(attrs), key

@@ -1,6 +1,6 @@
-"""Tests of :mod:`auvdp_cli.store.runs`: the ``auvdp-run/2`` HDF5 format written today
+"""Tests of :mod:`auvdp_cli.store.runs`: the ``auvdp-run/3`` HDF5 format written today
 (``tests/test_golden_run_file.py`` reads ``auvdp-run/1``, ``tests/test_run_format_v2.py``
-the dimensions and attributes of ``auvdp-run/2``)."""
+the dimensions and attributes of ``auvdp-run/2``, and what ``/3`` changed)."""
 
 from __future__ import annotations
 
@@ -92,7 +92,10 @@ def test_round_trip_of_an_nmpc_run(inmpc: Trajectory, tmp_path: Path) -> None:
 def test_file_layout(traj: Trajectory, scenario: Scenario, tmp_path: Path) -> None:
     path = write_run(traj, tmp_path / "pd.h5")
     with h5py.File(path, "r") as f:
-        assert f.attrs["format"] == FORMAT == "auvdp-run/2"
+        assert f.attrs["format"] == FORMAT == "auvdp-run/3"
+        # u is the thrusts alone: the state's velocities by name (auvdp-run/2: u v r)
+        assert f["state"].asstr()[()].tolist() == ["x", "y", "psi", "surge", "sway", "yaw_rate"]
+        assert f["x"].attrs["columns"] == "x, y, psi, surge, sway, yaw_rate"
         assert f.attrs["controller"] == "pd"
         assert f.attrs["name"] == "pd"
         assert f.attrs["status"] == "ok"
@@ -196,11 +199,12 @@ def test_read_hdf5_of_another_format(tmp_path: Path, attrs: dict[str, str]) -> N
     if attrs.get("format", "").startswith("auvdp-run/"):
         assert str(info.value) == (
             f"{path}: run file format 'auvdp-run/0': this auvdp {__version__} reads "
-            "'auvdp-run/1' or 'auvdp-run/2'"
+            "'auvdp-run/1', 'auvdp-run/2' or 'auvdp-run/3'"
         )
     else:
         assert str(info.value) == (
-            f"{path}: not an auvdp run file (format 'auvdp-run/1' or 'auvdp-run/2' expected)"
+            f"{path}: not an auvdp run file (format 'auvdp-run/1', 'auvdp-run/2' or "
+            "'auvdp-run/3' expected)"
         )
 
 

@@ -38,7 +38,7 @@ def test_repr_is_one_short_line(run: Trajectory) -> None:
 def test_the_frame_is_indexed_by_t_with_named_columns(run: Trajectory, frame: pd.DataFrame) -> None:
     assert frame.index.name == "t" and len(frame) == K + 1
     np.testing.assert_array_equal(frame.index.to_numpy(), run.t)
-    states = ["x", "y", "psi", "u", "v", "r"]
+    states = ["x", "y", "psi", "surge", "sway", "yaw_rate"]
     thrusts = [f"u{i}" for i in range(1, M + 1)]
     wanted = [*states, *thrusts, "tau_X", "tau_Y", "tau_N", "V", "solve_time", "iterations"]
     wanted += ["success", "fallback", "backend", "h_X", "w_hat_N", "x_meas"]
@@ -87,6 +87,24 @@ def test_to_xarray_names_the_dimensions(run: Trajectory) -> None:
     np.testing.assert_array_equal(ds.u.sel(thruster=3).values, run.u[:, 2])
     np.testing.assert_array_equal(ds.t_increment.values, run.t[1:K])
     assert ds.tau.attrs["units"] == "N, N, N m" and ds.attrs["controller"] == "inmpc"
+
+
+def test_u_is_the_thrusts_alone_in_both_tables(run: Trajectory, frame: pd.DataFrame) -> None:
+    """The paper's u (surge velocity) and bold u (thrusts) share a letter; the tables do not:
+    the velocities are named, ``u`` is the thrusts (this run's file is an auvdp-run/2 one,
+    whose own labels are u v r: the tables take the labels of today)."""
+    assert "u" not in frame.columns
+    assert [c for c in frame.columns if c.startswith("u")] == [
+        *(f"u{i}" for i in range(1, M + 1)),
+        *(f"u{i}_delivered" for i in range(1, M + 1)),
+    ]
+    np.testing.assert_array_equal(frame["surge"].to_numpy(), run.x[:, 3])
+    np.testing.assert_array_equal(frame["yaw_rate_meas"].to_numpy()[:K], run.x_meas[:, 5])
+    assert frame.attrs["units"]["sway"] == "m/s" and frame.attrs["units"]["yaw_rate"] == "rad/s"
+    ds = run.to_xarray()
+    assert list(ds.state.values) == ["x", "y", "psi", "surge", "sway", "yaw_rate"]
+    assert ds.u.dims == ("t_input", "thruster") and ds.u.attrs["units"] == "N"
+    assert not {"u", "v", "r"} & {str(label) for c in ds.coords.values() for label in c.values}
 
 
 @pytest.mark.parametrize(("module", "method"), [("pandas", "to_pandas"), ("xarray", "to_xarray")])

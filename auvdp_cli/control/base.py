@@ -68,7 +68,8 @@ class StepInput:
     t : float
         The sample time, s.
     x : ndarray of shape (6,)
-        The measured state [x, y, psi, u, v, r] (inertial pose, body velocity).
+        The measured state [x, y, psi, surge, sway, yaw_rate] (inertial pose, body
+        velocity: the paper's u, v, r).
     e : ndarray of shape (6,)
         The error state to the reference, in the target frame (the target at the origin):
         what the paper's controllers act on.

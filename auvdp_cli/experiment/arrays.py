@@ -1,5 +1,5 @@
 """The named arrays of a run: their dimensions, units and meaning, in one table
-(:data:`ARRAYS`) that the run file (``auvdp-run/2``, :mod:`auvdp_cli.store.runs`), its
+(:data:`ARRAYS`) that the run file (``auvdp-run/3``, :mod:`auvdp_cli.store.runs`), its
 reference (``docs/reference/run-format.md``) and the tables of :class:`Trajectory` (``to_pandas``,
 ``to_xarray``) all read.
 
@@ -30,7 +30,10 @@ if TYPE_CHECKING:  # pandas and xarray are optional: imported where they are use
 #: what to install for the tables
 EXTRA = "pip install 'auvdp[xarray]'"
 
-STATE = ("x", "y", "psi", "u", "v", "r")
+#: the state's labels: the pose, then the body velocities by name, not by the paper's
+#: symbols u, v, r: ``u`` is the thrust vector in every interface (``Trajectory.u``, the
+#: ``u`` dataset, the columns ``u1..um``, ``u_max``); the labels of ``auvdp-run/3``
+STATE = ("x", "y", "psi", "surge", "sway", "yaw_rate")
 STATE_UNITS = ("m", "m", "rad", "m/s", "m/s", "rad/s")
 FORCE = ("X", "Y", "N")
 FORCE_UNITS = ("N", "N", "N m")
@@ -52,7 +55,11 @@ DIMS = {
         Dim("t", "sample time t_k = k dt, k = 0..K", "s"),
         Dim("t_input", "start t_k of the sample period [t_k, t_k+1), k = 0..K-1", "s"),
         Dim("t_increment", "time t_k of the increment u_k - u_(k-1), k = 1..K-1", "s"),
-        Dim("state", "state component: x y psi (inertial frame), u v r (body frame)"),
+        Dim(
+            "state",
+            "state component: x y psi (inertial pose), surge sway yaw_rate (body "
+            "velocities u v r of the paper)",
+        ),
         Dim("thruster", "thruster i = 1..m, the column of B", "1"),
         Dim("force", "force component: X Y (surge, sway force), N (yaw moment)"),
         Dim("pose", "pose component: x y psi"),

@@ -36,7 +36,8 @@ class Trajectory:
     t : ndarray, shape (K+1,)
         Sample times, s.
     x : ndarray, shape (K+1, 6)
-        Plant state [x, y, psi, u, v, r] in the inertial frame (not wrapped).
+        Plant state [x, y, psi, surge, sway, yaw_rate] (the paper's [x, y, psi, u, v, r]):
+        the pose in the inertial frame (psi not wrapped), the velocities in the body frame.
     u : ndarray, shape (K, m)
         Thrusts applied over [t_k, t_k+1), N.
     tau : ndarray, shape (K, 3)
@@ -145,10 +146,11 @@ class Trajectory:
         -------
         pandas.DataFrame
             Indexed by ``t`` (t_0..t_K, K+1 rows, s), a column per component: the state
-            ``x, y, psi, u, v, r`` and ``V``; the per-step values (K of them, the row of
+            ``x, y, psi, surge, sway, yaw_rate`` (no column ``u``: the thrusts are
+            ``u1..um``) and ``V``; the per-step values (K of them, the row of
             the t_k their period starts from, NaN or <NA> in the last row) ``u1..um``,
             ``u1_delivered..``, ``tau_X, tau_Y, tau_N``, ``w_*``, ``w_hat_*``, ``h_*``,
-            ``x_meas..r_meas``, ``lyapunov_rate``, ``lyapunov_rate_aux``, ``solve_time``,
+            ``x_meas..yaw_rate_meas``, ``lyapunov_rate``, ``lyapunov_rate_aux``, ``solve_time``,
             ``iterations`` (Int64), ``success``, ``fallback`` (boolean),
             ``backend`` (string); the increments ``du1..dum`` (K-1 of them, at the row of
             their later sample t_k, k = 1..K-1: <NA> in the first and last rows).

@@ -65,10 +65,10 @@ def _record_of(annotation: Any, listed: bool = False) -> tuple[type[BaseModel] |
 #: index or a free key). A list's meaning names its size ("6 numbers ..."); a union's, its
 #: forms. The other keys are described by their type.
 MEANING: dict[str, str] = {
-    "x0": "6 numbers [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s)",
+    "x0": "6 numbers [x, y, psi, surge, sway, yaw_rate] (m, m, rad, m/s, m/s, rad/s)",
     "target": "3 numbers [x, y, psi] (m, m, rad)",
-    "measurement.noise_std": "6 standard deviations >= 0 of [x, y, psi, u, v, r] (m, m, rad, "
-    "m/s, m/s, rad/s)",
+    "measurement.noise_std": "6 standard deviations >= 0 of [x, y, psi, surge, sway, yaw_rate] "
+    "(m, m, rad, m/s, m/s, rad/s)",
     "disturbance.constant": "3 numbers, a force (N, N, N m)",
     "disturbance.noise_std": "3 standard deviations >= 0 of the force (N, N, N m)",
     "disturbance.waves.*.amplitude": "3 amplitudes (N, N, N m)",

@@ -156,7 +156,7 @@ class Measurement(Record):
     noise_std: Annotated[list[NonNegative], Field(min_length=6, max_length=6)] = Field(
         [0.0] * 6,
         description="standard deviations of the Gaussian noise on the state the controllers "
-        "see (6 entries: m, m, rad, m/s, m/s, rad/s)",
+        "see (6 entries, of [x, y, psi, surge, sway, yaw_rate]: m, m, rad, m/s, m/s, rad/s)",
     )
     seed: int = Field(0, description="seed of the measurement noise")
 
@@ -269,8 +269,9 @@ class Scenario(Record):
     )
     dt: Positive = Field(description="sampling period delta, s (zero-order hold on the command)")
     x0: Annotated[list[Finite], Field(min_length=6, max_length=6)] = Field(
-        description="initial state [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s), "
-        "inertial frame"
+        description="initial state [x, y, psi, surge, sway, yaw_rate] (m, m, rad, m/s, m/s, "
+        "rad/s): the pose in the inertial frame, the velocities (the paper's u, v, r) in the "
+        "body frame"
     )
     target: Annotated[list[Finite], Field(min_length=3, max_length=3)] = Field(
         [0.0, 0.0, 0.0],

@@ -1,4 +1,4 @@
-"""The table of the ``auvdp-run/2`` datasets in ``docs/reference/run-format.md``, generated from
+"""The table of the run file's datasets in ``docs/reference/run-format.md``, generated from
 :data:`auvdp_cli.experiment.arrays.ARRAYS` and :data:`~auvdp_cli.experiment.arrays.DIMS`
 (the table the writer itself reads), between two marker lines of the document.
 
@@ -15,8 +15,8 @@ from pathlib import Path
 from auvdp_cli.experiment.arrays import ARRAYS, DIMS, FLAGS, Array, column_units, labels
 
 DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "reference" / "run-format.md"
-BEGIN = "<!-- begin: datasets of auvdp-run/2 (python -m auvdp_cli.store.reference) -->"
-END = "<!-- end: datasets of auvdp-run/2 -->"
+BEGIN = "<!-- begin: datasets of the run file (python -m auvdp_cli.store.reference) -->"
+END = "<!-- end: datasets of the run file -->"
 _SIZES = {"t": "K+1", "t_input": "K", "t_increment": "K-1", "thruster": "m"}
 
 

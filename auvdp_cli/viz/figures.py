@@ -52,7 +52,15 @@ __all__ = [
     "target_frame_force",
 ]
 
-STATE_LABELS = ("x [m]", "y [m]", r"$\psi$ [rad]", "u [m/s]", "v [m/s]", "r [rad/s]")
+#: the axes of Fig. 2: the body velocities by name first (``u`` alone is the thrusts)
+STATE_LABELS = (
+    "x [m]",
+    "y [m]",
+    r"$\psi$ [rad]",
+    "surge u [m/s]",
+    "sway v [m/s]",
+    "yaw rate r [rad/s]",
+)
 #: the file stems of Figs. 1-3, and of Fig. 4 (under an external force)
 STEMS = ("fig1_footprints", "fig2_states", "fig3_increments")
 DISTURBANCE_STEM = "fig4_disturbance"
@@ -140,7 +148,8 @@ def states_figure(runs: Sequence[Trajectory], style: str | FigureStyle = "defaul
     Returns
     -------
     Figure
-        3x2 axes of ``traj.error`` (target frame, heading wrapped): x, y, psi | u, v, r;
+        3x2 axes of ``traj.error`` (target frame, heading wrapped): x, y, psi | surge,
+        sway, yaw rate;
         the legend under them.
     """
     check_runs(runs)

@@ -129,6 +129,60 @@ def test_exponent_without_dot_is_a_number(tmp_path: Path) -> None:
     assert s.controllers[1].Q[:2] == [1e4, 1e4]  # type: ignore[union-attr]
 
 
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.name)
+def test_plain_safe_load_data_validates_as_the_file(path: Path) -> None:
+    """yaml.safe_load (YAML 1.1) leaves paper.yaml's 1.0e4 as text; the numbers' places
+    read it as the number, as load_scenario reads the file."""
+    plain = yaml.safe_load(path.read_text(encoding="utf-8"))
+    assert scenario_from_dict(plain) == load_scenario(path)
+
+
+#: each form of a YAML 1.2 float that YAML 1.1 reads as text, in each kind of number's place
+#: (a number, a gain, a list, a per-thruster list, a matrix, a solver option); names that
+#: look like numbers stay names
+YAML12_NUMBERS = """\
+name: '1e4'
+duration: 1e0
+dt: 1.0e-1
+x0: [-2E-3, .5, -.5, +1e-1, 0, 1_0.0e-1]
+auxiliary: {kp: 1e1, kd: [1e1, 1.0e1, 1E1]}
+limits: {u_max: [5e2, 5e2, 5e2, 5e2], du_max: 1.0e2}
+disturbance: {constant: [5e1, 0, 0]}
+controllers:
+  - {kind: pd, name: '2e-3'}
+  - kind: nmpc
+    Q: [1e4, 1.0e4, 1E2, 1e1, 1e1, 1e1]
+    R: [[5e-3, 0, 0], [0, 5e-3, 0], [0, 0, 5e-2]]
+    solver: ipopt
+    solver_options: {tol: 1e-6, linear_solver: mumps}
+"""
+
+
+def test_each_yaml12_number_form_reads_as_a_number_from_plain_safe_load(tmp_path: Path) -> None:
+    plain = yaml.safe_load(YAML12_NUMBERS)
+    assert plain["duration"] == "1e0" and plain["x0"][:3] == ["-2E-3", 0.5, "-.5"]  # PyYAML
+    s = scenario_from_dict(plain)
+    assert s == load_scenario(write(tmp_path, YAML12_NUMBERS))
+    assert (s.name, s.duration, s.dt) == ("1e4", 1.0, 0.1)
+    assert s.x0 == [-2e-3, 0.5, -0.5, 0.1, 0.0, 1.0]
+    assert s.auxiliary.kp == 10.0 and s.auxiliary.kd == [10.0] * 3
+    assert s.limits.u_max == [500.0] * 4 and s.limits.du_max == 100.0
+    pd, nmpc = s.controllers
+    assert pd.name == "2e-3"
+    assert isinstance(nmpc, NMPCSpec) and nmpc.Q[:3] == [1e4, 1e4, 1e2]
+    assert nmpc.R[2] == [0, 0, 5e-2]
+    assert nmpc.solver_options == {"tol": 1e-6, "linear_solver": "mumps"}
+
+
+@pytest.mark.parametrize("text", ["'0.1'", "'fast'", "'1e-1x'"])
+def test_a_quoted_yaml11_number_or_a_word_is_still_no_number(text: str) -> None:
+    """A text that YAML 1.1 reads as a number too was quoted on purpose: still refused."""
+    assert only_problem(paper(dt=yaml.safe_load(text))) == (
+        "dt",
+        f"expected a number, got {text}",
+    )
+
+
 # --- bad documents -------------------------------------------------------------------
 
 
@@ -198,8 +252,8 @@ def test_missing_required_key() -> None:
         (
             "x0",
             "origin",
-            "expected a list of 6 numbers [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s), "
-            "got 'origin'",
+            "expected a list of 6 numbers [x, y, psi, surge, sway, yaw_rate] (m, m, rad, m/s, "
+            "m/s, rad/s), got 'origin'",
         ),
     ],
 )
@@ -267,7 +321,8 @@ def test_x0_of_wrong_length(x0: list[float]) -> None:
     path, msg = only_problem(paper(x0=x0))
     assert path == "x0"
     assert msg == (
-        f"expected 6 numbers [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s), got {len(x0)}"
+        "expected 6 numbers [x, y, psi, surge, sway, yaw_rate] (m, m, rad, m/s, m/s, rad/s), "
+        f"got {len(x0)}"
     )
 
 
@@ -557,8 +612,36 @@ def test_override_unknown_path_suggests() -> None:
 def test_override_key_of_another_kind() -> None:
     assert set_error("controllers.pd.horizon=3") == (
         "controllers.pd.horizon",
-        "no key 'horizon' at controllers.pd",
+        "no key 'horizon' at controllers.pd; known: kind, name",  # the keys of pd
     )
+
+
+@pytest.mark.parametrize(
+    "key",
+    ["disturbance.current", "limits.zzz", "zzz", "controllers.0.zzz", "controllers.2.zzz"],
+)
+def test_an_unknown_key_lists_the_same_known_keys_in_set_and_in_the_file(key: str) -> None:
+    """No near miss: ``--set`` and the file list the same keys, those of the mapping the
+    key is in (of a controller entry: its kind's)."""
+    *above, unknown = key.split(".")
+    data = paper()
+    node: Any = data
+    for part in above:  # the key put in the file's mapping (pd, inmpc: entries 0 and 2)
+        node = node[int(part)] if isinstance(node, list) else node.setdefault(part, {})
+    node[unknown] = 0.3
+    path, in_file = only_problem(data)
+    assert path == key and in_file.startswith("unknown key; known: ")
+    where = ".".join(above) or "the top level"
+    assert set_error(f"{key}=0.3") == (key, f"no key {unknown!r} at {where}" + in_file[11:])
+
+
+def test_the_known_keys_of_a_controller_entry_are_its_kinds() -> None:
+    def known(item: str) -> set[str]:
+        return set(set_error(item)[1].split("; known: ")[1].split(", "))
+
+    assert known("controllers.pd.zzz=1") == set(PDSpec.model_fields)
+    assert known("controllers.nmpc.zzz=1") == set(NMPCSpec.model_fields)
+    assert known("disturbance.current=1") == {"constant", "frame", "noise_std", "seed", "waves"}
 
 
 def test_override_into_a_scalar() -> None:
@@ -585,6 +668,42 @@ def test_override_index_out_of_range(item: str, where: str, below: int) -> None:
     assert path == item.partition("=")[0]
     assert msg.startswith(f"no entry {where.rsplit('.', 1)[1]!r} at {where}")
     assert f"use an index below {below} or a name" in msg
+
+
+def test_override_adds_a_controller_entry_at_the_index_past_the_last() -> None:
+    s = load(
+        "controllers.3={kind: nmpc, name: n10, horizon: 10}", "controllers.n10.P=[1, 1, 1, 1, 1, 1]"
+    )
+    assert [c.name for c in s.controllers] == ["pd", "nmpc", "inmpc", "n10"]
+    added = s.controllers[3]
+    assert isinstance(added, NMPCSpec) and added.horizon == 10 and added.P == [1] * 6
+    assert load("controllers.-1={kind: pd, name: p}").controllers[-1].name == "p"  # replaced
+
+
+@pytest.mark.parametrize(
+    ("items", "message"),
+    [
+        (["controllers.3={kind: pd}"], "controller names must be unique, repeated: pd"),
+        (["controllers.3={kind: pdd, name: a}"], "kind 'pdd' is not one of"),
+        (["controllers.3={kind: pd, name: a, horizon: 5}"], "unknown key"),
+    ],
+)
+def test_an_added_entry_is_validated_as_any_entry(items: list[str], message: str) -> None:
+    path, msg = set_error(*items)
+    assert message in msg, (path, msg)
+
+
+@pytest.mark.parametrize("item", ["controllers.4={kind: pd}", "controllers.3.kind=pd"])
+def test_only_the_index_past_the_last_adds_and_only_a_whole_entry(item: str) -> None:
+    path, msg = set_error(item)
+    assert path == item.partition("=")[0]
+    assert msg.endswith(
+        ": use an index below 3 or a name, or controllers.3={kind: ..., name: ...} to add an entry"
+    )
+
+
+def test_no_other_list_grows() -> None:
+    assert set_error("x0.6=1") == ("x0.6", "no entry '6' at x0.6: use an index below 6 or a name")
 
 
 def test_override_does_not_touch_the_input() -> None:

@@ -57,7 +57,7 @@ class Auxiliary(Record):
         description="integral gain K_i of the PID-type law: a number or 3 diagonal entries "
         "(0: the paper's PD law)",
     )
-    integral_limit: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
+    integral_limit: Positive = Field(
         100.0,
         description="anti-windup clamp of the integral term, |K_i zeta| <= limit per axis, "
         "N and N m",
@@ -156,7 +156,7 @@ class Measurement(Record):
     noise_std: Annotated[list[NonNegative], Field(min_length=6, max_length=6)] = Field(
         [0.0] * 6,
         description="standard deviations of the Gaussian noise on the state the controllers "
-        "see (6 entries: m, m, rad, m/s, m/s, rad/s)",
+        "see (6 entries, of [x, y, psi, surge, sway, yaw_rate]: m, m, rad, m/s, m/s, rad/s)",
     )
     seed: int = Field(0, description="seed of the measurement noise")
 
@@ -166,7 +166,7 @@ class Fault(Record):
 
     thruster: int = Field(ge=1, description="the faulty thruster, 1..m (the vehicle's B column)")
     start: NonNegative = Field(0.0, description="time from which the fault acts, s")
-    capacity: Annotated[float, Field(ge=0, le=1)] = Field(
+    capacity: Annotated[NonNegative, Field(le=1)] = Field(
         0.0,
         description="the thruster delivers capacity x its command from `start`, 0..1 (0: dead)",
     )
@@ -269,8 +269,9 @@ class Scenario(Record):
     )
     dt: Positive = Field(description="sampling period delta, s (zero-order hold on the command)")
     x0: Annotated[list[Finite], Field(min_length=6, max_length=6)] = Field(
-        description="initial state [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s), "
-        "inertial frame"
+        description="initial state [x, y, psi, surge, sway, yaw_rate] (m, m, rad, m/s, m/s, "
+        "rad/s): the pose in the inertial frame, the velocities (the paper's u, v, r) in the "
+        "body frame"
     )
     target: Annotated[list[Finite], Field(min_length=3, max_length=3)] = Field(
         [0.0, 0.0, 0.0],

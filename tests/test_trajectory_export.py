@@ -116,4 +116,4 @@ def test_without_the_extra_the_error_names_it(
         getattr(run, method)()
     message = str(info.value)
     assert f"Trajectory.{method}() needs {module}" in message
-    assert "pip install 'auvdp[xarray]'" in message
+    assert "pip install -e '.[xarray]' in auvdp's clone" in message  # not on PyPI

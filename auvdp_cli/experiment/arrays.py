@@ -28,7 +28,10 @@ if TYPE_CHECKING:  # pandas and xarray are optional: imported where they are use
     import xarray as xr
 
 #: what to install for the tables
-EXTRA = "pip install 'auvdp[xarray]'"
+EXTRA = (
+    "pip install xarray h5netcdf pandas, or the extra xarray: pip install -e '.[xarray]' in "
+    "auvdp's clone (make install has it)"
+)
 
 #: the state's labels: the pose, then the body velocities by name, not by the paper's
 #: symbols u, v, r: ``u`` is the thrust vector in every interface (``Trajectory.u``, the

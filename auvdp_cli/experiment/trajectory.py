@@ -160,7 +160,8 @@ class Trajectory:
         Raises
         ------
         ImportError
-            Without pandas (the extra ``xarray``: ``pip install 'auvdp[xarray]'``).
+            Without pandas (the extra ``xarray``: ``pip install -e '.[xarray]'`` in auvdp's
+            clone).
         """
         return arrays.to_dataframe(self)
 
@@ -179,7 +180,8 @@ class Trajectory:
         Raises
         ------
         ImportError
-            Without xarray (the extra ``xarray``: ``pip install 'auvdp[xarray]'``).
+            Without xarray (the extra ``xarray``: ``pip install -e '.[xarray]'`` in auvdp's
+            clone).
         """
         return arrays.to_dataset(self)
 

@@ -15,6 +15,7 @@ from typing import Any
 
 from auvdp_cli.analysis.check import RunCheck, check_runs
 from auvdp_cli.analysis.conditions import check_scenario
+from auvdp_cli.analysis.fix import joint_fix
 from auvdp_cli.analysis.minimum_time import minimum_time
 from auvdp_cli.analysis.time_bound import with_time_bound
 from auvdp_cli.analysis.verdicts import CONSEQUENCE, FLAG_COLUMNS, condition_flags
@@ -340,9 +341,12 @@ def redraw(path: str | Path, figures: FigureOptions | None = None) -> list[tuple
 
 
 def check(scenario: Scenario, bound: bool = False) -> dict[str, Any]:
-    """The paper's conditions for a scenario (:func:`check_scenario`) as JSON-able data;
-    with ``bound``, also the minimum times of :mod:`auvdp_cli.analysis.minimum_time`."""
-    report = check_scenario(scenario).to_json_dict()
+    """The paper's conditions for a scenario (:func:`check_scenario`) and their joint fix
+    (:func:`joint_fix`, under ``"fix"``) as JSON-able data; with ``bound``, also the
+    minimum times of :mod:`auvdp_cli.analysis.minimum_time`."""
+    conditions = check_scenario(scenario)
+    report = conditions.to_json_dict()
+    report["fix"] = joint_fix(scenario, conditions).to_json_dict()
     if bound:
         report["bound"] = {
             "minimum_time": minimum_time(scenario),

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from auvdp_cli.analysis.conditions import check_scenario
 from auvdp_cli.cli.app import app
+from auvdp_cli.scenario.load import load_scenario
 from tests.conftest import CONFIGS
 
 runner = CliRunner()
@@ -25,6 +27,10 @@ def test_check_json_names_every_condition_and_exits_zero_when_some_fail() -> Non
     assert {"(11)", "(12)", "(17)", "(21)", "(31)", "(32)"} <= set(eqs)
     assert eqs["(11)"]["holds"] and eqs["(12)"]["holds"] and eqs["(31)"]["holds"]
     assert not eqs["(21)"]["holds"] and not eqs["(32)"]["holds"]
+    fix = report["fix"]  # the joint fix: none for the tuned keys; dt would have to shrink
+    assert fix["change"] is None and 0 < fix["dt_limit"] < 0.1
+    assert fix["dt"]["verified"] and "dt=" + str(fix["dt"]["after"]["dt"]) in fix["dt"]["sets"]
+    assert fix["dt"]["after"]["du_max"] <= 2 * report["quantities"]["u_max"]
     for c in report["conditions"]:
         assert c["holds"] == (c["lhs"] <= c["rhs"] * (1 + 1e-9))
     b_plus = (
@@ -63,6 +69,14 @@ def test_check_applies_overrides_and_bound_adds_minimum_times() -> None:
 def test_check_table_and_bad_input() -> None:
     result = runner.invoke(app, ["check", PAPER])
     assert result.exit_code == 0 and "(21)" in result.output and "NO" in result.output
+    # one joint fix below the table, not a suggestion per row
+    assert result.output.count("no joint fix") == 1 and "→" not in result.output
+    assert "(21) bound and (32) cannot hold together" in result.output
+    (line,) = [ln for ln in result.output.splitlines() if "--set dt=" in ln]  # one line to paste
+    assert {"--set auxiliary.kp=1", "--set limits.du_max=998"} <= set(
+        " ".join(p) for p in zip(line.split()[::2], line.split()[1::2], strict=True)
+    )
+    assert "the weights Q, R, P and R_delta enter no condition" in result.output
     bad = runner.invoke(app, ["check", PAPER, "--set", "auxiliary.kpp=1"])
     assert bad.exit_code == 2 and "did you mean 'kp'" in bad.output
 
@@ -79,3 +93,13 @@ def test_check_of_a_run_folder_measures_the_runs(tmp_path: Path) -> None:
     assert rows["inmpc"]["du_holds"] and not rows["nmpc"]["du_holds"]
     assert all(r["contraction_holds"] for r in rows.values())
     assert rows["pd"]["V_monotone"] and rows["pd"]["fallback_fraction"] == 0.0
+
+
+def test_the_asymmetric_limits_note_is_printed_once() -> None:
+    """bluerov2.yaml's T200 box is asymmetric: one note below the table, in no meaning."""
+    result = runner.invoke(app, ["check", str(CONFIGS / "bluerov2.yaml")])
+    assert result.exit_code == 0, result.output
+    assert result.output.count("not one symmetric box") == 1
+    report = check_scenario(load_scenario(CONFIGS / "bluerov2.yaml"))
+    assert [n for n in report.notes if "inner symmetric box" in n]
+    assert not any("symmetric box" in c.meaning for c in report.conditions)

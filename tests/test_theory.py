@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import json
 import math
-import re
 
 import numpy as np
 import pytest
 
 from auvdp_cli.analysis.check import check_runs
-from auvdp_cli.analysis.conditions import Report, check_scenario, overrides
+from auvdp_cli.analysis.conditions import Report, check_scenario
+from auvdp_cli.analysis.fix import FACTOR, Fix, joint_fix
 from auvdp_cli.analysis.verdicts import warnings
 from auvdp_cli.errors import ConfigError
 from auvdp_cli.experiment.trajectory import Trajectory
@@ -140,7 +140,6 @@ def test_conditions_of_the_paper_scenario(paper: Report) -> None:
         assert (c.lhs, c.rhs) == (pytest.approx(lhs, rel=1e-9), pytest.approx(rhs, rel=1e-9))
         assert c.holds == (lhs <= rhs), eq
         assert c.meaning.endswith(".") and c.meaning
-        assert (c.suggestion == "") == c.holds
     # Section V's own parameters: (21) and (32) do not hold
     assert violated(paper) == {"(21)", "(21) bound", "(32)"}
     assert paper.condition("(32)").lhs == pytest.approx(1599.47, abs=0.01)
@@ -149,9 +148,9 @@ def test_conditions_of_the_paper_scenario(paper: Report) -> None:
 
 def test_json_dict_is_plain_data(paper: Report) -> None:
     data = paper.to_json_dict()
-    assert set(data) == {"quantities", "conditions"}
+    assert set(data) == {"quantities", "conditions", "notes"}
     assert json.loads(json.dumps(data)) == data
-    keys = {"eq", "lhs", "rhs", "holds", "meaning", "suggestion"}
+    keys = {"eq", "lhs", "rhs", "holds", "meaning"}
     for row in data["conditions"]:
         assert set(row) == keys
         assert isinstance(row["holds"], bool) and isinstance(row["lhs"], float)
@@ -183,6 +182,31 @@ def test_the_valid_baseline_satisfies_everything() -> None:
     assert violated(check(*VALID)) == set()
 
 
+def holds_by_hand(
+    kp: float,
+    kd: float,
+    H: float,
+    dtau: float,
+    tau: float,
+    du: float,
+    dt: float = DELTA,
+    u_max: float = U_MAX,
+) -> dict[str, bool]:
+    """The conditions of the paper's start, written out from falcon.md's numbers, and the
+    physical bounds of the joint fix (not the module's code)."""
+    rho = u_max / (S2 * B_PLUS * (kp + S2 * kd))
+    lam_f = S6 * math.sqrt(3 * kp**2 + 3 * kd**2 + 2 * kp**2 * rho**2)
+    return {
+        "(11)": tau <= u_max / B_PLUS,
+        "(12)": (kp + S2 * kd) * X0_NORM <= u_max / (S2 * B_PLUS),
+        "(21) bound": 2 * B_PLUS * dtau + lam_f * H * dt * B_PLUS <= du,
+        "(31)": (S2 * kp + 2 * kd) * X0_NORM <= tau,
+        "(32)": (D_BAR + kd + kp + 1) * X0_NORM / M_UNDERBAR <= H,
+        "du_max <= 2 u_max": du <= 2 * u_max,
+        "dtau_max <= tau_max": 0 < dtau <= tau,
+    }
+
+
 @pytest.mark.parametrize(
     ("items", "expected"),
     [
@@ -201,30 +225,97 @@ def test_the_valid_baseline_satisfies_everything() -> None:
         (["controllers.inmpc.dtau_max=null"], {"(21)", "(21) bound"}),
     ],
 )
-def test_breaking_a_condition_and_applying_its_suggestion(
+def test_breaking_conditions_and_applying_the_joint_fix(
     items: list[str], expected: set[str]
 ) -> None:
-    report = check(*VALID, *items)
+    """One fix for all the violated conditions, its --set items pasted back: every
+    condition holds, the conditions that held before too."""
+    scenario = load_scenario(PAPER, [*VALID, *items])
+    report = check_scenario(scenario)
     assert violated(report) == expected
-    for c in report.violated:
-        fix = re.findall(r"--set (\S+)", c.suggestion)
-        assert fix and fix == overrides(c), c.suggestion
-        assert check(*VALID, *items, *fix).condition(c.eq).holds, (c.eq, fix)
+    fix = joint_fix(scenario, report)
+    assert fix.change is not None and fix.change.verified, fix.why
+    assert violated(check(*VALID, *items, *fix.change.sets())) == set()
 
 
-def test_suggested_gain_is_the_closed_form_largest_k() -> None:
-    report = check(*VALID, "auxiliary.kp=20", "auxiliary.kd=20")
-    k12 = U_MAX / (S2 * B_PLUS * (1 + S2) * X0_NORM)
-    k31 = 318.0 / ((2 + S2) * X0_NORM)  # VALID pins tau_max = 318
-    (k,) = set(re.findall(r"auxiliary\.kp=(\S+)", report.condition("(12)").suggestion))
-    assert min(k12, k31) * (1 - 1e-3) <= float(k) <= min(k12, k31)
+def test_joint_fix_of_the_gains_is_the_closed_form_largest_pair() -> None:
+    """kp = kd = 20 breaks (12) and (31): the fix lowers the gains alone, until one of
+    them is tight (within the margin and the rounding)."""
+    fix = joint_fix(load_scenario(PAPER, [*VALID, "auxiliary.kp=20", "auxiliary.kd=20"]))
+    assert fix.change is not None
+    assert set(fix.change.overrides) <= {"auxiliary.kp", "auxiliary.kd"}
+    kp, kd = (fix.change.after.get(k, 20.0) for k in ("kp", "kd"))
+    r12 = (kp + S2 * kd) * X0_NORM / (U_MAX / (S2 * B_PLUS))
+    r31 = (S2 * kp + 2 * kd) * X0_NORM / 318.0  # VALID pins tau_max = 318
+    assert 1 - 4e-3 <= max(r12, r31) <= 1
 
 
-def test_paper_suggestions_fix_h_and_du_max(paper: Report) -> None:
-    assert "--set controllers.inmpc.H=1600" in paper.condition("(32)").suggestion
-    assert "--set limits.du_max=3779" in paper.condition("(21)").suggestion
-    for eq in ("(21)", "(21) bound", "(32)"):
-        assert check(*overrides(paper.condition(eq))).condition(eq).holds
+def test_the_paper_has_no_joint_fix_and_dt_would_have_to_shrink() -> None:
+    """Section V's parameters: (21) and (32) cannot hold together within the bounds; at
+    the dt the fix names, its keys satisfy every condition by hand."""
+    fix = joint_fix(load_scenario(PAPER))
+    assert not fix.holds and fix.change is None
+    assert fix.why.startswith("(21) bound and (32) cannot hold together")
+    # by hand: (32) needs H >= (d_bar + kp + kd + 1) |x0| / m, and then (21) bound needs
+    # Lambda_F H delta b+ <= du_max <= 2 u_max: over every gain within the factor, far off
+    grid = np.geomspace(KP / FACTOR, KP * FACTOR, 60)
+    worst = min(
+        S6
+        * math.sqrt(3 * kp**2 + 3 * kd**2 + 2 * (kp * U_MAX / (S2 * B_PLUS * (kp + S2 * kd))) ** 2)
+        * (D_BAR + kp + kd + 1)
+        * X0_NORM
+        / M_UNDERBAR
+        * DELTA
+        * B_PLUS
+        for kp in grid
+        for kd in grid
+    )
+    assert worst > 10 * 2 * U_MAX
+    assert fix.dt is not None and fix.dt.verified and fix.dt_limit is not None
+    after = fix.dt.after
+    assert after["dt"] <= fix.dt_limit < DELTA
+    assert all(
+        holds_by_hand(
+            after.get("kp", KP),
+            after.get("kd", KD),
+            after["H"],
+            after["dtau_max"],
+            TAU_MAX,
+            after["du_max"],
+            dt=after["dt"],
+        ).values()
+    )
+    for key in ("kp", "kd", "dtau_max"):  # within the factor
+        assert 1 / FACTOR <= after[key] / fix.dt.before[key] <= FACTOR * (1 + 1e-9)
+    assert fix.u_max is None  # with the gains within the factor, no thrust limit helps
+
+
+def test_a_small_rov_learns_that_21_and_32_cannot_hold_together() -> None:
+    """The BlueROV2 with 20 N thrusters and du_max = 6 N at dt = 0.1 s: the H that (32)
+    needs raises the left side of (21) past 2 u_max, and the fix says so."""
+    scenario = load_scenario(
+        str(CONFIGS / "bluerov2.yaml"),
+        ["limits.u_max=20", "limits.u_min=null", "limits.du_max=6"],
+    )
+    fix = joint_fix(scenario)
+    assert fix.change is None
+    assert fix.why.startswith("(21) bound and (32) cannot hold together")
+    assert "du_max <= 40 N" in fix.why
+    assert fix.dt is not None and fix.dt.verified and fix.dt.after["dt"] < 0.01
+    assert fix.dt.after["du_max"] <= 40.0
+
+
+def test_a_scenario_that_holds_needs_no_fix() -> None:
+    assert joint_fix(load_scenario(PAPER, VALID)) == Fix(holds=True)
+
+
+def test_diagonal_gains_are_scaled_by_the_fix_keeping_their_shape() -> None:
+    fix = joint_fix(load_scenario(PAPER, [*VALID, "auxiliary.kp=[10, 20, 16]"]))
+    assert fix.change is not None and fix.change.verified
+    kp = fix.change.overrides["auxiliary.kp"]
+    assert isinstance(kp, list) and len(kp) == 3
+    assert kp[0] / kp[1] == pytest.approx(0.5, rel=1e-3)
+    assert max(kp) == fix.change.after["kp"]
 
 
 def test_without_an_inmpc_entry_the_defaults_are_used() -> None:
@@ -233,16 +324,20 @@ def test_without_an_inmpc_entry_the_defaults_are_used() -> None:
     assert q["tau_max"] == pytest.approx(U_MAX / B_PLUS, rel=1e-12)
     assert q["dtau_max"] == pytest.approx(DU_MAX / (2 * B_PLUS), rel=1e-12)
     assert q["H"] == 200.0
-    assert all("no inmpc entry" in c.meaning for c in report.conditions)
-    for eq in ("(21)", "(32)"):  # no entry to --set: the text says what to add
-        assert "inmpc entry" in report.condition(eq).suggestion
-        assert overrides(report.condition(eq)) == []
+    assert any("no inmpc entry" in n for n in report.notes)
+    assert not any("no inmpc entry" in c.meaning for c in report.conditions)
+    # no entry to --set: the fix names the entry to add, and its keys are no overrides
+    fix = joint_fix(load_scenario(PAPER, ["controllers=[{kind: pd}]"]), report)
+    assert fix.dt is not None and fix.dt.entry is not None and "dtau_max" in fix.dt.entry
+    assert not any(key.startswith("controllers") for key in fix.dt.overrides)
+    assert fix.dt.verified
 
 
 def test_diagonal_gains_use_their_largest_entry() -> None:
     report = check("auxiliary.kp=[5, 10, 8]", "auxiliary.kd=[10, 2, 3]")
     assert (report.quantities["kp"], report.quantities["kd"]) == (10.0, 10.0)
-    assert "largest entries" in report.condition("(12)").meaning
+    assert [n for n in report.notes if "largest entries" in n]
+    assert not any("largest entries" in c.meaning for c in report.conditions)
     assert report.quantities["roa_radius"] == pytest.approx(RHO, rel=1e-12)
 
 

@@ -311,7 +311,7 @@ def test_check_uses_the_vehicles_own_numbers() -> None:
     assert q["m_underbar"] == pytest.approx(I_z - N_rdot)
     assert q["u_max"] == 39.9  # the inner symmetric box of the asymmetric T200 limits
     assert q["tau_max_bound"] == pytest.approx(39.9 / ROV.b_plus)
-    assert "inner symmetric box" in report.condition("(11)").meaning
+    assert [n for n in report.notes if "inner symmetric box" in n]  # once, not per row
     assert scenario_box(s).lo.tolist() == [-39.9] * 4
 
 

@@ -40,7 +40,6 @@ u_max = 500, du_max = 100, tau_max = 318, dtau_max = 31.8, H = 200, delta = 0.1)
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import asdict, dataclass, field
 from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
 from typing import Any
@@ -81,9 +80,8 @@ class Condition:
     holds : bool
         ``lhs <= rhs`` up to a relative tolerance of 1e-9.
     meaning : str
-        What the condition guarantees, in one sentence.
-    suggestion : str
-        How to make it hold (with ``--set KEY=VALUE`` overrides), "" when it holds.
+        What the condition guarantees, in one sentence. How to make the conditions hold
+        together is one joint fix for the whole report: :func:`auvdp_cli.analysis.fix.joint_fix`.
     """
 
     eq: str
@@ -91,7 +89,6 @@ class Condition:
     rhs: float
     holds: bool
     meaning: str
-    suggestion: str = ""
 
 
 @dataclass(frozen=True)
@@ -106,10 +103,15 @@ class Report:
         ``lambda_F_bound``, ``lambda_sampled``, ``roa_radius`` (see the module docstring).
     conditions : list of Condition
         In the order (11), (12), (17), (21), (21) bound, (31), (32).
+    notes : list of str
+        What the conditions assumed of this scenario, once for all of them: diagonal gains
+        replaced by their largest entries, an asymmetric thrust box by its inner symmetric
+        one, no inmpc entry.
     """
 
     quantities: dict[str, float]
     conditions: list[Condition] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     def condition(self, eq: str) -> Condition:
         """The condition of that equation number, e.g. ``report.condition("(21)")``."""
@@ -125,10 +127,11 @@ class Report:
 
     def to_json_dict(self) -> dict[str, Any]:
         """Plain data: ``{"quantities": {...}, "conditions": [{"eq", "lhs", "rhs", "holds",
-        "meaning", "suggestion"}, ...]}``."""
+        "meaning"}, ...], "notes": [...]}``."""
         return {
             "quantities": {k: float(v) for k, v in self.quantities.items()},
             "conditions": [asdict(c) for c in self.conditions],
+            "notes": list(self.notes),
         }
 
 
@@ -145,9 +148,7 @@ class _Setting:
     H: float
     delta: float
     x0: np.ndarray
-    entry: str | None  # the inmpc entry's name, None: defaults
-    dtau_follows_du: bool  # dtau_max is derived from du_max
-    notes: str  # appended to the meanings
+    notes: list[str]  # what was assumed, once for the report
 
 
 # --- the conditions --------------------------------------------------------------------
@@ -211,20 +212,34 @@ def check_scenario(
         ),
         "roa_radius": rho,
     }
-    return Report(quantities=q, conditions=_conditions(q, s))
+    return Report(quantities=q, conditions=_conditions(q, s), notes=s.notes)
+
+
+def inmpc_entry(scenario: Scenario, controller: str | None = None) -> INMPCSpec | None:
+    """The inmpc entry whose tau_max, dtau_max and H the conditions use: the one named
+    ``controller``, else the first (None: the scenario has none).
+
+    Raises
+    ------
+    ConfigError
+        If ``controller`` names no inmpc entry.
+    """
+    entries = [c for c in scenario.controllers if isinstance(c, INMPCSpec)]
+    if controller is None:
+        return entries[0] if entries else None
+    for spec in entries:
+        if spec.name == controller:
+            return spec
+    names = [c.name for c in entries]
+    hint = did_you_mean(controller, names)
+    known = ", ".join(names) or "none"
+    raise ConfigError(
+        [("controller", f"no inmpc entry {controller!r}{hint}; inmpc entries: {known}")]
+    )
 
 
 def _setting(scenario: Scenario, vehicle: Vehicle, controller: str | None) -> _Setting:
-    entries = [c for c in scenario.controllers if isinstance(c, INMPCSpec)]
-    if controller is not None:
-        entries = [c for c in entries if c.name == controller]
-        if not entries:
-            names = [c.name for c in scenario.controllers if isinstance(c, INMPCSpec)]
-            hint = did_you_mean(controller, names)
-            known = ", ".join(names) or "none"
-            raise ConfigError(
-                [("controller", f"no inmpc entry {controller!r}{hint}; inmpc entries: {known}")]
-            )
+    spec = inmpc_entry(scenario, controller)
     kp, kd = _scalar_gain(scenario.auxiliary.kp), _scalar_gain(scenario.auxiliary.kd)
     notes = []
     if np.ndim(scenario.auxiliary.kp) or np.ndim(scenario.auxiliary.kd):
@@ -235,14 +250,13 @@ def _setting(scenario: Scenario, vehicle: Vehicle, controller: str | None) -> _S
             f"the thrust limits are not one symmetric box: the conditions use the inner "
             f"symmetric box |u_i| <= {box.inner:g} N"
         )
-    if entries:
-        spec = entries[0]
+    if spec is not None:
         tau_max, dtau_max = derived_limits(spec, scenario, vehicle)
-        H, entry, follows = spec.H, spec.name, spec.dtau_max is None
+        H = spec.H
     else:
         tau_max = box.inner / vehicle.b_plus
         dtau_max = limits.du_max / (2 * vehicle.b_plus)
-        H, entry, follows = DEFAULT_H, None, True
+        H = DEFAULT_H
         notes.append("no inmpc entry: tau_max = u_max/||B+||, dtau_max = du_max/(2||B+||), H = 200")
     return _Setting(
         kp=kp,
@@ -254,9 +268,7 @@ def _setting(scenario: Scenario, vehicle: Vehicle, controller: str | None) -> _S
         H=float(H),
         delta=scenario.dt,
         x0=error_state(np.array(scenario.x0), np.array(scenario.target)),
-        entry=entry,
-        dtau_follows_du=follows,
-        notes="".join(f" ({n})" for n in notes),
+        notes=notes,
     )
 
 
@@ -270,31 +282,21 @@ def _conditions(q: dict[str, float], s: _Setting) -> list[Condition]:
     lhs_21 = 2 * b * s.dtau_max + q["lambda_sampled"] * s.H * s.delta * b
     lhs_21b = 2 * b * s.dtau_max + q["lambda_F_bound"] * s.H * s.delta * b
     lhs_32 = (q["d_bar"] + kd + kp + 1) * n0 / q["m_underbar"]
-    gains = _fix_gains(q, s)
     rows = [
-        ("(11)", s.tau_max, q["tau_max_bound"], _M11, _fix_tau_max(q, s)),
-        ("(12)", (kp + SQRT2 * kd) * n0, s.u_max / (SQRT2 * b), _M12, gains),
-        ("(17)", n0, q["roa_radius"], _M17, gains),
-        ("(21)", lhs_21, s.du_max, _M21, _fix_du_max(lhs_21, s)),
-        ("(21) bound", lhs_21b, s.du_max, _M21B, _fix_du_max(lhs_21b, s)),
-        ("(31)", (SQRT2 * kp + 2 * kd) * n0, s.tau_max, _M31, gains),
-        ("(32)", lhs_32, s.H, _M32, _fix_H(lhs_32, s)),
+        ("(11)", s.tau_max, q["tau_max_bound"], _M11),
+        ("(12)", (kp + SQRT2 * kd) * n0, s.u_max / (SQRT2 * b), _M12),
+        ("(17)", n0, q["roa_radius"], _M17),
+        ("(21)", lhs_21, s.du_max, _M21),
+        ("(21) bound", lhs_21b, s.du_max, _M21B),
+        ("(31)", (SQRT2 * kp + 2 * kd) * n0, s.tau_max, _M31),
+        ("(32)", lhs_32, s.H, _M32),
     ]
-    return [_condition(*row, notes=s.notes) for row in rows]
+    return [_condition(*row) for row in rows]
 
 
-def _condition(
-    eq: str, lhs: float, rhs: float, meaning: str, suggestion: str, notes: str
-) -> Condition:
+def _condition(eq: str, lhs: float, rhs: float, meaning: str) -> Condition:
     holds = bool(lhs <= rhs + RELATIVE_TOLERANCE * max(abs(lhs), abs(rhs)))
-    return Condition(
-        eq=eq,
-        lhs=float(lhs),
-        rhs=float(rhs),
-        holds=holds,
-        meaning=meaning + notes + ".",
-        suggestion="" if holds else suggestion,
-    )
+    return Condition(eq=eq, lhs=float(lhs), rhs=float(rhs), holds=holds, meaning=meaning + ".")
 
 
 _M11 = "Proposition 1: forces within tau_max keep the pseudo-inverse thrusts (10) within u_max"
@@ -319,57 +321,10 @@ _M32 = (
 )
 
 
-# --- suggestions -----------------------------------------------------------------------
+# --- numbers --------------------------------------------------------------------------
 
 
-def _entry_key(s: _Setting, key: str, value: str) -> str:
-    if s.entry is None:
-        return f"add an inmpc entry with {key}: {value}"
-    return f"--set controllers.{s.entry}.{key}={value}"
-
-
-def _fix_tau_max(q: dict[str, float], s: _Setting) -> str:
-    value = _rounded(q["tau_max_bound"], up=False)
-    return f"lower tau_max to at most {value}: {_entry_key(s, 'tau_max', value)}"
-
-
-def _fix_gains(q: dict[str, float], s: _Setting) -> str:
-    """The largest k = kp = kd with (12) and (31) for this x(0)."""
-    n0 = q["x0_norm"]
-    if n0 == 0:  # at the target: every gain satisfies (12) and (31)
-        return ""
-    k12 = s.u_max / (SQRT2 * q["b_plus"] * (1 + SQRT2) * n0)
-    k31 = s.tau_max / ((SQRT2 + 2) * n0)
-    k = _rounded(min(k12, k31), up=False)
-    return (
-        f"lower the gains to kp = kd <= {k}, the largest satisfying (12) and (31) for this x(0): "
-        f"--set auxiliary.kp={k} --set auxiliary.kd={k}"
-    )
-
-
-def _fix_du_max(lhs: float, s: _Setting) -> str:
-    value = _rounded(lhs, up=True)
-    if not s.dtau_follows_du:
-        return f"raise du_max to at least {value}: --set limits.du_max={value}"
-    # dtau_max = du_max / (2 b+) uses up du_max: (21) cannot hold by raising du_max alone
-    dtau = _rounded(s.dtau_max, up=False)
-    if s.entry is None:
-        return (
-            f"dtau_max follows du_max here: add an inmpc entry with dtau_max: {dtau} and raise "
-            f"du_max to at least {value}"
-        )
-    return (
-        f"dtau_max follows du_max here, so fix it and raise du_max to at least {value}: "
-        f"--set controllers.{s.entry}.dtau_max={dtau} --set limits.du_max={value}"
-    )
-
-
-def _fix_H(lhs: float, s: _Setting) -> str:
-    value = _rounded(lhs, up=True)
-    return f"raise H to at least {value}: {_entry_key(s, 'H', value)}"
-
-
-def _rounded(value: float, up: bool, digits: int = 4) -> str:
+def rounded(value: float, up: bool, digits: int = 4) -> str:
     """``value`` to ``digits`` significant digits, rounded up or down, as plain text."""
     d = Decimal(repr(float(value)))
     if d == 0:
@@ -377,9 +332,3 @@ def _rounded(value: float, up: bool, digits: int = 4) -> str:
     quantum = Decimal(1).scaleb(d.adjusted() - digits + 1)
     r = d.quantize(quantum, rounding=ROUND_CEILING if up else ROUND_FLOOR)
     return format(r.normalize(), "f")
-
-
-def overrides(condition: Condition) -> list[str]:
-    """The ``KEY=VALUE`` overrides of a condition's suggestion (``--set`` removed)."""
-    words = condition.suggestion.split()
-    return [w for prev, w in itertools.pairwise(words) if prev == "--set"]

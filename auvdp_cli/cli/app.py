@@ -295,6 +295,7 @@ def check(
             return
         output.result(tables.quantities_table(report))
         output.result(tables.conditions_table(report))
+        output.lines(tables.fix_lines(report["fix"], report["quantities"]))
 
 
 @app.command(cls=Command, short_help="Solve times of the NMPC backends, and their horizon scaling.")

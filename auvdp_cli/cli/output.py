@@ -13,7 +13,7 @@ import math
 import os
 import sys
 import warnings
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from typing import Any, TextIO
 
@@ -153,6 +153,13 @@ class Output:
         """A table for people: stdout, unless --quiet or --json."""
         if not (self.quiet or self.as_json):
             self.stdout.print(renderable)
+
+    def lines(self, lines: Sequence[str]) -> None:
+        """Lines of a result that must not be broken (a ``--set`` line to paste): stdout,
+        each whole however long, unless --quiet or --json."""
+        if not (self.quiet or self.as_json):
+            for line in lines:
+                self.stdout.print(Text(line), soft_wrap=True)
 
     def closing(self, line: str) -> None:
         """What the command wrote, in one line: stdout (stderr with --json), not --quiet."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import shlex
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -30,22 +31,70 @@ def quantities_table(report: dict[str, Any]) -> Table:
     return table
 
 
-def conditions_table(report: dict[str, Any]) -> Table:
+def conditions_table(report: dict[str, Any]) -> Group:
+    """The conditions as lhs <= rhs, what each guarantees, and the notes on what they
+    assumed, once below the table (the joint fix: :func:`fix_lines`)."""
     table = Table(title="conditions (lhs <= rhs)", box=box.SIMPLE_HEAD, pad_edge=False)
     for header, justify in [
         ("eq", "left"),
         ("lhs", "right"),
         ("rhs", "right"),
         ("holds", "left"),
-        ("meaning / suggestion", "left"),
+        ("meaning", "left"),
     ]:
         table.add_column(header, justify=justify)  # type: ignore[arg-type]
     for c in report["conditions"]:
-        note = c["meaning"] + (f"\n→ {c['suggestion']}" if c.get("suggestion") else "")
-        table.add_row(
-            c["eq"], f"{c['lhs']:.5g}", f"{c['rhs']:.5g}", "yes" if c["holds"] else "NO", note
+        holds = "yes" if c["holds"] else "NO"
+        table.add_row(c["eq"], f"{c['lhs']:.5g}", f"{c['rhs']:.5g}", holds, c["meaning"])
+    return Group(table, *(Text(f"note: {n}") for n in report.get("notes", [])))
+
+
+def fix_lines(fix: dict[str, Any], quantities: dict[str, float]) -> list[str]:
+    """The joint fix (:class:`auvdp_cli.analysis.fix.Fix` as data), for people: the keys it
+    changes and the ``--set`` line to paste; or why there is none and what dt or u_max
+    would make one exist (``quantities``: the report's, for the current values)."""
+    if fix["holds"]:
+        return ["every condition holds: nothing to fix"]
+    if fix["change"] is not None:
+        title = "joint fix (the smallest relative change of the tuned keys)"
+        return [*_change_lines(title, fix["change"]), f"({fix['note']})"]
+    lines = [f"no joint fix: {fix['why']}"]
+    for key, unit, current in (("dt", "s", "delta"), ("u_max", "N", "u_max")):
+        limit = fix[f"{key}_limit"]
+        if limit is None:
+            lines.append(f"  {key}: no value alone makes a joint fix exist (the tuned keys free)")
+            continue
+        word = "<=" if limit < quantities[current] else ">="
+        lines.append(
+            f"  {key}: a joint fix exists for {key} {word} {limit:.4g} {unit} (the tuned keys free)"
         )
-    return table
+        if fix[key] is not None:
+            lines += _change_lines(f"  at {key} = {fix[key]['after'][key]:g}", fix[key])
+    return [*lines, f"({fix['note']})"]
+
+
+def _change_lines(title: str, change: dict[str, Any]) -> list[str]:
+    """A change: each key old -> new, whether it was verified, the entry to add, the line."""
+    moves = []
+    for key, new in change["after"].items():
+        old = change["before"][key]
+        same = f"{old:.4g}" == f"{new:.4g}"
+        moves.append(
+            f"{key} = {new:.4g} (given: it followed)" if same else f"{key} {old:.4g} -> {new:.4g}"
+        )
+    checked = (
+        "verified: every condition holds with it"
+        if change["verified"]
+        else "NOT verified: the report recomputed with it still fails"
+    )
+    lines = [f"{title}: {', '.join(moves)}; {checked}"]
+    if change.get("entry"):
+        keys = ", ".join(f"{k}: {v:g}" for k, v in change["entry"].items())
+        lines.append(f"    add an inmpc entry to controllers: {{kind: inmpc, {keys}}}")
+    if change["sets"]:
+        line = " ".join(f"--set {shlex.quote(item)}" for item in change["sets"])
+        lines.append(f"    {line}")
+    return lines
 
 
 def runs_check_table(rows: Sequence[RunCheck]) -> Table:

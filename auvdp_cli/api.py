@@ -356,11 +356,14 @@ def check(scenario: Scenario, bound: bool = False) -> dict[str, Any]:
 
 
 def check_folder(path: str | Path) -> list[RunCheck]:
-    """The a-posteriori check of a run folder or a sweep folder (its ``runs/``)."""
+    """The a-posteriori check of a run folder or a sweep folder (its ``runs/``), the runs
+    in the scenario's order of the entries (that of the folder's ``summary.csv``; without
+    one, by file name)."""
     folder = Path(path)
+    order = folder_order(folder)  # the scenario's order of the entries, as summary.csv has it
     if (folder / "sweep.yaml").exists():
         folder = folder / "runs"
-    runs = read_runs(folder)
+    runs = read_runs(folder, order)
     if not runs:
         raise AuvdpError(f"{path}: no run files (*.h5) in it")
     return check_runs(runs)

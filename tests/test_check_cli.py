@@ -88,11 +88,38 @@ def test_check_of_a_run_folder_measures_the_runs(tmp_path: Path) -> None:
     warnings = [line for line in ran.stderr.splitlines() if line.startswith("warning:")]
     assert len(warnings) == 1 and "(21)" in warnings[0]  # run warns before running, once
     result = runner.invoke(app, ["check", str(tmp_path), "--json"])
-    rows = {r["name"]: r for r in json.loads(result.stdout)}
-    assert set(rows) == {"pd", "nmpc", "inmpc"}
+    listed = json.loads(result.stdout)
+    assert [r["name"] for r in listed] == ["pd", "nmpc", "inmpc"]  # the scenario's order
+    rows = {r["name"]: r for r in listed}
     assert rows["inmpc"]["du_holds"] and not rows["nmpc"]["du_holds"]
     assert all(r["contraction_holds"] for r in rows.values())
     assert rows["pd"]["V_monotone"] and rows["pd"]["fallback_fraction"] == 0.0
+    # the table: the same order, and the measured sides of (19d), (19e) and V's rise
+    table = runner.invoke(app, ["check", str(tmp_path)], env={"COLUMNS": "80"}).stdout
+    lines = table.splitlines()
+    header = next(ln for ln in lines if ln.startswith("run"))
+    assert header.split() == [
+        "run",
+        "max|Δu|",
+        "(18)",
+        "resid",
+        "(4d)",
+        "V↓",
+        "V",
+        "rise",
+        "max|f|",
+        "|τ-h|",
+        "rows",
+        "fb",
+    ]
+    names = [ln.split()[0] for ln in lines if ln.split() and ln.split()[0] in rows]
+    assert names == ["pd", "nmpc", "inmpc"]
+    inmpc = next(ln for ln in lines if ln.startswith("inmpc")).split()
+    assert float(inmpc[7]) == pytest.approx(rows["inmpc"]["max_f_inf"], rel=0.01)
+    assert float(inmpc[8]) == pytest.approx(rows["inmpc"]["max_tau_deviation"], rel=0.01)
+    assert all(len(ln) <= 80 for ln in lines)
+    legend = " ".join(table.split())
+    assert "the measured side of (19d)" in legend and "du_max = 100 N" in legend
 
 
 def test_the_asymmetric_limits_note_is_printed_once() -> None:

@@ -97,35 +97,52 @@ def _change_lines(title: str, change: dict[str, Any]) -> list[str]:
     return lines
 
 
-def runs_check_table(rows: Sequence[RunCheck]) -> Table:
-    table = Table(title="measured against the conditions", box=box.SIMPLE_HEAD, pad_edge=False)
-    columns = [
-        ("run", "name"),
-        ("max|Δu| N", "max_abs_du"),
-        ("du_max", "du_max"),
-        ("(18)", "du_holds"),
-        ("max residual W", "max_contraction_residual"),
-        ("(4d)/(19f)", "contraction_holds"),
-        ("V monotone", "V_monotone"),
-        ("own rows", "rows_hold"),
-        ("fallbacks", "fallback_fraction"),
-    ]
-    for header, _ in columns:
-        table.add_column(header)
+#: the columns of the a-posteriori check: header, field, legend (the units are in the
+#: legend, so that the table fits in 80 columns)
+CHECK_COLUMNS = (
+    ("run", "name", ""),
+    ("max|Δu|", "max_abs_du", "largest thrust increment, N"),
+    ("du_max", "du_max", "its limit, N"),
+    ("(18)", "du_holds", "max|Δu| <= du_max"),
+    ("resid", "max_contraction_residual", "largest contraction residual over the solved steps, W"),
+    ("(4d)", "contraction_holds", "the contraction (4d)/(19f) held at every solved step"),
+    ("V↓", "V_monotone", "V of (6) never rose"),
+    ("V rise", "V_max_rise", "its largest rise between samples, J"),
+    ("max|f|", "max_f_inf", "largest ||f(x, tau)||_inf, the measured side of (19d)"),
+    ("|τ-h|", "max_tau_deviation", "largest ||tau - h(x)||_inf, N, the measured side of (19e)"),
+    ("rows", "rows_hold", "the kind's own constraint rows held (-: none logged)"),
+    ("fb", "fallback_fraction", "share of the steps that fell back to the PD law"),
+)
+
+
+def runs_check_table(rows: Sequence[RunCheck]) -> Group:
+    """What the runs measured against the conditions (:data:`CHECK_COLUMNS`), one row a
+    run, and a legend with the units below; one du_max common to every run is said in the
+    legend instead of a column. Within 80 columns for entry names of up to 9 characters."""
+    limits = {r.du_max for r in rows}
+    columns = [c for c in CHECK_COLUMNS if not (c[1] == "du_max" and len(limits) == 1)]
+    table = _narrow("measured against the conditions")
+    for header, key, _ in columns:
+        table.add_column(header, justify="left" if key == "name" else "right")
     for r in rows:
-        table.add_row(
-            *(
-                "-"
-                if v is None
-                else ("yes" if v else "NO")
-                if isinstance(v, bool)
-                else cell(v)
-                if isinstance(v, float)
-                else str(v)
-                for v in (getattr(r, k) for _, k in columns)
-            )
-        )
-    return table
+        table.add_row(*(_check_cell(getattr(r, key)) for _, key, _ in columns))
+    legend = [f"{header}: {meaning}" for header, _, meaning in columns[1:]]
+    if len(limits) == 1:
+        legend = [
+            f"{item} = {cell(limits.pop())} N" if item.startswith("(18)") else item
+            for item in legend
+        ]
+    return Group(table, Text("; ".join(legend)))
+
+
+def _check_cell(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "NO"
+    if isinstance(value, float):
+        return cell(value)
+    return str(value)
 
 
 #: the metrics of a sweep's table, by their headers

@@ -17,6 +17,7 @@ from typing import Any
 from auvdp_cli.analysis import verdicts
 from auvdp_cli.analysis.check import RunCheck, check_runs
 from auvdp_cli.analysis.conditions import check_scenario
+from auvdp_cli.analysis.fix import joint_fix
 from auvdp_cli.analysis.minimum_time import minimum_time
 from auvdp_cli.analysis.time_bound import with_time_bound
 from auvdp_cli.analysis.verdicts import CONSEQUENCE, FLAG_COLUMNS, condition_flags
@@ -357,9 +358,12 @@ def redraw(path: str | Path, figures: FigureOptions | None = None) -> list[tuple
 
 
 def check(scenario: Scenario, bound: bool = False) -> dict[str, Any]:
-    """The paper's conditions for a scenario (:func:`check_scenario`) as JSON-able data;
-    with ``bound``, also the minimum times of :mod:`auvdp_cli.analysis.minimum_time`."""
-    report = check_scenario(scenario).to_json_dict()
+    """The paper's conditions for a scenario (:func:`check_scenario`) and their joint fix
+    (:func:`joint_fix`, under ``"fix"``) as JSON-able data; with ``bound``, also the
+    minimum times of :mod:`auvdp_cli.analysis.minimum_time`."""
+    conditions = check_scenario(scenario)
+    report = conditions.to_json_dict()
+    report["fix"] = joint_fix(scenario, conditions).to_json_dict()
     if bound:
         report["bound"] = {
             "minimum_time": minimum_time(scenario),
@@ -369,11 +373,14 @@ def check(scenario: Scenario, bound: bool = False) -> dict[str, Any]:
 
 
 def check_folder(path: str | Path) -> list[RunCheck]:
-    """The a-posteriori check of a run folder or a sweep folder (its ``runs/``)."""
+    """The a-posteriori check of a run folder or a sweep folder (its ``runs/``), the runs
+    in the scenario's order of the entries (that of the folder's ``summary.csv``; without
+    one, by file name)."""
     folder = Path(path)
+    order = folder_order(folder)  # the scenario's order of the entries, as summary.csv has it
     if (folder / "sweep.yaml").exists():
         folder = folder / "runs"
-    runs = read_runs(folder)
+    runs = read_runs(folder, order)
     if not runs:
         raise AuvdpError(f"{path}: no run files (*.h5) in it")
     return check_runs(runs)

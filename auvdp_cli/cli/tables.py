@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import shlex
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -30,53 +31,118 @@ def quantities_table(report: dict[str, Any]) -> Table:
     return table
 
 
-def conditions_table(report: dict[str, Any]) -> Table:
+def conditions_table(report: dict[str, Any]) -> Group:
+    """The conditions as lhs <= rhs, what each guarantees, and the notes on what they
+    assumed, once below the table (the joint fix: :func:`fix_lines`)."""
     table = Table(title="conditions (lhs <= rhs)", box=box.SIMPLE_HEAD, pad_edge=False)
     for header, justify in [
         ("eq", "left"),
         ("lhs", "right"),
         ("rhs", "right"),
         ("holds", "left"),
-        ("meaning / suggestion", "left"),
+        ("meaning", "left"),
     ]:
         table.add_column(header, justify=justify)  # type: ignore[arg-type]
     for c in report["conditions"]:
-        note = c["meaning"] + (f"\n→ {c['suggestion']}" if c.get("suggestion") else "")
-        table.add_row(
-            c["eq"], f"{c['lhs']:.5g}", f"{c['rhs']:.5g}", "yes" if c["holds"] else "NO", note
+        holds = "yes" if c["holds"] else "NO"
+        table.add_row(c["eq"], f"{c['lhs']:.5g}", f"{c['rhs']:.5g}", holds, c["meaning"])
+    return Group(table, *(Text(f"note: {n}") for n in report.get("notes", [])))
+
+
+def fix_lines(fix: dict[str, Any], quantities: dict[str, float]) -> list[str]:
+    """The joint fix (:class:`auvdp_cli.analysis.fix.Fix` as data), for people: the keys it
+    changes and the ``--set`` line to paste; or why there is none and what dt or u_max
+    would make one exist (``quantities``: the report's, for the current values)."""
+    if fix["holds"]:
+        return ["every condition holds: nothing to fix"]
+    if fix["change"] is not None:
+        title = "joint fix (the smallest relative change of the tuned keys)"
+        return [*_change_lines(title, fix["change"]), f"({fix['note']})"]
+    lines = [f"no joint fix: {fix['why']}"]
+    for key, unit, current in (("dt", "s", "delta"), ("u_max", "N", "u_max")):
+        limit = fix[f"{key}_limit"]
+        if limit is None:
+            lines.append(f"  {key}: no value alone makes a joint fix exist (the tuned keys free)")
+            continue
+        word = "<=" if limit < quantities[current] else ">="
+        lines.append(
+            f"  {key}: a joint fix exists for {key} {word} {limit:.4g} {unit} (the tuned keys free)"
         )
-    return table
+        if fix[key] is not None:
+            lines += _change_lines(f"  at {key} = {fix[key]['after'][key]:g}", fix[key])
+    return [*lines, f"({fix['note']})"]
 
 
-def runs_check_table(rows: Sequence[RunCheck]) -> Table:
-    table = Table(title="measured against the conditions", box=box.SIMPLE_HEAD, pad_edge=False)
-    columns = [
-        ("run", "name"),
-        ("max|Δu| N", "max_abs_du"),
-        ("du_max", "du_max"),
-        ("(18)", "du_holds"),
-        ("max residual W", "max_contraction_residual"),
-        ("(4d)/(19f)", "contraction_holds"),
-        ("V monotone", "V_monotone"),
-        ("own rows", "rows_hold"),
-        ("fallbacks", "fallback_fraction"),
-    ]
-    for header, _ in columns:
-        table.add_column(header)
+def _change_lines(title: str, change: dict[str, Any]) -> list[str]:
+    """A change: each key old -> new, whether it was verified, the entry to add, the line."""
+    moves = []
+    for key, new in change["after"].items():
+        old = change["before"][key]
+        same = f"{old:.4g}" == f"{new:.4g}"
+        moves.append(
+            f"{key} = {new:.4g} (given: it followed)" if same else f"{key} {old:.4g} -> {new:.4g}"
+        )
+    checked = (
+        "verified: every condition holds with it"
+        if change["verified"]
+        else "NOT verified: the report recomputed with it still fails"
+    )
+    lines = [f"{title}: {', '.join(moves)}; {checked}"]
+    if change.get("entry"):
+        keys = ", ".join(f"{k}: {v:g}" for k, v in change["entry"].items())
+        lines.append(f"    add an inmpc entry to controllers: {{kind: inmpc, {keys}}}")
+    if change["sets"]:
+        line = " ".join(f"--set {shlex.quote(item)}" for item in change["sets"])
+        lines.append(f"    {line}")
+    return lines
+
+
+#: the columns of the a-posteriori check: header, field, legend (the units are in the
+#: legend, so that the table fits in 80 columns)
+CHECK_COLUMNS = (
+    ("run", "name", ""),
+    ("max|Δu|", "max_abs_du", "largest thrust increment, N"),
+    ("du_max", "du_max", "its limit, N"),
+    ("(18)", "du_holds", "max|Δu| <= du_max"),
+    ("resid", "max_contraction_residual", "largest contraction residual over the solved steps, W"),
+    ("(4d)", "contraction_holds", "the contraction (4d)/(19f) held at every solved step"),
+    ("V↓", "V_monotone", "V of (6) never rose"),
+    ("V rise", "V_max_rise", "its largest rise between samples, J"),
+    ("max|f|", "max_f_inf", "largest ||f(x, tau)||_inf, the measured side of (19d)"),
+    ("|τ-h|", "max_tau_deviation", "largest ||tau - h(x)||_inf, N, the measured side of (19e)"),
+    ("rows", "rows_hold", "the kind's own constraint rows held (-: none logged)"),
+    ("fb", "fallback_fraction", "share of the steps that fell back to the PD law"),
+)
+
+
+def runs_check_table(rows: Sequence[RunCheck]) -> Group:
+    """What the runs measured against the conditions (:data:`CHECK_COLUMNS`), one row a
+    run, and a legend with the units below; one du_max common to every run is said in the
+    legend instead of a column. Within 80 columns for entry names of up to 9 characters."""
+    limits = {r.du_max for r in rows}
+    columns = [c for c in CHECK_COLUMNS if not (c[1] == "du_max" and len(limits) == 1)]
+    table = _narrow("measured against the conditions")
+    for header, key, _ in columns:
+        table.add_column(header, justify="left" if key == "name" else "right")
     for r in rows:
-        table.add_row(
-            *(
-                "-"
-                if v is None
-                else ("yes" if v else "NO")
-                if isinstance(v, bool)
-                else cell(v)
-                if isinstance(v, float)
-                else str(v)
-                for v in (getattr(r, k) for _, k in columns)
-            )
-        )
-    return table
+        table.add_row(*(_check_cell(getattr(r, key)) for _, key, _ in columns))
+    legend = [f"{header}: {meaning}" for header, _, meaning in columns[1:]]
+    if len(limits) == 1:
+        legend = [
+            f"{item} = {cell(limits.pop())} N" if item.startswith("(18)") else item
+            for item in legend
+        ]
+    return Group(table, Text("; ".join(legend)))
+
+
+def _check_cell(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "NO"
+    if isinstance(value, float):
+        return cell(value)
+    return str(value)
 
 
 #: the metrics of a sweep's table, by their headers

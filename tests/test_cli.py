@@ -21,7 +21,7 @@ SMOKE = CONFIGS / "smoke.yaml"
 AUVDP = Path(sys.executable).parent / "auvdp"
 SHORT = ["--set", "duration=0.5"]  # 5 samples: t has 6 entries
 RUNS = {"pd.h5", "nmpc.h5", "inmpc.h5"}
-FIGURES = {"fig1_footprints.png", "fig2_states.png", "fig3_increments.png"}
+FIGURES = {"fig1_footprints.png", "fig2_states.png", "fig3_increments.png", "fig5_thrusts.png"}
 SUMMARY = {"summary.csv"}  # a run folder has no summary.h5: it could be a run file
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -96,7 +96,7 @@ def test_run_writes_runs_summary_and_figures(smoke_run: tuple[Path, Result]) -> 
         assert run.t.shape == (6,)
         assert run.config["duration"] == 0.5
     text = flat(result)
-    assert f"wrote 3 run files, summary.csv and 3 figures to {out}/" in text
+    assert f"wrote 3 run files, summary.csv and 4 figures to {out}/" in text
     assert "smoke:" in text and "inmpc" in text
 
 
@@ -125,7 +125,7 @@ def test_no_plots(tmp_path: Path) -> None:
     result = invoke("run", SMOKE, "--out", tmp_path, *SHORT, "--only", "pd", "--no-plots")
     assert result.exit_code == 0, result.output
     assert names(tmp_path) == {"pd.h5"} | SUMMARY
-    assert "and 3 figures" not in flat(result)
+    assert "and 4 figures" not in flat(result)
 
 
 def test_default_out_is_results_name(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -291,7 +291,10 @@ def test_plot_redraws_from_the_run_files_alone(run_dir: Path) -> None:
     assert result.exit_code == 0, result.output
     assert names(run_dir) == RUNS | FIGURES
     assert_pngs(run_dir)
-    assert f"{run_dir}/: fig1_footprints.png, fig2_states.png, fig3_increments.png" in flat(result)
+    assert (
+        f"{run_dir}/: fig1_footprints.png, fig2_states.png, fig3_increments.png, fig5_thrusts.png"
+        in flat(result)
+    )
 
 
 @pytest.mark.slow  # the figures of two folders (fast: the redraw of one, above)

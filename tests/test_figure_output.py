@@ -30,7 +30,7 @@ from auvdp_cli.viz.options import FigureOptions
 from tests.conftest import CONFIGS, DATA, ROOT
 
 DU_MAX = 100.0
-STEMS = ("fig1_footprints", "fig2_states", "fig3_increments")
+STEMS = ("fig1_footprints", "fig2_states", "fig3_increments", "fig5_thrusts")
 WIDTHS = {"paper": 3.5, "paper-wide": 7.0}
 KP = Axis(("auxiliary.kp",), ((5,), (10,)))
 DU = Axis(("limits.du_max",), ((50,), (100,)))
@@ -107,6 +107,7 @@ RUN_FIGURES: list[Callable[..., Figure]] = [
     figures.states_figure,
     figures.increments_figure,
     figures.disturbance_figure,
+    figures.thrusts_figure,
 ]
 
 

@@ -76,9 +76,11 @@ def band_levels(ax: Axes) -> list[float]:
     return sorted(float(ydata(ln)[0]) for ln in ax.get_lines() if ln.get_gid() == plots.BAND_GID)
 
 
-def test_plot_runs_writes_three_pngs(runs: list[Trajectory], tmp_path: Path) -> None:
+def test_plot_runs_writes_four_pngs(runs: list[Trajectory], tmp_path: Path) -> None:
     paths = plots.plot_runs(runs, tmp_path / "figs")
     assert [p.name for p in paths] == list(plots.FILE_NAMES)
+    assert [p.stem for p in paths] == plots.figure_stems(runs)
+    assert paths[-1].name == "fig5_thrusts.png"
     for path in paths:
         assert path.is_file()
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -197,9 +199,100 @@ def test_a_force_adds_the_fourth_figure_in_the_target_frame(tmp_path: Path) -> N
     run = dataclasses.replace(base, w=w_body, w_hat=np.tile(w_target, (K, 1)))
     assert np.allclose(plots.target_frame_force(run), w_target)
     paths = plots.plot_runs([run], tmp_path)
-    assert [p.name for p in paths] == [*plots.FILE_NAMES, plots.DISTURBANCE_FILE]
+    names = ["fig1_footprints", "fig2_states", "fig3_increments", "fig4_disturbance"]
+    assert [p.name for p in paths] == [f"{n}.png" for n in [*names, "fig5_thrusts"]]
+    assert plots.DISTURBANCE_FILE == "fig4_disturbance.png"
     fig = plots.disturbance_figure([run])
     x_axis = fig.axes[0]
     assert [ln.get_gid() for ln in x_axis.get_lines()][:2] == ["w", None]
     assert np.allclose(ydata(x_axis.get_lines()[0]), 50.0)  # the true force, target frame
     assert not plots.has_disturbance([base])
+
+
+# --- the scales: what a run did stays visible ---------------------------------------------
+
+
+def with_u(traj: Trajectory, u: np.ndarray, **config: Any) -> Trajectory:
+    """The run with thrusts ``u`` and more ``limits`` keys."""
+    import dataclasses
+
+    limits = traj.config["limits"] | config
+    return dataclasses.replace(traj, u=u, config=traj.config | {"limits": limits})
+
+
+def row_ylabels(fig: Figure, m: int = 4) -> list[str]:
+    return [ax.get_ylabel() for ax in fig.axes[::m]]
+
+
+def test_fig3_increments_far_inside_the_band_keep_their_own_scale() -> None:
+    """The PD row's 1 N increments against +-100 N: scaled to them, the band said off scale;
+    a row that reaches the band keeps it in view."""
+    rng = np.random.default_rng(4)
+    small = np.cumsum(rng.uniform(-1.0, 1.0, size=(K, 4)), axis=0)  # |du| <= 1 N
+    runs = [with_u(make_traj("pd"), small), make_traj("inmpc", seed=3)]
+    fig = plots.increments_figure(runs)
+    peak = np.abs(runs[0].du).max()
+    low, high = fig.axes[0].get_ylim()
+    assert peak <= max(-low, high) <= 3 * peak  # the increments fill the row
+    assert "band off scale" in row_ylabels(fig)[0]
+    assert band_levels(fig.axes[0]) == [-100.0, 100.0]  # drawn, beyond the row's scale
+    low, high = fig.axes[4].get_ylim()
+    assert low < -100.0 and high > 100.0  # inmpc: |du| up to 80 N, band in view
+    assert "off scale" not in row_ylabels(fig)[1]
+
+
+def test_fig4_a_constant_force_is_read_against_zero() -> None:
+    """A current's constant 12 N: the axis spans 0..12 N, not 11.5..12.5 N, and says 12 N."""
+    import dataclasses
+
+    base = make_traj("pd")
+    run = dataclasses.replace(base, w=np.tile([12.0, -5.0, 0.0], (K, 1)), x=base.x * 0.0)
+    fig = plots.disturbance_figure([run])
+    for ax, value in zip(fig.axes, (12.0, -5.0), strict=False):
+        low, high = ax.get_ylim()
+        assert low <= 0.0 <= high and high - low >= abs(value)
+        (label,) = [t.get_text() for t in ax.texts if t.get_gid() == "w-value"]
+        assert label.startswith(f"{value:g} N")
+
+
+def limit_levels(ax: Axes) -> list[float]:
+    gid = plots.LIMITS_GID
+    return sorted(float(ydata(ln)[0]) for ln in ax.get_lines() if ln.get_gid() == gid)
+
+
+def test_fig5_draws_each_thrust_against_its_limits(runs: list[Trajectory]) -> None:
+    """u_i of each run over [u_min_i, u_max_i], a row per run; asymmetric limits as given."""
+    runs = [*runs[:2], with_u(runs[2], runs[2].u, u_min=[-40.0, -40.0, -80.0, -80.0])]
+    fig = plots.thrusts_figure(runs)
+    assert len(fig.axes) == 3 * 4
+    for k, ax in enumerate(fig.axes):
+        j, i = divmod(k, 4)
+        (line,) = run_lines(ax).values()
+        np.testing.assert_allclose(ydata(line), runs[j].u[:, i])
+        assert line.get_drawstyle() == "steps-post"  # held over each sample
+    assert limit_levels(fig.axes[0]) == [-500.0, 500.0]
+    assert limit_levels(fig.axes[8]) == [-40.0, 500.0]
+    assert limit_levels(fig.axes[11]) == [-80.0, 500.0]
+    (legend,) = fig.legends
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert labels[:3] == ["pd", "nmpc", "inmpc"]
+    assert "limits ±500 N" in labels and "limits -40..500, -80..500 N" in labels
+
+
+def test_fig5_small_thrusts_keep_their_own_scale_and_a_fault_shows_what_was_delivered() -> None:
+    import dataclasses
+
+    base = make_traj("pd")
+    u = np.full((K, 4), 20.0)
+    delivered = u * np.array([1.0, 0.0, 1.0, 1.0])  # thruster 2 dead
+    run = dataclasses.replace(with_u(base, u), u_delivered=delivered)
+    fig = plots.thrusts_figure([run])
+    low, high = fig.axes[0].get_ylim()
+    assert low <= 0.0 and 20.0 < high < 60.0  # not a line along a +-500 N band
+    assert "limits off scale" in fig.axes[0].get_ylabel()
+    assert [ax.get_lines()[-1].get_gid() == "delivered" for ax in fig.axes] == [
+        False,
+        True,
+        False,
+        False,
+    ]

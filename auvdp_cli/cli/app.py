@@ -144,9 +144,9 @@ def run(
             )
         figures = ""
         if plots:
-            from auvdp_cli.viz.figures import has_disturbance
+            from auvdp_cli.viz.figures import figure_stems
 
-            figures = f" and {4 if has_disturbance(runs) else 3} figures"
+            figures = f" and {len(figure_stems(runs))} figures"
         output.closing(f"wrote {len(runs)} run files, summary.csv{figures} to {out_dir}/")
 
 

@@ -1,9 +1,10 @@
 """The figures of a run folder, drawn from a list of :class:`Trajectory` records.
 
 Fig. 1 the x-y footprints with headings, Fig. 2 the error state, Fig. 3 the thrust
-increments against +-Delta u_max (:mod:`auvdp_cli.viz.increments`); the controllers share
-each figure (pd black, nmpc blue, inmpc red), in the order of the list: the legend order.
-Runs under an external force get a fourth: the force and the NMPCs' estimates of it.
+increments against +-Delta u_max (:mod:`auvdp_cli.viz.increments`), Fig. 5 the thrusts
+against their limits (:mod:`auvdp_cli.viz.thrusts`); the controllers share each figure (pd
+black, nmpc blue, inmpc red), in the order of the list: the legend order. Runs under an
+external force get Fig. 4 too: the force and the NMPCs' estimates of it.
 
 Each figure function takes a ``style`` (:data:`auvdp_cli.viz.options.STYLES`: ``default``,
 ``paper``, ``paper-wide``) and returns a pyplot-free Agg :class:`~matplotlib.figure.Figure`,
@@ -27,6 +28,7 @@ from auvdp_cli.model.vehicle import rotation
 from auvdp_cli.viz.increments import BAND_GID, increments_figure
 from auvdp_cli.viz.options import FigureOptions, FigureStyle
 from auvdp_cli.viz.output import drawing, save_figure
+from auvdp_cli.viz.scales import include_zero
 from auvdp_cli.viz.styles import (
     LEGEND_GID,
     check_runs,
@@ -35,14 +37,17 @@ from auvdp_cli.viz.styles import (
     run_handles,
     run_styles,
 )
+from auvdp_cli.viz.thrusts import LIMITS_GID, thrusts_figure
 
 __all__ = [
     "BAND_GID",
     "DISTURBANCE_FILE",
     "FILE_NAMES",
     "LEGEND_GID",
+    "LIMITS_GID",
     "STATE_LABELS",
     "disturbance_figure",
+    "figure_stems",
     "footprints_figure",
     "has_disturbance",
     "increments_figure",
@@ -50,11 +55,12 @@ __all__ = [
     "run_styles",
     "states_figure",
     "target_frame_force",
+    "thrusts_figure",
 ]
 
 STATE_LABELS = ("x [m]", "y [m]", r"$\psi$ [rad]", "u [m/s]", "v [m/s]", "r [rad/s]")
-#: the file stems of Figs. 1-3, and of Fig. 4 (under an external force)
-STEMS = ("fig1_footprints", "fig2_states", "fig3_increments")
+#: the file stems of Figs. 1-3 and 5, and of Fig. 4 (under an external force)
+STEMS = ("fig1_footprints", "fig2_states", "fig3_increments", "fig5_thrusts")
 DISTURBANCE_STEM = "fig4_disturbance"
 FILE_NAMES = tuple(f"{s}.png" for s in STEMS)  # the files of the default format
 DISTURBANCE_FILE = f"{DISTURBANCE_STEM}.png"
@@ -187,23 +193,30 @@ def disturbance_figure(runs: Sequence[Trajectory], style: str | FigureStyle = "d
     -------
     Figure
         Three axes (X, Y, N): w of each run in gray, w_hat of each run that estimates it;
-        the legend under them.
+        the legend under them. Each axis spans its data and zero, so that a constant force
+        is a line at its height (a current's 50 N, not a flat line across a 48-52 N
+        axis), and a constant w is labelled with its value (gid ``w-value``).
     """
     check_runs(runs)
     with drawing(style, (9.0, 6.5), 4.2, 4.4) as (fig, look):
         axes = fig.subplots(3, 1, sharex=True)
         true = Line2D([], [], color="gray", lw=2.5, alpha=0.5, label="w (true)")
         handles = [true]
+        drawn: list[list[np.ndarray]] = [[], [], []]
         for traj, style_j in zip(runs, run_styles(runs), strict=True):
             t = traj.t[: len(traj.w)]
             w = target_frame_force(traj)
             for j, ax in enumerate(axes):
                 ax.plot(t, w[:, j], color="gray", lw=2.5, alpha=0.5, gid="w")
+                drawn[j].append(w[:, j])
                 if np.any(traj.w_hat):
                     ax.plot(t, traj.w_hat[:, j], lw=1.2, label=rf"{traj.name} $\hat w$", **style_j)
+                    drawn[j].append(np.asarray(traj.w_hat[:, j]))
             if np.any(traj.w_hat):
                 handles.append(axes[0].get_lines()[-1])
-        for ax, label in zip(axes, FORCE_LABELS, strict=True):
+        for j, (ax, label) in enumerate(zip(axes, FORCE_LABELS, strict=True)):
+            include_zero(ax, drawn[j])
+            _label_constants(ax, runs, j, label.split("[")[1].rstrip("]"), look)
             ax.set_ylabel(label)
             ax.grid(True, alpha=0.3)
         axes[-1].set_xlabel("t [s]")
@@ -211,6 +224,40 @@ def disturbance_figure(runs: Sequence[Trajectory], style: str | FigureStyle = "d
         if look.titles:
             fig.suptitle("External force and its estimates (target frame)")
     return fig
+
+
+def _label_constants(
+    ax: Axes, runs: Sequence[Trajectory], j: int, unit: str, look: FigureStyle
+) -> None:
+    """Write the value of each distinct constant, non-zero component j of the runs' w by
+    its line, at the right end, on the side of zero (gid ``w-value``)."""
+    seen: list[float] = []
+    for traj in runs:
+        w = target_frame_force(traj)[:, j]
+        if not len(w) or not np.allclose(w, w[0], rtol=1e-6, atol=1e-9) or w[0] == 0:
+            continue
+        if any(np.isclose(w[0], v) for v in seen):
+            continue
+        seen.append(float(w[0]))
+        ax.annotate(
+            f"{w[0]:.4g} {unit}",
+            (float(traj.t[len(w) - 1]), float(w[0])),
+            xytext=(-2, -3 if w[0] > 0 else 3),  # on the side of zero: inside the axes
+            textcoords="offset points",
+            ha="right",
+            va="top" if w[0] > 0 else "bottom",
+            fontsize=look.small,
+            gid="w-value",
+        )
+
+
+def figure_stems(runs: Sequence[Trajectory]) -> list[str]:
+    """The file stems :func:`plot_runs` writes for ``runs``, in its order: Figs. 1-3, Fig. 4
+    when a run has an external force or an estimate of one, Fig. 5."""
+    stems = list(STEMS)
+    if has_disturbance(runs):
+        stems.insert(3, DISTURBANCE_STEM)
+    return stems
 
 
 def plot_runs(
@@ -221,7 +268,7 @@ def plot_runs(
     dpi: int | None = None,
     style: str = "default",
 ) -> list[Path]:
-    """Write the three figures (four under a disturbance), once per format.
+    """Write the four figures (five under a disturbance), once per format.
 
     Parameters
     ----------
@@ -241,9 +288,9 @@ def plot_runs(
     Returns
     -------
     list of Path
-        ``fig1_footprints``, ``fig2_states``, ``fig3_increments`` in out_dir, and
-        ``fig4_disturbance`` when a run has an external force or an estimate; for each,
-        one file per format, in the order of ``formats``.
+        ``fig1_footprints``, ``fig2_states``, ``fig3_increments``, ``fig4_disturbance``
+        when a run has an external force or an estimate, and ``fig5_thrusts``, in out_dir
+        (:func:`figure_stems`); for each, one file per format, in the order of ``formats``.
 
     Raises
     ------
@@ -254,10 +301,14 @@ def plot_runs(
     """
     options = FigureOptions(tuple(formats), dpi, style)
     check_runs(runs)
-    makers = [*zip((footprints_figure, states_figure, increments_figure), STEMS, strict=True)]
-    if has_disturbance(runs):
-        makers.append((disturbance_figure, DISTURBANCE_STEM))
+    makers = {
+        "fig1_footprints": footprints_figure,
+        "fig2_states": states_figure,
+        "fig3_increments": increments_figure,
+        DISTURBANCE_STEM: disturbance_figure,
+        "fig5_thrusts": thrusts_figure,
+    }
     paths: list[Path] = []
-    for make, stem in makers:
-        paths += save_figure(make(runs, options.look), Path(out_dir), stem, options)
+    for stem in figure_stems(runs):
+        paths += save_figure(makers[stem](runs, options.look), Path(out_dir), stem, options)
     return paths

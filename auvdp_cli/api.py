@@ -259,8 +259,8 @@ def sweep_scenario(
     ``grids`` and ``zips`` are ``KEY=V1,V2,...`` items adding to (or replacing keys of) the
     scenario's ``sweep:`` section. Finished points (files in ``out_dir/runs``) are not run
     again. A folder holding another study is refused unless ``force``, which starts it
-    afresh. ``notify`` gets one line on what is left to do. ``figures``: the formats, dpi
-    and style of the figures (default PNG).
+    afresh. ``notify`` gets one line on what is left to do. ``figures``: the formats, dpi,
+    style, axis labels and tick format of the figures (default PNG).
     """
     axes, points = plan_sweep(scenario, grids, zips)
     out = output_folder(out_dir)
@@ -277,7 +277,7 @@ def sweep_scenario(
     if plots:
         from auvdp_cli.viz.sweep_figures import plot_sweep
 
-        plot_sweep(rows, axes, out, **(figures or FigureOptions()).keywords())
+        plot_sweep(rows, axes, out, **(figures or FigureOptions()).sweep_keywords())
     return rows
 
 
@@ -317,7 +317,8 @@ def sweep_notes(
 
 def redraw(path: str | Path, figures: FigureOptions | None = None) -> list[tuple[Path, list[Path]]]:
     """Redraw the figures of every run folder and sweep folder at or below ``path``, from
-    the stored files alone, as ``figures`` says (formats, dpi, style; default PNG); returns
+    the stored files alone, as ``figures`` says (formats, dpi, style; the sweep figures'
+    axis labels and tick format; default PNG); returns
     each folder with the files written. A run folder's legend order is that of its
     ``summary.csv`` (the order ``auvdp run`` drew), then by file name."""
     from auvdp_cli.viz.figures import plot_runs
@@ -331,11 +332,12 @@ def redraw(path: str | Path, figures: FigureOptions | None = None) -> list[tuple
     folders = sorted({p.parent for p in root.rglob("*.h5")} - inside)
     if not folders and not sweeps:
         raise AuvdpError(f"{root}: no run files (*.h5) in it or below it")
-    keywords = (figures or FigureOptions()).keywords()
+    options = figures or FigureOptions()
+    keywords = options.keywords()
     done = [(f, plot_runs(read_runs(f, folder_order(f)), f, **keywords)) for f in folders]
     for folder in sweeps:
         axes, rows = load_sweep(folder)
-        done.append((folder, plot_sweep(rows, axes, folder, **keywords)))
+        done.append((folder, plot_sweep(rows, axes, folder, **options.sweep_keywords())))
     return done
 
 

@@ -300,6 +300,23 @@ def test_bad_figure_options_are_refused_before_any_work(
     assert not out.exists()
 
 
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--label", "limits.du_max"], "--label: 'limits.du_max' is not KEY=TEXT"),
+        (["--tick-format", ".2q"], "--tick-format: '.2q' is not a format spec for numbers"),
+    ],
+)
+def test_bad_sweep_figure_options_are_refused_before_any_work(
+    run_folder: Path, tmp_path: Path, args: list[str], message: str
+) -> None:
+    assert_clean_error(invoke("plot", run_folder, *args), message)
+    assert sorted(p.name for p in run_folder.iterdir()) == ["inmpc.h5", "pd.h5"]
+    out = tmp_path / "never"
+    assert_clean_error(invoke("sweep", CONFIGS / "paper-sweep.yaml", "--out", out, *args), message)
+    assert not out.exists()
+
+
 def test_run_and_plot_draw_the_runs_in_the_config_order(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

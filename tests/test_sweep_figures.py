@@ -219,7 +219,7 @@ def test_three_axes_draw_the_first_two_and_mark_any_point() -> None:
     fig = sweep_figure(rows, [KP, DU, KD], "settling_time", "settling time [s]")
     assert cells_of(with_gid(fig, VIOLATION_GID)) == {(1, 0), (0, 1), (1, 1)}
     assert with_gid(fig, NOT_OK_GID) == []  # a missing kd point does not undo the cell
-    assert fig.get_suptitle() == "settling time [s] (mean over auxiliary.kd)"
+    assert fig.get_suptitle() == "settling time [s] (mean over $k_{d}$)"
 
 
 # --- the lines -----------------------------------------------------------------------

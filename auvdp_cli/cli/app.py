@@ -23,11 +23,13 @@ from auvdp_cli.cli.command import (
     DpiOpt,
     FormatOpt,
     JsonOpt,
+    LabelOpt,
     OnlyOpt,
     PlotsOpt,
     QuietOpt,
     SetOpt,
     StyleOpt,
+    TickFormatOpt,
     VerboseOpt,
     group,
 )
@@ -213,13 +215,15 @@ def sweep(
     formats: FormatOpt = None,
     dpi: DpiOpt = None,
     style: StyleOpt = "default",
+    labels: LabelOpt = None,
+    tick_format: TickFormatOpt = None,
     as_json: JsonOpt = False,
     quiet: QuietOpt = False,
     verbose: VerboseOpt = False,
 ) -> None:
     """Run a parameter study: every point of the grids for every controller, resumable."""
     with session(quiet, verbose, as_json) as (output, seconds):
-        figure_options = FigureOptions.from_cli(formats, dpi, style)
+        figure_options = FigureOptions.from_cli(formats, dpi, style, labels, tick_format)
         with phase(seconds, "imports"):
             from auvdp_cli import api
         with phase(seconds, "scenario, plan and conditions"):
@@ -423,12 +427,14 @@ def plot(
     formats: FormatOpt = None,
     dpi: DpiOpt = None,
     style: StyleOpt = "default",
+    labels: LabelOpt = None,
+    tick_format: TickFormatOpt = None,
     quiet: QuietOpt = False,
     verbose: VerboseOpt = False,
 ) -> None:
     """Redraw the figures of run and sweep folders from their HDF5 files alone."""
     with session(quiet, verbose) as (output, seconds):
-        figure_options = FigureOptions.from_cli(formats, dpi, style)
+        figure_options = FigureOptions.from_cli(formats, dpi, style, labels, tick_format)
         with phase(seconds, "imports"):
             from auvdp_cli import api
         with phase(seconds, "figures"):

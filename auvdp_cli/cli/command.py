@@ -112,6 +112,25 @@ StyleOpt = Annotated[
         help="Figure look: default, paper (3.5 in, one column) or paper-wide (7 in).",
     ),
 ]
+LabelOpt = Annotated[
+    Optional[list[str]],
+    typer.Option(
+        "--label",
+        metavar="KEY=TEXT",
+        help="Axis label of a swept key in the sweep figures, e.g. "
+        "'limits.du_max=du_max (N)' (repeatable); default: the schema's, e.g. Δu_max [N].",
+        show_default=False,
+    ),
+]
+TickFormatOpt = Annotated[
+    Optional[str],
+    typer.Option(
+        "--tick-format",
+        metavar="SPEC",
+        help="Format spec of the swept values' ticks in the sweep figures, e.g. .1f or .3g.",
+        show_default="4 significant digits",
+    ),
+]
 QuietOpt = Annotated[
     bool, typer.Option("--quiet", "-q", help="Print only warnings and errors (on stderr).")
 ]

@@ -30,14 +30,16 @@ class INMPCSpec(NMPCSpec):
         description="`inmpc`: problem (19), forces as decision variables with the "
         "incremental input constraints"
     )
-    H: Positive = Field(200.0, description="bound of (19d), ||f(x, tau)||_inf <= H")
+    H: Positive = Field(200.0, title="H", description="bound of (19d), ||f(x, tau)||_inf <= H")
     tau_max: Positive | None = Field(
         None,
+        title="τ_max [N]",
         description="|tau_i| <= tau_max (19c); none: u_max / ||B+||_inf (318.1 with the "
         "default limits), eq. (11), following the limits",
     )
     dtau_max: Positive | None = Field(
         None,
+        title="Δτ_max [N]",
         description="|tau_i(t_k) - tau_i(t_k-1)| <= dtau_max (19e); none: du_max / "
         "(2 ||B+||_inf) (31.8 with the default limits), the first term of (21), following "
         "the limits",

@@ -64,7 +64,10 @@ class Prediction(Record):
         "rk4", description="the NMPC's own discretization of (3): `rk4` or `euler`"
     )
     substeps: int = Field(
-        1, ge=1, description="integration steps of the prediction per sampling period"
+        1,
+        ge=1,
+        title="prediction substeps",
+        description="integration steps of the prediction per sampling period",
     )
 
 
@@ -75,7 +78,9 @@ class NMPCSpec(ControllerSpec):
         description="`nmpc`: problem (4), thrusts as decision variables, |u_i| <= u_max, "
         "contraction (4d)"
     )
-    horizon: int = Field(5, ge=1, description="prediction horizon N, samples; the horizon T = N dt")
+    horizon: int = Field(
+        5, ge=1, title="N", description="prediction horizon N, samples; the horizon T = N dt"
+    )
     Q: Q6 = Field([1e4, 1e4, 1e2, 1e1, 1e1, 1e1], description="6x6 state weight (the paper's)")
     R: R3 = Field(
         [5e-3, 5e-3, 5e-2],
@@ -87,6 +92,7 @@ class NMPCSpec(ControllerSpec):
     )
     R_delta: R3Semi | None = Field(
         None,
+        title="R_Δ",
         description="rate weight: adds dt sum_k |tau_k - tau_k-1|^2 to the cost, over the "
         "horizon, with tau_-1 the force applied at the previous sample (3 diagonal entries or "
         "3x3, may be zero); a remedy for chattering that changes no constraint and no "
@@ -124,6 +130,7 @@ class NMPCSpec(ControllerSpec):
     )
     max_solve_time: Positive | None = Field(
         None,
+        title="max solve time [s]",
         description="time budget of a step, s: a solve that takes longer is not applied; the "
         "step applies the auxiliary law and is logged as a fallback",
     )

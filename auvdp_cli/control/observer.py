@@ -43,10 +43,14 @@ class DisturbanceEstimate(Record):
     and h(x) for offset-free DP (see auvdp_cli/control/observer.py)."""
 
     gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = Field(
-        0.2, description="observer gain L in (0, 1]; 1: a constant force in one sample"
+        0.2,
+        title="observer gain L",
+        description="observer gain L in (0, 1]; 1: a constant force in one sample",
     )
     limit: Positive | None = Field(
-        None, description="clamps each component, |w_hat_i| <= limit, N and N m; none: no clamp"
+        None,
+        title="w_hat limit [N]",
+        description="clamps each component, |w_hat_i| <= limit, N and N m; none: no clamp",
     )
 
 

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
+from pydantic.fields import FieldInfo
 
 from auvdp_cli.errors import did_you_mean
 from auvdp_cli.scenario import kinds
@@ -42,6 +43,49 @@ def model_at(path: Sequence[Any], data: dict[str, Any]) -> type[BaseModel] | Non
         model, listed = _record_of(field.annotation) if field else (None, False)
         i += 2 if listed else 1  # a list of records: the next part is an entry's index
     return model
+
+
+def field_at(key: str, kinds_of: dict[str, str] | None = None) -> tuple[FieldInfo, str] | None:
+    """The field a dotted key names, and the list indices that follow it (``"[0]"``), or
+    None for a key no record knows.
+
+    A controller entry (``controllers.<entry>.<key>``) is looked up in its kind's Spec:
+    ``kinds_of`` maps entry names to kinds; an entry that is not in it is taken for a kind's
+    name, else the first installed kind whose Spec has the key answers. An index names an
+    entry of a list of records (``disturbance.waves.0.period``) or, after the field, an
+    element of its value (``x0.2``: ``("x0" field, "[2]")``).
+    """
+    parts = key.split(".")
+    if parts[0] == "controllers":
+        if len(parts) < 3:
+            return None
+        kind = (kinds_of or {}).get(parts[1], parts[1])
+        candidates = [kind] if kind in kinds.names() else kinds.names()
+        for name in candidates:
+            try:
+                found = _field_in(kinds.spec_of(name), parts[2:])
+            except kinds.KindError:
+                continue
+            if found is not None:
+                return found
+        return None
+    return _field_in(Scenario, parts)
+
+
+def _field_in(model: type[BaseModel], parts: list[str]) -> tuple[FieldInfo, str] | None:
+    i = 0
+    while i < len(parts):
+        field = model.model_fields.get(parts[i])
+        if field is None:
+            return None
+        record, listed = _record_of(field.annotation)
+        rest = parts[i + 1 :]
+        if record is None or not rest:
+            indices = "".join(f"[{p}]" for p in rest if p.isdigit())
+            return (field, indices) if len(indices) == sum(len(p) + 2 for p in rest) else None
+        model = record
+        i += 2 if listed else 1
+    return None
 
 
 def _record_of(annotation: Any, listed: bool = False) -> tuple[type[BaseModel] | None, bool]:

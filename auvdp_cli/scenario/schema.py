@@ -50,15 +50,21 @@ class Auxiliary(Record):
     """The auxiliary PD law (5), shared by the PD baseline and the NMPCs' h(x); with
     ``ki`` > 0 it gains an integral term (the PID-type law of the paper's abstract)."""
 
-    kp: Gain = Field(10.0, description="K_p of (5): a number (times I) or 3 diagonal entries")
-    kd: Gain = Field(10.0, description="K_d of (5): a number (times I) or 3 diagonal entries")
+    kp: Gain = Field(
+        10.0, title="k_p", description="K_p of (5): a number (times I) or 3 diagonal entries"
+    )
+    kd: Gain = Field(
+        10.0, title="k_d", description="K_d of (5): a number (times I) or 3 diagonal entries"
+    )
     ki: Union[Ki, Annotated[list[Ki], Field(min_length=3, max_length=3)]] = Field(
         0.0,
+        title="k_i",
         description="integral gain K_i of the PID-type law: a number or 3 diagonal entries "
         "(0: the paper's PD law)",
     )
     integral_limit: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
         100.0,
+        title="integral limit [N]",
         description="anti-windup clamp of the integral term, |K_i zeta| <= limit per axis, "
         "N and N m",
     )
@@ -69,16 +75,19 @@ class Limits(Record):
 
     u_max: PerThruster = Field(
         500.0,
+        title="u_max [N]",
         description="u_i <= u_max, N (4c): a number for every thruster or one per thruster",
     )
     u_min: list[Finite] | None = Field(
         None,
+        title="u_min [N]",
         description="u_min_i <= u_i, N, one negative number per thruster (asymmetric "
         "thrusters such as the T200); none: -u_max. The paper's symmetric theory uses the "
         "inner box |u_i| <= min(u_max, -u_min)",
     )
     du_max: Positive = Field(
         100.0,
+        title="Δu_max [N]",
         description="|u_i(t_k) - u_i(t_k-1)| <= du_max, N (18); imposed by `inmpc` only, "
         "measured for all",
     )
@@ -91,26 +100,33 @@ class Mismatch(Record):
 
     M: Scale3 = Field(
         1.0,
+        title="inertia factor",
         description="factor on the plant's inertia (with added mass): a number or 3 (surge, "
         "sway, yaw); the controllers keep the nominal model",
     )
     linear_damping: Scale3 = Field(
         1.0,
+        title="linear damping factor",
         description="factor on the plant's linear damping: a number or 3 (surge, sway, yaw)",
     )
     quadratic_damping: Scale3 = Field(
         1.0,
+        title="quadratic damping factor",
         description="factor on the plant's quadratic damping: a number or 3 (surge, sway, yaw)",
     )
     B: ScaleM = Field(
-        1.0, description="factors on the plant's thrust columns: a number or one per thruster"
+        1.0,
+        title="thrust factor",
+        description="factors on the plant's thrust columns: a number or one per thruster",
     )
 
 
 class Plant(Record):
     """The simulated plant: (3) integrated with RK4 under a zero-order hold."""
 
-    substeps: int = Field(20, ge=1, description="RK4 steps of the plant per sampling period")
+    substeps: int = Field(
+        20, ge=1, title="plant substeps", description="RK4 steps of the plant per sampling period"
+    )
     mismatch: Mismatch = Field(
         Mismatch(),
         description="the plant's model against the controllers' (the scenario's vehicle); all "
@@ -121,8 +137,10 @@ class Plant(Record):
 class Wave(Record):
     """One sinusoid of a slowly varying force: amplitude * sin(2 pi t / period + phase)."""
 
-    amplitude: Vec3 = Field(description="amplitude of the sinusoid, N, N, N m")
-    period: Positive = Field(description="period of the sinusoid, s")
+    amplitude: Vec3 = Field(
+        title="wave amplitude [N, N, N m]", description="amplitude of the sinusoid, N, N, N m"
+    )
+    period: Positive = Field(title="wave period [s]", description="period of the sinusoid, s")
     phase: Finite = Field(0.0, description="phase of the sinusoid, rad")
 
 
@@ -136,7 +154,9 @@ class Disturbance(Record):
         "frame, rotated into the body at each sample) or `body`",
     )
     constant: Vec3 = Field(
-        [0.0, 0.0, 0.0], description="a constant force (an ocean-current load), N, N, N m"
+        [0.0, 0.0, 0.0],
+        title="constant force [N, N, N m]",
+        description="a constant force (an ocean-current load), N, N, N m",
     )
     waves: list[Wave] = Field(
         default_factory=list,
@@ -165,9 +185,12 @@ class Fault(Record):
     """Thruster ``thruster`` (1..m) delivers ``capacity`` times its command from ``start``."""
 
     thruster: int = Field(ge=1, description="the faulty thruster, 1..m (the vehicle's B column)")
-    start: NonNegative = Field(0.0, description="time from which the fault acts, s")
+    start: NonNegative = Field(
+        0.0, title="fault start [s]", description="time from which the fault acts, s"
+    )
     capacity: Annotated[float, Field(ge=0, le=1)] = Field(
         0.0,
+        title="thruster capacity",
         description="the thruster delivers capacity x its command from `start`, 0..1 (0: dead)",
     )
 
@@ -175,8 +198,12 @@ class Fault(Record):
 class Metrics(Record):
     """Tolerances of the settling time."""
 
-    settle_position: Positive = Field(0.1, description="settling tolerance of the position, m")
-    settle_heading: Positive = Field(0.05, description="settling tolerance of the heading, rad")
+    settle_position: Positive = Field(
+        0.1, title="position tolerance [m]", description="settling tolerance of the position, m"
+    )
+    settle_heading: Positive = Field(
+        0.05, title="heading tolerance [rad]", description="settling tolerance of the heading, rad"
+    )
     steady_window: Positive = Field(
         10.0,
         description="`steady_state_error` is the mean position error over the last this many "
@@ -259,7 +286,7 @@ class Scenario(Record):
     name: SafeName = Field(
         description="experiment name, also the default output folder (letters, digits, `_ - .`)"
     )
-    duration: Positive = Field(description="simulated time, s")
+    duration: Positive = Field(title="duration [s]", description="simulated time, s")
     run_timeout: Positive | None = Field(
         3600.0,
         description="wall-clock limit of each closed-loop run, s, from the controller's reset "
@@ -267,10 +294,13 @@ class Scenario(Record):
         "and keeps its samples, and the next run starts; null: no limit. Enforced where the "
         "run is in a process's main thread (not in a Dask worker's threads)",
     )
-    dt: Positive = Field(description="sampling period delta, s (zero-order hold on the command)")
+    dt: Positive = Field(
+        title="δ [s]", description="sampling period delta, s (zero-order hold on the command)"
+    )
     x0: Annotated[list[Finite], Field(min_length=6, max_length=6)] = Field(
+        title="x_0",
         description="initial state [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s), "
-        "inertial frame"
+        "inertial frame",
     )
     target: Annotated[list[Finite], Field(min_length=3, max_length=3)] = Field(
         [0.0, 0.0, 0.0],

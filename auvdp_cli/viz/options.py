@@ -139,20 +139,27 @@ class FigureOptions:
         style's (150, 300 for the paper looks).
     style : str
         A name of :data:`STYLES`.
+    labels : tuple of (str, str)
+        (swept key, axis label) pairs of the sweep figures (``--label KEY=TEXT``).
+    tick_format : str or None
+        A format spec for the swept values' tick texts (``--tick-format``); None: compact.
 
     Raises
     ------
     ConfigError
         One problem per bad value: an unknown format or style, no format, a dpi outside
-        :data:`DPI_RANGE`.
+        :data:`DPI_RANGE`, a tick format that formats no number.
     """
 
     formats: tuple[str, ...] = ("png",)
     dpi: int | None = None
     style: str = "default"
+    labels: tuple[tuple[str, str], ...] = ()
+    tick_format: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "formats", tuple(dict.fromkeys(self.formats)))
+        object.__setattr__(self, "labels", tuple(self.labels))
         problems = [("formats", _unknown("format", f, FORMATS)) for f in self.formats]
         problems += [] if self.formats else [("formats", f"none given; use {_list(FORMATS)}")]
         low, high = DPI_RANGE
@@ -161,6 +168,8 @@ class FigureOptions:
             problems.append(("dpi", f"{self.dpi!r} is not a whole number from {low} to {high}"))
         if self.style not in STYLES:
             problems.append(("style", _unknown("style", self.style, STYLES)))
+        if self.tick_format is not None:
+            problems.append(("tick_format", tick_format_problem(self.tick_format)))
         problems = [(key, msg) for key, msg in problems if msg]
         if problems:
             raise ConfigError(problems)
@@ -176,21 +185,71 @@ class FigureOptions:
         return self.dpi if self.dpi is not None else self.look.dpi
 
     def keywords(self) -> dict[str, Any]:
-        """``formats``, ``dpi`` and ``style``: the keywords of ``plot_runs`` and
-        ``plot_sweep``."""
+        """``formats``, ``dpi`` and ``style``: the keywords of ``plot_runs``."""
         return {"formats": self.formats, "dpi": self.dpi, "style": self.style}
+
+    def sweep_keywords(self) -> dict[str, Any]:
+        """:meth:`keywords`, ``labels`` and ``tick_format``: those of ``plot_sweep``."""
+        return self.keywords() | {"labels": dict(self.labels), "tick_format": self.tick_format}
 
     @classmethod
     def from_cli(
-        cls, formats: Sequence[str] | None, dpi: int | None, style: str | None
+        cls,
+        formats: Sequence[str] | None,
+        dpi: int | None,
+        style: str | None,
+        labels: Sequence[str] | None = None,
+        tick_format: str | None = None,
     ) -> FigureOptions:
-        """The options of ``--format`` (repeatable, each comma-separated), ``--dpi`` and
-        ``--style``; problems are named by the options."""
+        """The options of ``--format`` (repeatable, each comma-separated), ``--dpi``,
+        ``--style``, ``--label KEY=TEXT`` (repeatable) and ``--tick-format``; problems are
+        named by the options."""
+        pairs = [split_label(item) for item in labels or []]
+        bad = [
+            ("--label", f"{item!r} is not KEY=TEXT")
+            for item, p in zip(labels or [], pairs, strict=True)
+            if p is None
+        ]
         try:
-            return cls(split_formats(formats or ["png"]), dpi, style or "default")
+            options = cls(
+                split_formats(formats or ["png"]),
+                dpi,
+                style or "default",
+                tuple(p for p in pairs if p is not None),
+                tick_format,
+            )
         except ConfigError as exc:
-            flags = {"formats": "--format", "dpi": "--dpi", "style": "--style"}
-            raise ConfigError([(flags[key], msg) for key, msg in exc.problems]) from None
+            flags = {
+                "formats": "--format",
+                "dpi": "--dpi",
+                "style": "--style",
+                "tick_format": "--tick-format",
+            }
+            bad = [(flags[key], msg) for key, msg in exc.problems] + bad
+        if bad:
+            raise ConfigError(bad) from None
+        return options
+
+
+def split_label(item: str) -> tuple[str, str] | None:
+    """``"limits.du_max=Δu (N)"`` -> ``("limits.du_max", "Δu (N)")``, split at the first
+    ``=`` that is not the `` = `` joining a zip group's keys (``"auxiliary.kp =
+    auxiliary.kd=gains"``); None without a key or an ``=``."""
+    for i, char in enumerate(item):
+        if char == "=" and item[i - 1 : i + 2] != " = ":
+            key = item[:i].strip()
+            return (key, item[i + 1 :]) if key else None
+    return None
+
+
+def tick_format_problem(spec: str) -> str:
+    """'' if ``spec`` is a format spec for numbers (``.1f``, ``.3g``), else why not."""
+    try:
+        format(1.5, spec)
+        format(2, spec)
+    except (ValueError, TypeError) as exc:
+        return f"{spec!r} is not a format spec for numbers ({exc}); e.g. '.1f' or '.3g'"
+    return ""
 
 
 def split_formats(values: Iterable[str]) -> tuple[str, ...]:

@@ -25,22 +25,25 @@ colour bar and the panels say so. Figures are pyplot-free Agg
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import matplotlib as mpl
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
+from auvdp_cli.errors import ConfigError
 from auvdp_cli.study.grid import Axis
-from auvdp_cli.viz.options import FigureOptions, FigureStyle, get_style
+from auvdp_cli.viz.labels import axis_label, tick_texts
+from auvdp_cli.viz.options import FigureOptions, FigureStyle, get_style, tick_format_problem
 from auvdp_cli.viz.output import new_figure, save_figure, styled
 from auvdp_cli.viz.sweep_cells import Cell, axis_values, entry_names, point_cell, sweep_cells
-from auvdp_cli.viz.sweep_lines import lines_figure
+from auvdp_cli.viz.sweep_lines import Words, lines_figure, slant_crowded_ticks
 from auvdp_cli.viz.sweep_marks import (
     COLORBAR_GID,
     LEGEND_GID,
@@ -89,6 +92,8 @@ def plot_sweep(
     formats: Sequence[str] = ("png",),
     dpi: int | None = None,
     style: str = "default",
+    labels: Mapping[str, str] | None = None,
+    tick_format: str | None = None,
 ) -> list[Path]:
     """Draw ``sweep_<metric>`` for each metric of :data:`SWEEP_METRICS`, once per format.
 
@@ -109,6 +114,10 @@ def plot_sweep(
     style : str
         ``default``, ``paper`` (single column, 3.5 in) or ``paper-wide`` (double column,
         7 in).
+    labels : mapping, optional
+        Swept key -> its axis label, as drawn (see :func:`sweep_figure`).
+    tick_format : str, optional
+        A format spec for the swept values' tick texts (see :func:`sweep_figure`).
 
     Returns
     -------
@@ -119,14 +128,17 @@ def plot_sweep(
     Raises
     ------
     ConfigError
-        For an unknown format or style, or a dpi out of range (nothing is written).
+        For an unknown format or style, a dpi out of range or a tick format that formats
+        no number (nothing is written).
     """
-    options = FigureOptions(tuple(formats), dpi, style)
+    options = FigureOptions(tuple(formats), dpi, style, tuple((labels or {}).items()), tick_format)
     if not axes or not rows:
         return []
     written = []
     for metric, label in SWEEP_METRICS.items():
-        fig = sweep_figure(rows, axes, metric, label, style=options.look)
+        fig = sweep_figure(
+            rows, axes, metric, label, options.look, labels=labels, tick_format=tick_format
+        )
         written += save_figure(fig, Path(out_dir), f"sweep_{metric}", options)
     return written
 
@@ -137,6 +149,9 @@ def sweep_figure(
     metric: str,
     label: str,
     style: str | FigureStyle = "default",
+    *,
+    labels: Mapping[str, str] | None = None,
+    tick_format: str | None = None,
 ) -> Figure:
     """The figure of one metric: heatmaps over two or more axes, lines over one.
 
@@ -152,6 +167,13 @@ def sweep_figure(
         Its axis label.
     style : str or FigureStyle
         A look of :data:`auvdp_cli.viz.options.STYLES`.
+    labels : mapping, optional
+        Swept key (or a zip group's keys joined by ``" = "``) -> its axis label, drawn as
+        given; the others are named by the schema (``limits.du_max``: Δu_max [N]), or by
+        their key if it does not know them (:mod:`auvdp_cli.viz.labels`).
+    tick_format : str, optional
+        A format spec for the swept values' tick texts (``".1f"``); default: 4
+        significant digits, more where two values would read the same.
 
     Returns
     -------
@@ -163,7 +185,8 @@ def sweep_figure(
         ``Δu`` or contraction), a grey hatch one where some run did not end ``"ok"``
         (failed, diverged or not run), light grey a cell where a run ended ``"ok"`` without
         a value (``settling_time``: not settled; printed ``n.s.``), white one where no run
-        ended ``"ok"``; a legend under the panels says so. The panels are laid out in
+        ended ``"ok"``; a legend under the panels says so, of the marks that appear (none:
+        no legend). The ticks are the swept values in the grid's order. The panels are laid out in
         rows as the style's width allows; the paper looks have no figure title (the colour
         bar's label says what is averaged).
 
@@ -173,16 +196,23 @@ def sweep_figure(
         per controller entry), where an open circle of the line's colour also marks a not
         settled point (``settling_time``; "no value" for other metrics) and a ``!`` of the
         line's colour a point where some run did not end ``"ok"``; the legend under the
-        axes.
+        axes (the lines, and the marks that appear).
     """
     if not axes:
         raise ValueError("no swept axis to draw")
     look = get_style(style)
+    if tick_format is not None and (problem := tick_format_problem(tick_format)):
+        raise ConfigError([("tick_format", problem)])
+    kinds_of = {str(r["name"]): str(r.get("kind", r["name"])) for r in rows}
+    words = Words(
+        [axis_label(a, labels, kinds_of) for a in axes],
+        [tick_texts(axis_values(a), tick_format) for a in axes],
+    )
     with styled(look):
         if len(axes) >= 2:
-            fig = _heatmaps(rows, axes, metric, label, look)
+            fig = _heatmaps(rows, axes, metric, label, look, words)
         else:
-            fig = lines_figure(rows, axes[0], metric, label, look)
+            fig = lines_figure(rows, axes[0], metric, label, look, words)
     return fig
 
 
@@ -201,6 +231,7 @@ def _heatmaps(
     metric: str,
     label: str,
     look: FigureStyle,
+    words: Words,
 ) -> Figure:
     names = entry_names(rows)
     xs, ys = axis_values(axes[0]), axis_values(axes[1])
@@ -230,37 +261,63 @@ def _heatmaps(
         _mark_cells(ax, grids[name], (low, high), nan_text(metric), look)
         if not np.isfinite(values[name]).any():
             no_value_note(ax, metric, look)
-        ax.set_xticks(range(len(xs)), [str(x) for x in xs])
-        ax.set_yticks(range(len(ys)), [str(y) for y in ys])
-        ax.set_xlabel(axes[0].label)
+        ax.set_xticks(range(len(xs)), words.ticks[0])
+        ax.set_yticks(range(len(ys)), words.ticks[1])
+        ax.set_xlabel(words.labels[0])
         if ax.get_subplotspec().is_first_col():  # type: ignore[union-attr]
-            ax.set_ylabel(axes[1].label)
+            ax.set_ylabel(words.labels[1])
         ax.set_title(name)
-    further = f"mean over {', '.join(a.label for a in axes[2:])}" if axes[2:] else ""
+    further = f"mean over {', '.join(words.labels[2:])}" if axes[2:] else ""
     if finite and image is not None:
         bar_label = label if look.titles or not further else f"{label}, {further}"
         bar = fig.colorbar(image, ax=panels, label=bar_label)
         bar.ax.set_gid(COLORBAR_GID)
-    handles = [
-        Line2D([], [], linestyle="none", label=VIOLATION_LABEL, **violation_style(look)),
-        Patch(facecolor="white", edgecolor=NOT_OK_COLOUR, hatch=NOT_OK_HATCH, label=NOT_OK_LABEL),
-        Patch(facecolor=NOT_SETTLED_COLOUR, edgecolor="0.6", label=nan_meaning(metric)),
-        Patch(facecolor="white", edgecolor="0.6", label=NO_RUN_LABEL),
+    cells = [c for g in grids.values() for row in g for c in row]
+    marks: list[tuple[bool, Artist]] = [
+        (
+            any(c.violation for c in cells),
+            Line2D([], [], linestyle="none", label=VIOLATION_LABEL, **violation_style(look)),
+        ),
+        (
+            any(c.not_ok for c in cells),
+            Patch(
+                facecolor="white", edgecolor=NOT_OK_COLOUR, hatch=NOT_OK_HATCH, label=NOT_OK_LABEL
+            ),
+        ),
+        (
+            any(c.state == "not-settled" for c in cells),
+            Patch(facecolor=NOT_SETTLED_COLOUR, edgecolor="0.6", label=nan_meaning(metric)),
+        ),
+        (
+            any(c.state == "no-run" for c in cells),
+            Patch(facecolor="white", edgecolor="0.6", label=NO_RUN_LABEL),
+        ),
     ]
-    screen_cols = 2 if len(names) == 1 else 4
+    handles = [h for present, h in marks if present]
+    if handles:
+        _marks_legend(fig, handles, len(names), look)
+    if look.titles:
+        fig.suptitle(label + (f" ({further})" if further else ""))
+    slant_crowded_ticks(fig, panels)
+    return fig
+
+
+def _marks_legend(fig: Figure, handles: list[Artist], panels: int, look: FigureStyle) -> None:
+    """The legend of the marks, under the panels."""
+    screen_cols = 2 if panels == 1 else 4
     legend = fig.legend(
         handles=handles,
         loc="outside lower center",
-        ncols=screen_cols if look.width is None else (1 if look.column == "single" else 2),
+        ncols=min(
+            len(handles),
+            screen_cols if look.width is None else (1 if look.column == "single" else 2),
+        ),
         fontsize=look.small,
         frameon=False,
         handlelength=1.6,
         columnspacing=1.2,
     )
     legend.set_gid(LEGEND_GID)
-    if look.titles:
-        fig.suptitle(label + (f" ({further})" if further else ""))
-    return fig
 
 
 def _mark_cells(

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
+from itertools import pairwise
 from typing import Any
 
 from matplotlib.axes import Axes
@@ -33,13 +35,29 @@ from auvdp_cli.viz.sweep_marks import (
 )
 
 STRIP_BASE, STRIP_ROW = 0.035, 0.05  # the bottom strip, axes fractions
+MAX_VALUE_TICKS = 10  # a numeric axis of up to this many values has a tick at each
+
+
+@dataclass(frozen=True)
+class Words:
+    """The texts of a sweep figure's axes (:mod:`auvdp_cli.viz.labels`): a label per swept
+    axis and its values' tick texts, in the order of the axes and of their values."""
+
+    labels: list[str]
+    ticks: list[list[str]]
 
 
 def lines_figure(
-    rows: Sequence[dict[str, Any]], axis: Axis, metric: str, label: str, look: FigureStyle
+    rows: Sequence[dict[str, Any]],
+    axis: Axis,
+    metric: str,
+    label: str,
+    look: FigureStyle,
+    words: Words,
 ) -> Figure:
     """A line per controller entry of ``metric`` over ``axis``, with the marks; the
-    legend under the axes."""
+    legend under the axes: the lines, and the marks that appear. A numeric axis of up to
+    :data:`MAX_VALUE_TICKS` values has a tick at each, labelled as ``words`` says."""
     xs = axis_values(axis)
     fig = new_figure(look.figsize((6.4, 4.6), 3.4, 3.6), look)
     ax = fig.subplots()
@@ -47,8 +65,10 @@ def lines_figure(
     positions = [float(x) for x in xs] if numeric else [float(i) for i in range(len(xs))]
     names = entry_names(rows)
     any_value = in_strip = False
+    cells_of: list[list[Cell]] = []
     for k, name in enumerate(names):
         cells = [point_cell(rows, metric, {"name": name, axis.keys[0]: x}) for x in xs]
+        cells_of.append(cells)
         any_value = any_value or any(math.isfinite(c.value) for c in cells)
         (line,) = ax.plot(positions, [c.value for c in cells], marker="o", label=name)  # NaN: gap
         height = STRIP_BASE + STRIP_ROW * k  # this controller's row of the bottom strip
@@ -65,26 +85,57 @@ def lines_figure(
     if not any_value:
         no_value_note(ax, metric, look)
         ax.set_yticks([])
-    if not numeric:
-        ax.set_xticks(positions, [str(x) for x in xs])
-    ax.set(xlabel=axis.label, ylabel=label)
+    if not numeric or len(xs) <= MAX_VALUE_TICKS:
+        ax.set_xticks(positions, words.ticks[0])
+    ax.set(xlabel=words.labels[0], ylabel=label)
     ax.grid(alpha=0.3)
     handles, _ = ax.get_legend_handles_labels()
-    handles += [
-        Line2D([], [], linestyle="none", label=VIOLATION_LABEL, **violation_style(look)),
-        Line2D([], [], linestyle="none", marker=NOT_OK_MARKER, color="0.3", label=NOT_OK_LABEL),
-        Line2D(
-            [], [], linestyle="none", marker="o", mfc="none", mec="0.3", label=nan_meaning(metric)
+    cells = [c for entry in cells_of for c in entry]
+    marks = [
+        (
+            any(c.violation for c in cells),
+            Line2D([], [], linestyle="none", label=VIOLATION_LABEL, **violation_style(look)),
+        ),
+        (
+            any(c.not_ok for c in cells),
+            Line2D([], [], linestyle="none", marker=NOT_OK_MARKER, color="0.3", label=NOT_OK_LABEL),
+        ),
+        (
+            any(c.state == "not-settled" for c in cells),
+            Line2D(
+                [],
+                [],
+                linestyle="none",
+                marker="o",
+                mfc="none",
+                mec="0.3",
+                label=nan_meaning(metric),
+            ),
         ),
     ]
+    handles += [h for present, h in marks if present]
     fig.legend(
         handles=handles,
         loc="outside lower center",
-        ncols=1 if look.column == "single" else 2,
+        ncols=min(len(handles), 1 if look.column == "single" else 2),
         fontsize=look.small,
         frameon=False,
     ).set_gid(LEGEND_GID)
+    slant_crowded_ticks(fig, [ax])
     return fig
+
+
+def slant_crowded_ticks(fig: Figure, axes: Sequence[Axes]) -> None:
+    """Slant the x tick labels of each of ``axes`` whose labels would touch once the figure
+    is laid out (four values of 133.3 on a 1 in panel of the 3.5 in style)."""
+    fig.draw_without_rendering()
+    for ax in axes:
+        labels = [t for t in ax.get_xticklabels() if t.get_text()]
+        boxes = [t.get_window_extent() for t in labels]
+        gap = 0.3 * float(labels[0].get_fontsize()) * fig.dpi / 72 if labels else 0.0  # px
+        if any(a.x1 + gap > b.x0 for a, b in pairwise(boxes)):
+            for text in labels:
+                text.set(rotation=40, ha="right", rotation_mode="anchor")
 
 
 def _mark_points(

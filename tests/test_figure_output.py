@@ -30,7 +30,7 @@ from auvdp_cli.viz.options import FigureOptions
 from tests.conftest import CONFIGS, DATA, ROOT
 
 DU_MAX = 100.0
-STEMS = ("fig1_footprints", "fig2_states", "fig3_increments")
+STEMS = ("fig1_footprints", "fig2_states", "fig3_increments", "fig5_thrusts")
 WIDTHS = {"paper": 3.5, "paper-wide": 7.0}
 KP = Axis(("auxiliary.kp",), ((5,), (10,)))
 DU = Axis(("limits.du_max",), ((50,), (100,)))
@@ -107,6 +107,7 @@ RUN_FIGURES: list[Callable[..., Figure]] = [
     figures.states_figure,
     figures.increments_figure,
     figures.disturbance_figure,
+    figures.thrusts_figure,
 ]
 
 
@@ -296,6 +297,23 @@ def test_bad_figure_options_are_refused_before_any_work(
     assert_clean_error(invoke("run", CONFIGS / "smoke.yaml", "--out", out, *args), message)
     sweep = ["sweep", CONFIGS / "paper-sweep.yaml", "--out", out]
     assert_clean_error(invoke(*sweep, *args), message)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--label", "limits.du_max"], "--label: 'limits.du_max' is not KEY=TEXT"),
+        (["--tick-format", ".2q"], "--tick-format: '.2q' is not a format spec for numbers"),
+    ],
+)
+def test_bad_sweep_figure_options_are_refused_before_any_work(
+    run_folder: Path, tmp_path: Path, args: list[str], message: str
+) -> None:
+    assert_clean_error(invoke("plot", run_folder, *args), message)
+    assert sorted(p.name for p in run_folder.iterdir()) == ["inmpc.h5", "pd.h5"]
+    out = tmp_path / "never"
+    assert_clean_error(invoke("sweep", CONFIGS / "paper-sweep.yaml", "--out", out, *args), message)
     assert not out.exists()
 
 

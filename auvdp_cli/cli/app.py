@@ -23,11 +23,13 @@ from auvdp_cli.cli.command import (
     DpiOpt,
     FormatOpt,
     JsonOpt,
+    LabelOpt,
     OnlyOpt,
     PlotsOpt,
     QuietOpt,
     SetOpt,
     StyleOpt,
+    TickFormatOpt,
     VerboseOpt,
     group,
 )
@@ -159,9 +161,9 @@ def run(
             )
         figures = ""
         if plots:
-            from auvdp_cli.viz.figures import has_disturbance
+            from auvdp_cli.viz.figures import figure_stems
 
-            figures = f" and {4 if has_disturbance(runs) else 3} figures"
+            figures = f" and {len(figure_stems(runs))} figures"
         output.closing(f"wrote {len(runs)} run files, summary.csv{figures} to {out_dir}/")
 
 
@@ -228,13 +230,15 @@ def sweep(
     formats: FormatOpt = None,
     dpi: DpiOpt = None,
     style: StyleOpt = "default",
+    labels: LabelOpt = None,
+    tick_format: TickFormatOpt = None,
     as_json: JsonOpt = False,
     quiet: QuietOpt = False,
     verbose: VerboseOpt = False,
 ) -> None:
     """Run a parameter study: every point of the grids for every controller, resumable."""
     with session(quiet, verbose, as_json) as (output, seconds):
-        figure_options = FigureOptions.from_cli(formats, dpi, style)
+        figure_options = FigureOptions.from_cli(formats, dpi, style, labels, tick_format)
         with phase(seconds, "imports"):
             from auvdp_cli import api
         with phase(seconds, "scenario, plan and conditions"):
@@ -460,12 +464,14 @@ def plot(
     formats: FormatOpt = None,
     dpi: DpiOpt = None,
     style: StyleOpt = "default",
+    labels: LabelOpt = None,
+    tick_format: TickFormatOpt = None,
     quiet: QuietOpt = False,
     verbose: VerboseOpt = False,
 ) -> None:
     """Redraw the figures of run and sweep folders from their HDF5 files alone."""
     with session(quiet, verbose) as (output, seconds):
-        figure_options = FigureOptions.from_cli(formats, dpi, style)
+        figure_options = FigureOptions.from_cli(formats, dpi, style, labels, tick_format)
         with phase(seconds, "imports"):
             from auvdp_cli import api
         with phase(seconds, "figures"):

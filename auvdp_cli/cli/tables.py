@@ -20,6 +20,9 @@ if TYPE_CHECKING:  # the tables are drawn after the work: no need to import it s
     from auvdp_cli.experiment.trajectory import Trajectory
 
 
+#: how the other keys move when dt or u_max does, in check's lines
+MOVED = "with the tuned keys moved too, within their bounds"
+
 def quantities_table(report: dict[str, Any]) -> Table:
     table = Table(title="derived quantities", box=box.SIMPLE_HEAD, pad_edge=False)
     table.add_column("quantity")
@@ -62,11 +65,13 @@ def fix_lines(fix: dict[str, Any], quantities: dict[str, float]) -> list[str]:
     for key, unit, current in (("dt", "s", "delta"), ("u_max", "N", "u_max")):
         limit = fix[f"{key}_limit"]
         if limit is None:
-            lines.append(f"  {key}: no value alone makes a joint fix exist (the tuned keys free)")
+            lines.append(
+                f"  {key}: no value alone makes a joint fix exist (with the tuned keys moved too, within their bounds)"
+            )
             continue
         word = "<=" if limit < quantities[current] else ">="
         lines.append(
-            f"  {key}: a joint fix exists for {key} {word} {limit:.4g} {unit} (the tuned keys free)"
+            f"  {key}: a joint fix exists for {key} {word} {limit:.4g} {unit} ({MOVED})"
         )
         if fix[key] is not None:
             lines += _change_lines(f"  at {key} = {fix[key]['after'][key]:g}", fix[key])

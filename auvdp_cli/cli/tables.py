@@ -23,6 +23,7 @@ if TYPE_CHECKING:  # the tables are drawn after the work: no need to import it s
 #: how the other keys move when dt or u_max does, in check's lines
 MOVED = "with the tuned keys moved too, within their bounds"
 
+
 def quantities_table(report: dict[str, Any]) -> Table:
     table = Table(title="derived quantities", box=box.SIMPLE_HEAD, pad_edge=False)
     table.add_column("quantity")
@@ -65,14 +66,10 @@ def fix_lines(fix: dict[str, Any], quantities: dict[str, float]) -> list[str]:
     for key, unit, current in (("dt", "s", "delta"), ("u_max", "N", "u_max")):
         limit = fix[f"{key}_limit"]
         if limit is None:
-            lines.append(
-                f"  {key}: no value alone makes a joint fix exist (with the tuned keys moved too, within their bounds)"
-            )
+            lines.append(f"  {key}: no value alone makes a joint fix exist ({MOVED})")
             continue
         word = "<=" if limit < quantities[current] else ">="
-        lines.append(
-            f"  {key}: a joint fix exists for {key} {word} {limit:.4g} {unit} ({MOVED})"
-        )
+        lines.append(f"  {key}: a joint fix exists for {key} {word} {limit:.4g} {unit} ({MOVED})")
         if fix[key] is not None:
             lines += _change_lines(f"  at {key} = {fix[key]['after'][key]:g}", fix[key])
     return [*lines, f"({fix['note']})"]

@@ -112,9 +112,10 @@ def test_readme_set_up_and_examples_work_as_written(tmp_path: Path) -> None:
     script = ["set -o pipefail"]
     for i, command in enumerate(commands):
         script += [
-            f"echo '@@ {i}' >&2",
+            f'echo "@@ {i} $(date +%s.%N)" >&2',
             f'{{ {command} ; }} || {{ echo "@@ failed {i} $?" >&2; exit 1; }}',
         ]
+    script.append(f'echo "@@ {len(commands)} $(date +%s.%N)" >&2')
     done = subprocess.run(
         ["bash", "-c", "\n".join(script)],
         cwd=clone,
@@ -132,3 +133,6 @@ def test_readme_set_up_and_examples_work_as_written(tmp_path: Path) -> None:
             f"README command {commands[i] if failed else '?'!r} failed (exit "
             f"{failed[2] if failed else done.returncode}) in a fresh clone:\n{tail[-3000:]}"
         )
+    starts = [float(t) for t in re.findall(r"^@@ \d+ ([\d.]+)$", done.stderr, re.MULTILINE)]
+    for command, start, end in zip(commands, starts, starts[1:], strict=False):
+        print(f"{end - start:6.1f} s  {command}")  # pytest -rP shows where the time goes

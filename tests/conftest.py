@@ -240,3 +240,10 @@ def auvdp_signalled_in_loop(
     the first closed loop started once a file matches ``armed``, after writing ``marker``."""
     return [sys.executable, "-c", SIGNAL_IN_LOOP, str(armed), str(marker), str(int(signum)),
             *map(str, args)]  # fmt: skip
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The longest test first, the README's in a fresh clone (tests/test_readme.py, about
+    two minutes): the workers of ``make test`` (xdist, a module each) then run the rest
+    beside it, rather than it alone at the end."""
+    items.sort(key=lambda item: item.nodeid.split("::")[0] != "tests/test_readme.py")

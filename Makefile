@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# what `make run` needs, auvdp without the dev extras (about half the download and time)
+RUN_STAMP := $(VENV)/.installed-run
 
 .PHONY: install run smoke test test-fast lint bench plot figures docs smoothness clean acados bench-acados
 .PHONY: results results-docs results-check results-paper results-bluerov2 results-sweep results-sea results-bench results-smoothness
@@ -22,15 +24,19 @@ $(BIN)/python:
 $(STAMP): pyproject.toml examples/auvdp-lqr/pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	$(BIN)/python -m pip install --quiet --no-build-isolation --no-deps -e examples/auvdp-lqr
-	touch $(STAMP)
+	touch $(STAMP) $(RUN_STAMP)
+
+$(RUN_STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e .
+	touch $(RUN_STAMP)
 
 install: $(STAMP)   ## create .venv and install auvdp with the dev extras
 
-run: $(STAMP)       ## the paper scenario, end to end
+run: $(RUN_STAMP)   ## the paper scenario, end to end
 	$(BIN)/auvdp run configs/paper.yaml --force
 	@command -v auvdp > /dev/null || echo "auvdp is installed in $(BIN)/: '. $(BIN)/activate' puts it on PATH"
 
-smoke: $(STAMP)     ## a 3-second run of the three controllers
+smoke: $(RUN_STAMP) ## a 3-second run of the three controllers
 	$(BIN)/auvdp run configs/smoke.yaml --out results/smoke --force
 
 # The suite runs on every core (pytest-xdist; `make test JOBS=1` runs it in one process),
@@ -125,7 +131,7 @@ results-bench: $(STAMP)  ## docs/results/bench.md: auvdp bench $(BENCH_ARGS) (lo
 	$(STAMP_JSON) $(DATA)/bench.json
 	$(BIN)/python -m auvdp_cli.docgen
 
-plot: $(STAMP)      ## redraw every figure under results/
+plot: $(RUN_STAMP)  ## redraw every figure under results/
 	$(BIN)/auvdp plot results
 
 figures: run       ## refresh the README's figures from fresh runs

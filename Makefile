@@ -42,9 +42,11 @@ smoke: $(RUN_STAMP) ## a 3-second run of the three controllers
 # The suite runs on every core (pytest-xdist; `make test JOBS=1` runs it in one process),
 # each test module on one worker, so that a module's shared fixtures (stored runs, built
 # controllers, minimum-time solves) are made once and not once per worker.
+# The modules in the order the suite collects them (the README's fresh clone, longest,
+# first: tests/conftest.py), not xdist's by their number of tests.
 JOBS   ?= auto
 DIST   ?= loadscope
-PYTEST  = MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) --dist $(DIST)
+PYTEST  = MPLBACKEND=Agg $(BIN)/python -m pytest -n $(JOBS) --dist $(DIST) --no-loadscope-reorder
 
 test: $(STAMP)      ## the whole test suite
 	$(PYTEST)

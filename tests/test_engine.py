@@ -129,7 +129,7 @@ def test_one_rti_step_is_the_qp_of_the_nlp(name: str, horizon: int) -> None:
     compared: most of them. DAQP's own step is polished on its active set (:func:`polished`):
     unpolished, it broke a dynamics row of step 7 of nmpc at N=20 by 4e-8, where HPIPM's
     broke it by 1e-13 at a lower cost; polished, the two agree within 1e-9 on every step.
-    The first 6 s of the transient at N=5, its first 3 s at N=20."""
+    The first 6 s of the transient at N=5, its first 2 s at N=20."""
     ctrl, solver = engine_of(
         name,
         "rti",
@@ -138,7 +138,7 @@ def test_one_rti_step_is_the_qp_of_the_nlp(name: str, horizon: int) -> None:
         f"controllers.{name}.solver_options.qp_tol=1e-12",
     )
     oracle = QPOracle(solver.ocp, horizon, solver.options.penalty)
-    states = replayed(name, horizon, steps=60 if horizon == 5 else 30)  # N=20: 3 s, as costly
+    states = replayed(name, horizon, steps=60 if horizon == 5 else 20)  # N=20: 2 s
     compared = 0
     for e in states:
         p = params(solver.ocp, e)

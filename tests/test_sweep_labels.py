@@ -112,7 +112,7 @@ def test_the_line_plot_ticks_its_values() -> None:
 def test_the_legend_lists_only_the_marks_that_appear() -> None:
     assert marks_legend(sweep_figure(rows(), [THIRDS, GAINS], "max_abs_du", "x")) == []
     violated = sweep_figure(rows(du_violations=1), [THIRDS, GAINS], "max_abs_du", "x")
-    assert [t[:3] for t in marks_legend(violated)] == ["× :"]
+    assert marks_legend(violated) == ["constraint violated (u, Δu or contraction)"]
     unsettled = rows(settling_time=float("nan"))
     assert marks_legend(sweep_figure(unsettled, [THIRDS, GAINS], "settling_time", "x")) == [
         "not settled"

@@ -20,7 +20,7 @@ NOTE_GID = "no-value-note"
 COLORBAR_GID = "colorbar"
 LEGEND_GID = "marks-legend"
 
-VIOLATION_LABEL = "× : constraint violated (u, Δu or contraction)"
+VIOLATION_LABEL = "constraint violated (u, Δu or contraction)"
 NOT_OK_LABEL = "status not ok: failed / diverged / not run"
 NO_RUN_LABEL = "no run ended ok"
 

@@ -22,12 +22,13 @@ class IntegralTerm:
         self.Ki = np.diag(gain_matrix(gains.ki) if np.any(gains.ki) else np.zeros((3, 3)))
         self.limit = gains.integral_limit
         self.dt = dt
+        self._active = bool(np.any(self.Ki > 0))
         self.reset()
 
     @property
     def active(self) -> bool:
         """Whether the law has an integral term at all."""
-        return bool(np.any(self.Ki > 0))
+        return self._active
 
     def reset(self) -> None:
         """Zero the integral."""
@@ -35,6 +36,8 @@ class IntegralTerm:
 
     def force(self, e: np.ndarray) -> np.ndarray:
         """tau_i at the error state e (6,), body frame, shape (3,)."""
+        if not self._active:
+            return np.zeros(3)
         return -rotation(float(e[2])).T @ (self.Ki * self.zeta)
 
     def update(self, e: np.ndarray) -> None:

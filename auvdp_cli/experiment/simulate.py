@@ -7,6 +7,7 @@ integrator takes ``plant.substeps`` steps of the same CasADi model the NMPCs pre
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -59,6 +60,8 @@ def simulate(
     vehicle = vehicle or vehicle_of(scenario)
     log = _Log(scenario.steps, vehicle.n_thrusters)
     n, ending = _closed_loop(scenario, controller, vehicle, log, progress)
+    law = AuxiliaryLaw(vehicle, scenario.auxiliary)
+    log.lyapunov(n, law, vehicle, scenario.target if ending.status == "ok" else None)
     return log.trajectory(n, scenario, controller, vehicle, ending)
 
 
@@ -72,7 +75,6 @@ def _closed_loop(
     """Fill in ``log``; returns the steps taken and how the run ended."""
     K, m, name = scenario.steps, vehicle.n_thrusters, controller.spec.name
     plant = Plant(scenario, vehicle)
-    law = AuxiliaryLaw(vehicle, scenario.auxiliary)
     target = np.asarray(scenario.target, dtype=float)
     bound = scenario.metrics.divergence_bound
     log.x[0] = scenario.x0
@@ -105,13 +107,10 @@ def _closed_loop(
                 if wrong:
                     return k, failures.returned(f"{name}.step", out, wrong, t)
                 log.u[k], info = out
-                tau = generalized_force(vehicle, log.u[k])
-                log.V[k] = law.lyapunov(e)
-                log.rate[k] = law.lyapunov_rate(e, tau)
+                log.e[k] = e
                 if info.w_hat is not None:
                     log.w_hat[k] = info.w_hat
                 log.h[k] = info.h  # the controller's own h(x)
-                log.rate_aux[k] = law.lyapunov_rate(e, info.h)
                 log.fallback[k], log.success[k] = info.fallback, info.success
                 log.backend[k] = info.backend
                 log.solve_time[k], log.iterations[k] = info.solve_time, info.iterations
@@ -126,23 +125,25 @@ def _closed_loop(
                     return k + 1, Ending(status)
     except interrupt.TimedOut as exc:  # in the loop's own code (or in reset)
         return k, failures.timed_out(name, exc, t)
-    log.V[K] = law.lyapunov(error_state(log.x[K], target))
     return K, Ending("ok")
 
 
 def _diverged(x: np.ndarray, target: np.ndarray, bound: float, t: float) -> str:
     if not np.all(np.isfinite(x)):
         return f"diverged: non-finite state at t={t:g} s"
-    size = float(np.linalg.norm(error_state(x, target)))
+    e = error_state(x, target)
+    size = math.sqrt(float(e @ e))  # np.linalg.norm(e), without its checks
     return f"diverged: |error| = {size:.3g} > {bound:g} at t={t:g} s" if size > bound else "ok"
 
 
 class _Log:
-    """The arrays a run fills in, sample by sample."""
+    """The arrays a run fills in, sample by sample, and those that do not feed back (V and
+    its rates), from them after the loop."""
 
     def __init__(self, K: int, m: int) -> None:
         self.x = np.zeros((K + 1, 6))
         self.x_meas = np.zeros((K, 6))
+        self.e = np.zeros((K, 6))
         self.u = np.zeros((K, m))
         self.u_delivered = np.zeros((K, m))
         self.w = np.zeros((K, NTAU))
@@ -156,6 +157,21 @@ class _Log:
         self.V = np.full(K + 1, np.nan)
         self.rate = np.zeros(K)
         self.rate_aux = np.zeros(K)
+
+    def lyapunov(
+        self, n: int, law: AuxiliaryLaw, vehicle: Vehicle, target: list[float] | None
+    ) -> None:
+        """V (6) at the first n error states, and at the last true state when ``target`` is
+        given (a run that ended "ok"); dV/dx f(x, tau) under the thrusts applied and under
+        the controller's h(x): each one mapped call over the n steps."""
+        if target is not None:
+            self.V[n] = law.lyapunov(error_state(self.x[n], np.asarray(target, dtype=float)))
+        if n == 0:
+            return
+        e, tau = self.e[:n].T, generalized_force(vehicle, self.u[:n]).T
+        self.V[:n] = _values(law.V.map(n)(e))
+        self.rate[:n] = _values(law.rate.map(n)(e, tau))
+        self.rate_aux[:n] = _values(law.rate.map(n)(e, self.h[:n].T))
 
     def trajectory(
         self, n: int, scenario: Scenario, controller: Controller, vehicle: Vehicle, ending: Ending
@@ -188,3 +204,8 @@ class _Log:
             h=self.h[:n],
             backend=self.backend[:n].astype(str),
         )
+
+
+def _values(row: object) -> np.ndarray:
+    """A mapped scalar function's (1, n) result as an array of shape (n,)."""
+    return np.asarray(row, dtype=float).ravel()

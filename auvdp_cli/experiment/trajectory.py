@@ -4,6 +4,7 @@ and reads, and the plots and metrics read. Nothing here reaches into a controlle
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -230,7 +231,15 @@ def error_state(x: np.ndarray, target: np.ndarray) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     target = np.asarray(target, dtype=float)
     e = np.array(x, copy=True)
-    rot_t = np.asarray(rotation(float(target[2])))[:2, :2]
+    rot_t = _rotation(float(target[2]))[:2, :2]
     e[..., 0:2] = (x[..., 0:2] - target[0:2]) @ rot_t  # row vectors: (R^T d)^T = d^T R
     e[..., 2] = wrap_angle(x[..., 2] - target[2])
     return e
+
+
+@lru_cache(maxsize=64)
+def _rotation(psi: float) -> np.ndarray:
+    """R(psi), once per target heading (read-only)."""
+    rot = np.asarray(rotation(psi))
+    rot.setflags(write=False)
+    return rot

@@ -36,7 +36,7 @@ class ThrustBox:
 
     def clip(self, u: np.ndarray) -> np.ndarray:
         """u saturated into the box."""
-        return np.clip(u, self.lo, self.hi)
+        return np.minimum(np.maximum(u, self.lo), self.hi)  # np.clip's result, sooner
 
 
 def thrust_box(u_max: float | list[float], u_min: list[float] | None, m: int) -> ThrustBox:

@@ -5,9 +5,13 @@ The same law is the PD baseline and the h(x) of both NMPCs' contraction constrai
 
 from __future__ import annotations
 
+from functools import cache, cached_property
+from typing import Any
+
 import casadi as ca
 import numpy as np
 
+from auvdp_cli.model.native import Native
 from auvdp_cli.model.vehicle import NTAU, NX, Vehicle, rotation
 from auvdp_cli.scenario.schema import Auxiliary
 
@@ -47,9 +51,7 @@ class AuxiliaryLaw:
         tau = ca.SX.sym("tau", NTAU)
         kp, kd = ca.SX.sym("kp", 3), ca.SX.sym("kd", 3)
         eta, nu = x[0:3], x[3:6]
-        R = rotation(x[2])
-        eta_dot = ca.mtimes(R, nu)
-        tau_a = -ca.mtimes(R.T, kp * eta + kd * eta_dot)
+        tau_a = _tau_a(x, kp, kd)
         V = 0.5 * ca.bilin(ca.DM(vehicle.M), nu, nu) + 0.5 * ca.sum1(kp * eta * eta)
         dV = ca.jacobian(V, x)
         xdot = vehicle.dynamics(x, tau, ca.DM.zeros(NTAU))
@@ -66,8 +68,12 @@ class AuxiliaryLaw:
         )
 
     def tau(self, x: np.ndarray) -> np.ndarray:
-        """tau_a(x) as an array, shape (3,)."""
-        return np.asarray(self.tau_a(x), dtype=float).ravel()
+        """tau_a(x) as an array, shape (3,): one C call (:mod:`auvdp_cli.model.native`)."""
+        return self._tau(x, self.gains[:3], self.gains[3:])
+
+    @cached_property
+    def _tau(self) -> Native:
+        return Native(_tau_a_function())
 
     def lyapunov(self, x: np.ndarray) -> float:
         """V(x)."""
@@ -76,3 +82,19 @@ class AuxiliaryLaw:
     def lyapunov_rate(self, x: np.ndarray, tau: np.ndarray) -> float:
         """dV/dx f(x, tau)."""
         return float(self.rate(x, tau))
+
+
+def _tau_a(x: Any, kp: Any, kd: Any) -> Any:
+    """tau_a of (5) as a CasADi expression of the error state and the gains' diagonals."""
+    eta, nu = x[0:3], x[3:6]
+    R = rotation(x[2])
+    eta_dot = ca.mtimes(R, nu)
+    return -ca.mtimes(R.T, kp * eta + kd * eta_dot)
+
+
+@cache
+def _tau_a_function() -> ca.Function:
+    """(x, kp, kd) -> tau_a, one Function of the process (its compiled code serves every
+    vehicle and gain)."""
+    x, kp, kd = ca.SX.sym("x", NX), ca.SX.sym("kp", 3), ca.SX.sym("kd", 3)
+    return ca.Function("tau_a", [x, kp, kd], [_tau_a(x, kp, kd)], ["x", "kp", "kd"], ["tau_a"])

@@ -6,9 +6,12 @@ thruster faults. Everything is seeded: the same scenario gives the same run, bit
 from __future__ import annotations
 
 import dataclasses
+from functools import lru_cache
 
+import casadi as ca
 import numpy as np
 
+from auvdp_cli.model.native import Native
 from auvdp_cli.model.vehicle import NTAU, Vehicle, rotation, vehicle_of
 from auvdp_cli.scenario.schema import Scenario
 
@@ -53,10 +56,17 @@ class Plant:
     def __init__(self, scenario: Scenario, nominal: Vehicle | None = None) -> None:
         self.vehicle = plant_vehicle(scenario, nominal)
         self.dt = scenario.dt
-        self._F = self.vehicle.discretize(scenario.dt, scenario.plant.substeps, "rk4")
+        self._F = _period(self.vehicle, scenario.plant.substeps)
+        self._step = Native(self._F)
+        self._B = self.vehicle.B_matrix
         self._dist = scenario.disturbance
         self._meas = scenario.measurement
         self._faults = scenario.faults
+        self._noise_std = np.asarray(self._meas.noise_std, dtype=float)
+        self._force_std = np.asarray(self._dist.noise_std, dtype=float)
+        self._constant = np.asarray(self._dist.constant, dtype=float)
+        still = self._dist.frame == "body" or not self._constant.any()
+        self._held = still and not (self._dist.waves or self._force_std.any())
         self.reset()
 
     def reset(self) -> None:
@@ -66,24 +76,28 @@ class Plant:
 
     def measure(self, x: np.ndarray) -> np.ndarray:
         """The state the controller sees: x plus Gaussian noise, shape (6,)."""
-        std = np.asarray(self._meas.noise_std)
-        return x + std * self._meas_rng.standard_normal(6) if std.any() else x.copy()
+        if not self._noise_std.any():
+            return x.copy()
+        return x + self._noise_std * self._meas_rng.standard_normal(6)
 
     def external_force(self, t: float, x: np.ndarray) -> np.ndarray:
         """w over [t, t + dt) in the body frame, shape (3,), N and N m."""
+        if self._held:  # the same force at every sample
+            return self._constant.copy()
         d = self._dist
-        w = np.asarray(d.constant, dtype=float).copy()
+        w = self._constant.copy()
         for wave in d.waves:
             w += np.asarray(wave.amplitude) * np.sin(2 * np.pi * t / wave.period + wave.phase)
-        std = np.asarray(d.noise_std)
-        if std.any():
-            w += std * self._dist_rng.standard_normal(NTAU)
+        if self._force_std.any():
+            w += self._force_std * self._dist_rng.standard_normal(NTAU)
         if d.frame == "inertial":  # the force is fixed in the earth frame: rotate into the body
             w = rotation(float(x[2])).T @ w
         return w
 
     def delivered(self, t: float, u: np.ndarray) -> np.ndarray:
         """The thrusts the thrusters produce for the command u at time t, shape (m,)."""
+        if not self._faults:
+            return u.copy()
         capacity = np.ones(self.vehicle.n_thrusters)
         for fault in self._faults:
             if t >= fault.start:
@@ -92,4 +106,11 @@ class Plant:
 
     def step(self, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
         """The state one sampling period later under the delivered thrusts u and force w."""
-        return np.asarray(self._F(x, self.vehicle.B_matrix @ u, w), dtype=float).ravel()
+        return self._step(x, self._B @ u, w, self.dt)
+
+
+@lru_cache(maxsize=32)
+def _period(vehicle: Vehicle, substeps: int) -> ca.Function:
+    """One sampling period of RK4, F(x, tau, w, dt) -> x_next, once per vehicle in a process
+    (its compiled code serves every dt)."""
+    return vehicle.sampled(substeps, "rk4")

@@ -13,6 +13,7 @@ force ``tau = [F_u, F_v, F_r]`` (N, N, N m), the thrusts ``u`` (m horizontal thr
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
@@ -197,6 +198,9 @@ def rotation(psi):
 
 def wrap_angle(a):
     """Wrap an angle (or array of angles) to (-pi, pi]."""
+    if isinstance(a, float):  # one angle (np.float64 too): Python's % is numpy's np.mod
+        w = (a + math.pi) % (2 * math.pi) - math.pi
+        return np.float64(math.pi if w == -math.pi else w)
     a = np.asarray(a, dtype=float)
     w = np.mod(a + np.pi, 2 * np.pi) - np.pi
     return np.where(w == -np.pi, np.pi, w)

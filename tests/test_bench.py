@@ -6,7 +6,7 @@ import io
 import json
 import re
 import shutil
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -259,9 +259,10 @@ def test_a_result_reads_back_from_its_json() -> None:
     data = json.loads(MEASURED.read_text(encoding="utf-8"))
     data.pop("recorded", None)
     again = json.loads(json_text(BenchResult.from_json_dict(data).to_json_dict()))
-    for kind, runs in data["runs"].items():  # the file predates the horizon of each row
+    unrecorded = {"horizon": None, "loop_ms": None, "steps_ms": None, "overhead_share": None}
+    for kind, runs in data["runs"].items():  # the file predates these fields of each row
         for backend, r in runs.items():
-            assert again["runs"][kind][backend] == {**r, "horizon": None}
+            assert again["runs"][kind][backend] == {**unrecorded, **r}
     assert (
         again["scaling"]["inmpc"]["rti"]["median_ms"]
         == data["scaling"]["inmpc"]["rti"]["median_ms"]
@@ -311,3 +312,17 @@ def test_a_bad_set_is_the_same_one_line_error_as_on_run() -> None:
     assert bench.stderr.startswith("error: --set: controllers.1.horizn: ")
     assert "did you mean 'horizon'" in bench.stderr and len(bench.stderr.splitlines()) == 1
     assert bench.stdout == "" and "Traceback" not in bench.output
+
+
+def test_a_row_records_the_loops_overhead_over_its_steps() -> None:
+    """loop_ms - steps_ms is what the loop costs beside its controller, per step."""
+    s = load_scenario(SMOKE, ["duration=0.5", "controllers=[{kind: pd}]"])
+    traj = run_controller(s, "pd")
+    (spec,) = s.controllers
+    steps_s = float(traj.solve_time.sum())
+    row = solvers.summarize(traj, s, spec, build_s=0.0, wall_s=3 * steps_s)
+    assert row.steps_ms == pytest.approx(1e3 * steps_s / 5)
+    assert row.loop_ms == pytest.approx(3 * row.steps_ms)
+    assert row.overhead_share == pytest.approx(2.0)
+    again = solvers.BenchRun.from_json_dict(json.loads(json.dumps(asdict(row))))
+    assert (again.loop_ms, again.overhead_share) == (row.loop_ms, row.overhead_share)

@@ -44,8 +44,20 @@ def lambda_sampled(law: AuxiliaryLaw, radius: float, samples: int = 20000, seed:
     ||x||_2 <= radius, from below.
 
     Half the points are uniform in the 6-ball, half uniform on its sphere; the best 16 are
-    then improved by a seeded local random search that stays in the ball.
+    then improved by a seeded local random search that stays in the ball. Computed once
+    per gains, radius, samples and seed in a process (a run checks its scenario's
+    conditions for each of its closed loops).
     """
+    key = (tuple(law.gains.tolist()), radius, samples, seed)
+    if key not in _lambdas:
+        _lambdas[key] = _lambda_sampled(law, radius, samples, seed)
+    return _lambdas[key]
+
+
+_lambdas: dict[tuple[tuple[float, ...], float, int, int], float] = {}
+
+
+def _lambda_sampled(law: AuxiliaryLaw, radius: float, samples: int, seed: int) -> float:
     x = ca.SX.sym("x", NX)
     jac = ca.Function("grad_tau_a", [x], [ca.jacobian(law.tau_a(x), x)])
     rng = np.random.default_rng(seed)

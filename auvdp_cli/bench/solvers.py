@@ -99,6 +99,12 @@ class BenchRun:
         (:func:`closed_loops`).
     horizon : int or None
         The entry's horizon N (None for a control law, which has none).
+    loop_ms, steps_ms : float or None
+        The closed loop's wall time, and the sum of its controller's step times, per step
+        (None in a row recorded before they were).
+    overhead_share : float or None
+        The loop's overhead (``loop_ms - steps_ms``: the plant, the logging, the Python
+        around the steps) over ``steps_ms``.
     """
 
     solve_ms: StepTimes
@@ -119,6 +125,9 @@ class BenchRun:
     peer: dict[str, Any] = field(default_factory=dict)
     repeats: int = 1
     horizon: int | None = None
+    loop_ms: float | None = None
+    steps_ms: float | None = None
+    overhead_share: float | None = None
 
     @classmethod
     def from_json_dict(cls, data: dict[str, Any]) -> BenchRun:
@@ -346,6 +355,7 @@ def summarize(
     metrics = compute_metrics(traj)
     times = 1e3 * traj.solve_time
     rest = times[1:] if times.size > 1 else times
+    steps, loop = times.sum(), 1e3 * wall_s
     return BenchRun(
         solve_ms=StepTimes(
             first=float(times[0]),
@@ -368,6 +378,9 @@ def summarize(
         max_du=float(np.abs(traj.du).max(initial=0.0)),
         repeats=repeats,
         horizon=getattr(spec, "horizon", None),
+        loop_ms=float(loop / max(times.size, 1)),
+        steps_ms=float(steps / max(times.size, 1)),
+        overhead_share=float((loop - steps) / steps) if steps > 0 else math.nan,
     )
 
 

@@ -130,9 +130,16 @@ def origin(cls: type) -> dict[str, str]:
     return {"module": cls.__module__, "class": cls.__qualname__, "version": version}
 
 
-@cache  # packages_distributions() reads every installed package's metadata: ~0.2 s
+@cache
 def _version(top: str) -> str:
-    """The version of the installed package that holds the top-level module ``top``."""
+    """The version of the installed package that holds the top-level module ``top``: first
+    among the packages named like it that declare it (``auvdp`` for ``auvdp_cli``), then
+    by packages_distributions(), which reads every installed package's metadata (~0.2 s)."""
+    for name in dict.fromkeys([top, top.replace("_", "-"), top.split("_")[0]]):
+        with contextlib.suppress(importlib.metadata.PackageNotFoundError):
+            dist = importlib.metadata.distribution(name)
+            if top in (dist.read_text("top_level.txt") or "").split():
+                return dist.version
     dists = importlib.metadata.packages_distributions().get(top, [])
     with contextlib.suppress(importlib.metadata.PackageNotFoundError, IndexError):
         return importlib.metadata.version(dists[0])

@@ -9,6 +9,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from auvdp_cli.analysis import disk_cache
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import NTAU, NX, Vehicle
 
@@ -45,16 +46,20 @@ def lambda_sampled(law: AuxiliaryLaw, radius: float, samples: int = 20000, seed:
 
     Half the points are uniform in the 6-ball, half uniform on its sphere; the best 16 are
     then improved by a seeded local random search that stays in the ball. Computed once
-    per gains, radius, samples and seed in a process (a run checks its scenario's
-    conditions for each of its closed loops).
+    per gains, radius, samples and seed, and kept on disk (:mod:`.disk_cache`: a run
+    checks its scenario's conditions for each of its closed loops, a sweep at each point).
     """
-    key = (tuple(law.gains.tolist()), radius, samples, seed)
-    if key not in _lambdas:
-        _lambdas[key] = _lambda_sampled(law, radius, samples, seed)
-    return _lambdas[key]
-
-
-_lambdas: dict[tuple[tuple[float, ...], float, int, int], float] = {}
+    inputs = {
+        "gains": law.gains.tolist(),
+        "radius": radius,
+        "samples": samples,
+        "seed": seed,
+        "casadi": ca.CasadiMeta.version(),
+        "code": disk_cache.source_hash(__name__, "auvdp_cli.model.lyapunov"),
+    }
+    return disk_cache.number(
+        "lambda-sampled", inputs, lambda: _lambda_sampled(law, radius, samples, seed)
+    )
 
 
 def _lambda_sampled(law: AuxiliaryLaw, radius: float, samples: int, seed: int) -> float:

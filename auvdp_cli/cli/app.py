@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import shlex
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Literal, Optional
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Optional
 
 import typer
 
 from auvdp_cli import __version__
 from auvdp_cli.atomic import output_folder
-from auvdp_cli.cli import bench_tables, configs, tables
+from auvdp_cli.cli import bench_tables, configs, replay, tables
 from auvdp_cli.cli.command import (
     Command,
     ConfigArg,
@@ -239,6 +239,16 @@ def sweep(
     """Run a parameter study: every point of the grids for every controller, resumable."""
     with session(quiet, verbose, as_json) as (output, seconds):
         figure_options = FigureOptions.from_cli(formats, dpi, style, labels, tick_format)
+        options = {
+            "grid": grid, "zip": zipped, "set": overrides, "only": only, "out": out,
+            "plots": plots, "figures": figure_options, "cwd": Path.cwd(),
+        }  # fmt: skip
+        stamp = "" if force else replay.key(resolve(config), options)
+        known = _replay_folder(out, config, overrides)
+        recorded = replay.load(known, stamp) if known is not None and stamp else None
+        if recorded is not None:
+            _print_sweep(output, config, overrides, recorded, as_json, done=True)
+            return
         with phase(seconds, "imports"):
             from auvdp_cli import api
         with phase(seconds, "scenario, plan and conditions"):
@@ -246,13 +256,13 @@ def sweep(
             out_dir = _folder(out, f"{scenario.name}-sweep")
             failing = api.sweep_failures(scenario, grid or [], zipped or [])
             notes = api.sweep_notes(scenario, grid or [], zipped or [])
+        answer: dict[str, Any] = {"warning": None, "notes": notes}
         if failing:
             where = ", ".join(f"{eq} at {n} of {runs} runs" for eq, n, runs in failing)
             cost = api.consequences([eq for eq, _, _ in failing])
             at = api.first_failing_point(scenario, grid or [], zipped or [])
-            _warn_conditions(output, where, cost, config, [*(overrides or []), *at], "the first")
-        for note in notes:
-            output.note(note)
+            answer["warning"] = [where, cost, at]
+        _print_sweep(output, config, overrides, answer)
         with phase(seconds, "runs, bound, files and figures"), output.sweep_progress() as advance:
             rows = api.sweep_scenario(
                 scenario,
@@ -268,11 +278,54 @@ def sweep(
                 notify=output.note,
                 figures=figure_options,
             )
-        if as_json:
-            output.json({"out": str(out_dir), "runs": rows})
-        output.result(tables.sweep_table(rows))
-        failed = sum(1 for r in rows if r["status"] != "ok")
-        output.closing(f"{len(rows)} runs ({failed} not ok): {out_dir}/summary.csv, runs/")
+        answer |= {"out": str(out_dir), "rows": rows}
+        _print_sweep(output, config, overrides, answer, as_json)
+        if stamp and all((out_dir / "runs" / f"{r['run_id']}.h5").is_file() for r in rows):
+            replay.save(out_dir, stamp, answer)
+
+
+def _replay_folder(out: Path | None, config: str, overrides: list[str] | None) -> Path | None:
+    """The folder of a sweep before its scenario is loaded: ``--out``, or the scenario's
+    name read from its file's first ``name:`` line (None when an override may change it)."""
+    if out is not None:
+        return out
+    if any(item.startswith("name=") for item in overrides or []):
+        return None
+    try:
+        lines = resolve(config).read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError, AuvdpError):
+        return None
+    names = [line[5:].split("#")[0].strip() for line in lines if line.startswith("name:")]
+    return Path("results") / f"{names[0]}-sweep" if len(names) == 1 and names[0] else None
+
+
+def _print_sweep(
+    output: Output,
+    config: str,
+    overrides: list[str] | None,
+    answer: dict[str, Any],
+    as_json: bool = False,
+    done: bool = False,
+) -> None:
+    """What a sweep prints: before the runs (``answer`` without rows) the conditions'
+    warning and the notes; after them the rows (and, for a rerun answered from the
+    folder's record, ``done``, both and the line that there is nothing to run)."""
+    if "rows" not in answer or done:
+        if answer["warning"]:
+            where, cost, at = answer["warning"]
+            _warn_conditions(output, where, cost, config, [*(overrides or []), *at], "the first")
+        for note in answer["notes"]:
+            output.note(note)
+    if "rows" not in answer:
+        return
+    rows, out_dir = answer["rows"], answer["out"]
+    if done:
+        output.note(f"{len(rows)} of {len(rows)} runs already done, nothing to run")
+    if as_json:
+        output.json({"out": out_dir, "runs": rows})
+    output.result(tables.sweep_table(rows))
+    failed = sum(1 for r in rows if r["status"] != "ok")
+    output.closing(f"{len(rows)} runs ({failed} not ok): {out_dir}/summary.csv, runs/")
 
 
 @app.command(

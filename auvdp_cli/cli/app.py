@@ -16,7 +16,7 @@ import typer
 
 from auvdp_cli import __version__
 from auvdp_cli.atomic import output_folder
-from auvdp_cli.cli import bench_tables, configs, replay, tables
+from auvdp_cli.cli import bench_tables, configs, tables
 from auvdp_cli.cli.command import (
     Command,
     ConfigArg,
@@ -237,6 +237,8 @@ def sweep(
     verbose: VerboseOpt = False,
 ) -> None:
     """Run a parameter study: every point of the grids for every controller, resumable."""
+    from auvdp_cli.cli import replay  # its hashing: only for a sweep
+
     with session(quiet, verbose, as_json) as (output, seconds):
         figure_options = FigureOptions.from_cli(formats, dpi, style, labels, tick_format)
         options = {

@@ -85,6 +85,7 @@ def _closed_loop(
     still.setflags(write=False)
     nothing = np.zeros(m)
     k, t = 0, 0.0
+    e_next: np.ndarray | None = None  # the error at x[k], when the controller sees x[k]
     try:
         with interrupt.closed_loop(scenario.run_timeout):
             try:
@@ -94,7 +95,7 @@ def _closed_loop(
             for k in range(K):
                 t = k * scenario.dt
                 log.x_meas[k] = plant.measure(log.x[k])
-                e = error_state(log.x_meas[k], target)
+                e = e_next if e_next is not None else error_state(log.x_meas[k], target)
                 delivered = log.u_delivered[k - 1] if k > 0 else nothing
                 inp = StepInput(t, log.x_meas[k].copy(), e, reference, still, delivered.copy())
                 try:
@@ -120,20 +121,27 @@ def _closed_loop(
                 interrupt.check()
                 if progress is not None:
                     progress(k + 1, K)
-                status = _diverged(log.x[k + 1], target, bound, t + scenario.dt)
+                e_next, status = _diverged(log.x[k + 1], target, bound, t + scenario.dt)
                 if status != "ok":
                     return k + 1, Ending(status)
+                if not plant.exact:
+                    e_next = None
     except interrupt.TimedOut as exc:  # in the loop's own code (or in reset)
         return k, failures.timed_out(name, exc, t)
     return K, Ending("ok")
 
 
-def _diverged(x: np.ndarray, target: np.ndarray, bound: float, t: float) -> str:
+def _diverged(
+    x: np.ndarray, target: np.ndarray, bound: float, t: float
+) -> tuple[np.ndarray | None, str]:
+    """The error state at x and "ok", or None and why the run diverged there."""
     if not np.all(np.isfinite(x)):
-        return f"diverged: non-finite state at t={t:g} s"
+        return None, f"diverged: non-finite state at t={t:g} s"
     e = error_state(x, target)
     size = math.sqrt(float(e @ e))  # np.linalg.norm(e), without its checks
-    return f"diverged: |error| = {size:.3g} > {bound:g} at t={t:g} s" if size > bound else "ok"
+    if size > bound:
+        return None, f"diverged: |error| = {size:.3g} > {bound:g} at t={t:g} s"
+    return e, "ok"
 
 
 class _Log:

@@ -63,6 +63,7 @@ class Plant:
         self._meas = scenario.measurement
         self._faults = scenario.faults
         self._noise_std = np.asarray(self._meas.noise_std, dtype=float)
+        self._exact = not self._noise_std.any()
         self._force_std = np.asarray(self._dist.noise_std, dtype=float)
         self._constant = np.asarray(self._dist.constant, dtype=float)
         still = self._dist.frame == "body" or not self._constant.any()
@@ -74,9 +75,14 @@ class Plant:
         self._dist_rng = np.random.default_rng(self._dist.seed)
         self._meas_rng = np.random.default_rng(self._meas.seed)
 
+    @property
+    def exact(self) -> bool:
+        """Whether :meth:`measure` returns x itself (no measurement noise)."""
+        return self._exact
+
     def measure(self, x: np.ndarray) -> np.ndarray:
         """The state the controller sees: x plus Gaussian noise, shape (6,)."""
-        if not self._noise_std.any():
+        if self._exact:
             return x.copy()
         return x + self._noise_std * self._meas_rng.standard_normal(6)
 

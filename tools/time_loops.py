@@ -41,7 +41,7 @@ def _loops_worker() -> None:
         scenario = api.load_scenario(str(ROOT / "configs" / "paper.yaml"), overrides)
         (spec,) = scenario.only([kind]).controllers
         controller = make_controller(spec, scenario)
-        step, spent = controller.step, []
+        step, spent = controller.step, list[float]()
 
         def timed(inp, step=step, spent=spent):
             start = time.perf_counter()
@@ -50,7 +50,7 @@ def _loops_worker() -> None:
             finally:
                 spent.append(time.perf_counter() - start)
 
-        controller.step = timed
+        controller.step = timed  # type: ignore[method-assign]
         sim.simulate(scenario, controller)
         spent.clear()
         start = time.perf_counter()

@@ -245,7 +245,7 @@ def sweep(
             "grid": grid, "zip": zipped, "set": overrides, "only": only, "out": out,
             "plots": plots, "figures": figure_options, "cwd": Path.cwd(),
         }  # fmt: skip
-        stamp = "" if force else replay.key(resolve(config), options)
+        stamp = "" if force else _replay_key(config, options)
         known = _replay_folder(out, config, overrides)
         recorded = replay.load(known, stamp) if known is not None and stamp else None
         if recorded is not None:
@@ -284,6 +284,17 @@ def sweep(
         _print_sweep(output, config, overrides, answer, as_json)
         if stamp and all((out_dir / "runs" / f"{r['run_id']}.h5").is_file() for r in rows):
             replay.save(out_dir, stamp, answer)
+
+
+def _replay_key(config: str, options: dict[str, Any]) -> str:
+    """The replay key of the sweep, "" (no replay) when its scenario file cannot be read:
+    the usual path then says why, in its own words."""
+    from auvdp_cli.cli import replay
+
+    try:
+        return replay.key(resolve(config), options)
+    except (OSError, AuvdpError):
+        return ""
 
 
 def _replay_folder(out: Path | None, config: str, overrides: list[str] | None) -> Path | None:

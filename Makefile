@@ -63,10 +63,15 @@ lint: $(STAMP)      ## ruff, mypy and the import layers (import-linter)
 bench: $(STAMP)     ## solver backends side by side, horizon scaling, sweep parallel speed-up
 	$(BIN)/auvdp bench configs/paper.yaml --sweep --repeat 3
 
-$(ACADOS_STAMP): pyproject.toml
+$(ACADOS_STAMP): pyproject.toml Makefile
 	$(PYTHON) -m venv $(ACADOS_VENV)
 	$(ACADOS_VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(ACADOS_VENV)/bin/python -m pip install --quiet "$(ACADOS_WHEEL)" "numpy>=1.26" "pyyaml>=6.0" "pydantic>=2.6"
+	$(ACADOS_VENV)/bin/python -m pip install --quiet "$(ACADOS_WHEEL)" "numpy>=1.26" "pyyaml>=6.0" "pydantic>=2.6" "cython>=3"
+	@# acados' Cython interface (--peer-option interface=cython) looks for its .pyx where the
+	@# wheel does not put it: a link from there to the wheel's acados_template
+	$(ACADOS_VENV)/bin/python -c "import acados, pathlib; r = pathlib.Path(acados.__file__).parent; \
+		d = r / 'install/interfaces/acados_template'; d.mkdir(parents=True, exist_ok=True); \
+		link = d / 'acados_template'; link.is_symlink() or link.symlink_to(r / 'acados_template')"
 	$(ACADOS_VENV)/bin/python -m pip install --quiet --no-deps -e .
 	touch $(ACADOS_STAMP)
 

@@ -139,7 +139,8 @@ def test_peer_holds_the_first_stage_at_n5() -> None:
         for name in ("nmpc", "inmpc")
         for mode in peer.PEERS
     ]
-    answer = peer.run_peer(str(CONFIGS / "paper.yaml"), jobs, overrides=overrides)
+    config, options = str(CONFIGS / "paper.yaml"), {"interface": "ctypes"}  # builds in seconds
+    answer = peer.run_peer(config, jobs, options, overrides=overrides)
     assert answer["peer"]["casadi"].startswith("3.6")  # the wheel's own casadi, not ours
     assert len(answer["runs"]) == len(jobs)
     for record in answer["runs"]:
@@ -158,7 +159,44 @@ def test_peer_options_from_the_command_line() -> None:
         "cond_N": 5,
         "tol_stage0": 1e-6,
     }
+    assert peer.parse_options(["hpipm_mode=ROBUST", "qp_tol=1e-8", "soft=false"]) == {
+        "hpipm_mode": "ROBUST",
+        "qp_tol": 1e-8,
+        "soft": False,
+    }
     with pytest.raises(peer.AuvdpError, match="unknown 'shfit'"):
         peer.parse_options(["shfit=true"])
     with pytest.raises(peer.AuvdpError, match="KEY=VALUE"):
         peer.parse_options(["shift"])
+
+
+def test_peer_step_times_are_each_steps_fastest_loop() -> None:
+    """The peer's log of 2 loops of 3 steps (ms) becomes each step's smallest (s); a log
+    of another length is refused."""
+    times = peer.fastest_steps([1.0, 5.0, 3.0, 2.0, 4.0, 1.0], K=3, repeats=2)
+    np.testing.assert_allclose(times, [1e-3, 4e-3, 1e-3])
+    np.testing.assert_allclose(peer.fastest_steps([2.0, 1.0, 7.0], K=2, repeats=1), [2e-3, 1e-3])
+    with pytest.raises(peer.PeerFailedError, match="5 step times"):
+        peer.fastest_steps([1.0] * 5, K=3, repeats=2)
+
+
+@pytest.mark.slow
+def test_peer_linear_cost_is_the_nonlinear_one() -> None:
+    """The residual is affine in (x, z) without a force estimate, so LINEAR_LS (the peer's
+    default there) and NONLINEAR_LS are the same Gauss-Newton QP: the same thrusts, through
+    acados' Cython interface (the default) and its ctypes one alike."""
+    try:
+        peer.peer_python()
+    except peer.PeerMissingError as exc:
+        pytest.skip(f"no acados peer ({exc})")
+    overrides, jobs = ["duration=2.0"], [{"name": "inmpc", "peer": "acados-rti", "horizon": 5}]
+    config = str(CONFIGS / "paper.yaml")
+    runs = [
+        peer.run_peer(config, jobs, {"cost": cost, "interface": api}, overrides=overrides)["runs"][
+            0
+        ]
+        for cost, api in (("LINEAR_LS", "cython"), ("NONLINEAR_LS", "ctypes"))
+    ]
+    assert [r["peer_stats"]["options"]["cost"] for r in runs] == ["LINEAR_LS", "NONLINEAR_LS"]
+    np.testing.assert_allclose(runs[0]["u"], runs[1]["u"], rtol=1e-6, atol=1e-6)
+    assert runs[0]["fallback"] == runs[1]["fallback"]

@@ -55,18 +55,33 @@ PROTOCOL = "auvdp-peer/1"
 #: The variable naming the peer's virtual environment (default ``.venv-acados`` at the
 #: repository's root).
 VENV_VARIABLE = "AUVDP_ACADOS_VENV"
-#: The peer's options (``auvdp bench --peer-option KEY=VALUE``): ``penalty`` as for ``rti``,
-#: ``tol_stage0`` of the first-stage check, ``cond_N`` the horizon after partial
-#: condensing (default: N, no condensing), ``max_iter`` of ``acados-sqp``, and ``shift``:
-#: start each step from the previous solution shifted by one stage (default: acados'
-#: own iterate, unshifted, as the acados examples do; the shift costs 4 N calls of the
-#: Python interface).
+#: The peer's options (``auvdp bench --peer-option KEY=VALUE``): ``penalty`` as for ``rti``
+#: (the L1 weight of soft rows), ``tol_stage0`` of the first-stage check, ``cond_N`` the
+#: horizon after partial condensing (default: N, no condensing), ``max_iter`` of
+#: ``acados-sqp``, and ``shift``: start each step from the previous solution shifted by one
+#: stage (default: acados' own iterate, unshifted, as the acados examples do; the shift
+#: costs 4 N calls of the Python interface). The formulation and the QP: ``cost``
+#: (``auto``: ``LINEAR_LS`` from the residual's Jacobians, ``NONLINEAR_LS`` when a force
+#: estimate moves the residual), ``soft`` (the rows ``rti`` softens, (19d) at k >= 1, soft
+#: too; default hard), ``hpipm_mode``, ``qp_tol`` (HPIPM's four tolerances),
+#: ``qp_iter_max``, ``qp_warm_start`` (0, 1 primal, 2 primal and dual) and
+#: ``levenberg_marquardt`` (a multiple of the identity added to the Gauss-Newton Hessian;
+#: None: acados' default). The defaults are the fastest formulation found without a failed
+#: QP on the paper scenario (docs/how-to/acados-peer.md says what was tried).
 OPTIONS: dict[str, Any] = {
     "penalty": 1e3,
     "tol_stage0": 1e-7,
     "cond_N": None,
     "max_iter": None,
     "shift": False,
+    "cost": "auto",
+    "soft": False,
+    "hpipm_mode": "SPEED",
+    "qp_tol": 1e-5,
+    "qp_iter_max": 50,
+    "qp_warm_start": None,
+    "levenberg_marquardt": 1e-2,
+    "interface": "cython",
 }
 #: The per-step arrays a record carries, as the closed loop logged them.
 STEP_ARRAYS = (
@@ -154,6 +169,8 @@ def environment(venv: Path, base: dict[str, str] | None = None) -> dict[str, str
     env["ACADOS_SOURCE_DIR"] = str(root / "install")
     env["LD_LIBRARY_PATH"] = os.pathsep.join(p for p in (lib, env.get("LD_LIBRARY_PATH")) if p)
     env["ACADOS_PYTHON_INTERFACE_PATH"] = str(root / "acados_template")
+    # cython, for acados' Cython interface (``interface=cython``), is in the peer's bin
+    env["PATH"] = os.pathsep.join(p for p in (str(venv / "bin"), env.get("PATH")) if p)
     env.setdefault("MPLBACKEND", "Agg")
     return env
 
@@ -222,6 +239,86 @@ def run_peer(
             f"the acados peer answered {answer.get('protocol')!r}, not {PROTOCOL}"
         )
     return answer
+
+
+def fastest_steps(wall_ms: Sequence[float], K: int, repeats: int) -> np.ndarray:
+    """The peer's step times (s) from its solver's log of ``repeats`` closed loops of K
+    steps (ms, loop after loop): each step's smallest, as the core takes the smallest of
+    its own step times (:func:`~auvdp_cli.bench.solvers.closed_loops`).
+
+    The peer's step is what acados written by hand times: setting x(0), the bounds and
+    the parameters, ``solve()`` and reading z_0 (not auvdp's controller around it).
+    """
+    ms = np.asarray(wall_ms[: K * repeats], dtype=float)
+    if ms.size != K * repeats:
+        raise PeerFailedError(f"{ms.size} step times for {repeats} loops of {K} steps")
+    return 1e-3 * ms.reshape(repeats, K).min(axis=0)
+
+
+class PeerServer:
+    """The peer's process kept alive (``--serve``): its solvers built once, then one closed
+    loop per :meth:`run`, so that a script can alternate them with auvdp's own loops.
+
+    Use as a context manager: ``with PeerServer(config, jobs) as peer: peer.run(0)``.
+    """
+
+    def __init__(
+        self,
+        config: str,
+        jobs: Sequence[dict[str, Any]],
+        options: dict[str, Any] | None = None,
+        venv: Path | None = None,
+    ) -> None:
+        venv = venv or default_venv()
+        self._folder = tempfile.TemporaryDirectory(prefix="auvdp-peer-")
+        folder = Path(self._folder.name)
+        request = {
+            "protocol": PROTOCOL,
+            "config": str(Path(config).resolve()),
+            "overrides": [],
+            "jobs": list(jobs),
+            "options": options or {},
+        }
+        (folder / "request.json").write_text(json.dumps(request), encoding="utf-8")
+        command = [str(peer_python(venv)), "-m", "auvdp_cli.bench.acados", "--serve"]
+        self._proc = subprocess.Popen(
+            [*command, "--request", str(folder / "request.json")],
+            env=environment(venv),
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        self._wait("@@ready")
+
+    def _wait(self, mark: str) -> None:
+        assert self._proc.stderr is not None
+        seen: list[str] = []
+        for line in self._proc.stderr:
+            if line.startswith(mark):
+                return
+            seen.append(line.rstrip())
+        tail = "\n".join(seen[-15:])
+        raise PeerFailedError(f"the acados peer exited with {self._proc.wait()}:\n{tail}")
+
+    def run(self, index: int) -> dict[str, Any]:
+        """One closed loop of job ``index``: its record."""
+        assert self._proc.stdin is not None
+        out = Path(self._folder.name) / f"answer{index}.json"
+        self._proc.stdin.write(f"{index} {out}\n")
+        self._proc.stdin.flush()
+        self._wait(f"@@done {index}")
+        record: dict[str, Any] = json.loads(out.read_text(encoding="utf-8"))["runs"][0]
+        return record
+
+    def __enter__(self) -> PeerServer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._proc.stdin is not None:
+            self._proc.stdin.close()
+        self._proc.wait(timeout=60)
+        self._folder.cleanup()
 
 
 def closed_loop_record(

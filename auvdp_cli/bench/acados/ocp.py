@@ -9,8 +9,10 @@ decision z, the same parameters ``par = [w_hat, theta, dt]``, the same discrete 
 Nothing of the vehicle is typed again here. The mapping:
 
 - dynamics: ``disc_dyn_expr`` = the stage's x_next (integrator ``DISCRETE``);
-- cost: ``NONLINEAR_LS`` with the residual r and the weight 2 W (acados weighs
-  0.5 |r|_W^2; W holds only constants, so it is evaluated once), terminal likewise;
+- cost: ``LINEAR_LS`` (the residual's Jacobians at the build's parameters; the residual is
+  affine in (x, z) without a force estimate) or ``NONLINEAR_LS`` with the residual r, both
+  with the weight 2 W (acados weighs 0.5 |r|_W^2; W holds only constants, so it is
+  evaluated once), terminal likewise;
 - rows: this acados has no ``con_h_expr_0``, so ``con_h_expr`` holds a generic stage's
   rows *and* the rows only the first stage has (the contraction (4d)/(19f)), the latter
   multiplied by a parameter that is 1 at stage 0 and 0 elsewhere: at stage 0 they have
@@ -21,10 +23,15 @@ Nothing of the vehicle is typed again here. The mapping:
 - a first-stage row with one entry in z, such as (19e) (tau(0) - h(x(0)) within
   Delta tau_max), is the stage-0 box of that entry instead, recomputed from x(0) each step
   (the row is affine in z, so the box is exact);
-- the generic stage's soft rows ((19d) at k >= 1) are soft with the L1 weight of ``rti``
-  (its ``penalty``); acados has no stage-0 slack dimensions of their own, so stage 0
-  carries the same slacks with the weight :data:`STAGE0_PENALTY`, an exact penalty far above
-  the rows' multipliers; the applied input is checked against the exact rows anyway.
+- the generic stage's soft rows ((19d) at k >= 1) are hard by default (as acados written
+  by hand); with the option ``soft`` they are soft with the L1 weight of ``rti`` (its
+  ``penalty``), and, as acados has no stage-0 slack dimensions of their own, stage 0
+  carries the same slacks with the weight :data:`STAGE0_PENALTY`, an exact penalty far
+  above the rows' multipliers; the applied input is checked against the exact rows anyway;
+- the QP's settings (HPIPM's mode, tolerances, iterations, the Levenberg-Marquardt term)
+  and acados' Python interface (ctypes or Cython) are options
+  (:data:`auvdp_cli.bench.peer.OPTIONS`), their defaults the fastest formulation found
+  without a failed QP (docs/how-to/acados-peer.md).
 
 Each step is checked as ``rti`` checks its own: the first stage's decision z_0 must satisfy
 the first stage's bounds and rows (evaluated anew, within ``tol_stage0``), since acados
@@ -38,6 +45,8 @@ h(x), and the next step starts from the rolled-out candidate again, on a reset a
 from __future__ import annotations
 
 import os
+import sys
+import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -161,6 +170,9 @@ class AcadosSolver:
     options: dict[str, Any] = field(default_factory=dict)
     statuses: Counter[int] = field(default_factory=Counter)
     acados_ms: list[float] = field(default_factory=list)
+    wall_ms: list[float] = field(default_factory=list)
+    bounds_ms: list[float] = field(default_factory=list)
+    qp_iterations: list[int] = field(default_factory=list)
     stage0_misses: int = 0
 
     def __post_init__(self) -> None:
@@ -220,11 +232,17 @@ class AcadosSolver:
         problem.dims.N = N
         problem.parameter_values = np.append(self._par, 0.0)
         cost = problem.cost
-        cost.cost_type = cost.cost_type_0 = cost.cost_type_e = "NONLINEAR_LS"
         cost.W, cost.W_0 = W, W0
         cost.W_e = 2 * np.asarray(ca.Function("We", [par], [W_e])(self._par))
-        cost.yref, cost.yref_0 = np.zeros(r.numel()), np.zeros(r0.numel())
-        cost.yref_e = np.zeros(r_e.numel())
+        if self.opts["cost"] in ("LINEAR_LS", "auto"):
+            self.opts["cost"] = "LINEAR_LS"
+            self._linear_cost(cost, x, z, par, r, r0, r_e)
+        elif self.opts["cost"] == "NONLINEAR_LS":
+            cost.cost_type = cost.cost_type_0 = cost.cost_type_e = "NONLINEAR_LS"
+            cost.yref, cost.yref_0 = np.zeros(r.numel()), np.zeros(r0.numel())
+            cost.yref_e = np.zeros(r_e.numel())
+        else:
+            raise ValueError(f"cost {self.opts['cost']!r}: NONLINEAR_LS or LINEAR_LS")
         lo, hi = self._h_bounds(stage0=False)
         c = problem.constraints
         c.lh, c.uh = lo, hi
@@ -233,7 +251,7 @@ class AcadosSolver:
         if bu:
             c.idxbu = np.array(bu)
             c.lbu, c.ubu = self._path_box(bu)
-        soft = [i for i in rows.h_stage if ocp.soft[i]]
+        soft = [i for i in rows.h_stage if ocp.soft[i]] if self.opts["soft"] else []
         if soft:
             ns = len(soft)
             c.idxsh = np.array(soft)
@@ -252,14 +270,18 @@ class AcadosSolver:
             mode["nlp_solver_max_iter"] = int(self.opts["max_iter"])
         for key, value in mode.items():
             setattr(so, key, value)
+        self._qp_options(so)
         self.folder.mkdir(parents=True, exist_ok=True)
-        problem.code_export_directory = str(self.folder / "c_generated_code")
+        # a folder of its own per model: the Cython interface imports it as a package
+        problem.code_export_directory = str(self.folder / f"code_{model.name}")
+        json_file = str(self.folder / "ocp.json")
         cwd = os.getcwd()
         os.chdir(self.folder)  # acados compiles in, and loads from, the working directory
         try:
-            solver = AcadosOcpSolver(
-                problem, json_file=str(self.folder / "ocp.json"), verbose=False
-            )
+            if self.opts["interface"] == "cython":
+                solver = _cython_solver(problem, json_file, self.folder)
+            else:
+                solver = AcadosOcpSolver(problem, json_file=json_file, verbose=False)
         finally:
             os.chdir(cwd)
         if soft:
@@ -270,6 +292,47 @@ class AcadosSolver:
         solver.constraints_set(0, "lh", lo0)
         solver.constraints_set(0, "uh", hi0)
         return solver
+
+    def _linear_cost(
+        self, cost: Any, x: ca.SX, z: ca.SX, par: ca.SX, r: ca.SX, r0: ca.SX, r_e: ca.SX
+    ) -> None:
+        """``LINEAR_LS``: y = Vx x + Vu z with yref = -r(0, 0) at the build's parameters,
+        for residuals that are affine in (x, z) there (checked at random points; else a
+        ValueError). :meth:`solve` refuses other parameters (a force estimate that moves)."""
+        xz = ca.vertcat(x, z)
+        nx, rng = x.numel(), np.random.default_rng(1)
+
+        def parts(res: ca.SX) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            lin = ca.Function("lin", [xz, par], [ca.jacobian(res, xz), res])
+            J, c = (np.asarray(v, dtype=float) for v in lin(np.zeros(xz.numel()), self._par))
+            for _ in range(3):
+                pt = rng.standard_normal(xz.numel())
+                Jp, rp = (np.asarray(v, dtype=float) for v in lin(pt, self._par))
+                if not (np.allclose(Jp, J) and np.allclose(rp.ravel(), J @ pt + c.ravel())):
+                    raise ValueError("cost LINEAR_LS: a residual not affine in (x, z)")
+            return J[:, :nx], J[:, nx:], -c.ravel()
+
+        cost.cost_type = cost.cost_type_0 = cost.cost_type_e = "LINEAR_LS"
+        cost.Vx, cost.Vu, cost.yref = parts(r)
+        cost.Vx_0, cost.Vu_0, cost.yref_0 = parts(r0)
+        Vx_e, Vu_e, cost.yref_e = parts(ca.vertcat(r_e, ca.SX(0, 1)) + 0 * ca.sum1(z))
+        if np.any(Vu_e):
+            raise ValueError("cost LINEAR_LS: a terminal residual that depends on z")
+        cost.Vx_e = Vx_e
+
+    def _qp_options(self, so: Any) -> None:
+        """The QP's knobs of :data:`OPTIONS` (None: acados' default)."""
+        opts = self.opts
+        if opts["hpipm_mode"] is not None:
+            so.hpipm_mode = str(opts["hpipm_mode"])
+        if opts["qp_tol"] is not None:
+            so.qp_tol = float(opts["qp_tol"])
+        if opts["qp_iter_max"] is not None:
+            so.qp_solver_iter_max = int(opts["qp_iter_max"])
+        if opts["qp_warm_start"] is not None:
+            so.qp_solver_warm_start = int(opts["qp_warm_start"])
+        if opts["levenberg_marquardt"] is not None:
+            so.levenberg_marquardt = float(opts["levenberg_marquardt"])
 
     def _h_bounds(self, stage0: bool) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of ``con_h_expr``: the first stage's at stage 0, else the generic
@@ -316,6 +379,9 @@ class AcadosSolver:
         ocp, solver, N = self.ocp, self.solver, self.N
         x0_dm, par_dm = ocp.initial(p, ocp.theta)
         x0, par = np.asarray(x0_dm).ravel(), np.asarray(par_dm).ravel()
+        start = time.perf_counter()
+        lbu0, ubu0 = self._stage0_box(x0, par)
+        boxed = time.perf_counter()
         if not self._warm:
             if guess is None:
                 raise ValueError("no warm start: an initial guess is needed")
@@ -326,10 +392,11 @@ class AcadosSolver:
             self._shift()
         solver.set(0, "lbx", x0)
         solver.set(0, "ubx", x0)
-        lbu0, ubu0 = self._stage0_box(x0, par)
         if lbu0.size:
             solver.set(0, "lbu", lbu0)
             solver.set(0, "ubu", ubu0)
+        if self.opts["cost"] == "LINEAR_LS" and not np.array_equal(par, self._par):
+            raise ValueError("cost LINEAR_LS: the parameters moved (a force estimate)")
         if self._par_set is None or not np.array_equal(par, self._par_set):
             for k in range(N + 1):
                 solver.set(k, "p", np.append(par, 1.0 if k == 0 else 0.0))
@@ -339,7 +406,11 @@ class AcadosSolver:
         self.statuses[status] += 1
         self.acados_ms.append(1e3 * _scalar(solver.get_stats("time_tot")))
         iterations = int(_scalar(solver.get_stats("sqp_iter"))) or 1
+        self.qp_iterations.append(int(np.sum(solver.get_stats("qp_iter"))))
         z0 = solver.get(0, "u")
+        done = time.perf_counter()
+        self.wall_ms.append(1e3 * (done - boxed))
+        self.bounds_ms.append(1e3 * (boxed - start))
         held = bool(np.all(np.isfinite(z0))) and self._holds(x0, z0, par, lbu0, ubu0)
         self.stage0_misses += status in ACCEPTED and not held
         success = status in ACCEPTED and held
@@ -402,18 +473,50 @@ class AcadosSolver:
             solver.set(k, "u", us[min(k + 1, N - 1)])
         solver.set(N, "x", xs[N])
 
+    def clear_log(self) -> None:
+        """Forget what was logged of earlier closed loops (statuses, times, misses)."""
+        self.statuses.clear()
+        for log in (self.acados_ms, self.wall_ms, self.bounds_ms, self.qp_iterations):
+            log.clear()
+        self.stage0_misses = 0
+
     def stats(self) -> dict[str, Any]:
         """What acados reported over the run: statuses, time_tot, first-stage misses."""
-        ms = np.array(self.acados_ms[1:] or self.acados_ms or [np.nan])
+
+        def spread(values: list[float]) -> dict[str, float]:
+            ms = np.array(values[1:] or values or [np.nan])
+            return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99))}
+
         return {
             "statuses": {str(k): v for k, v in sorted(self.statuses.items())},
-            "acados_time_tot_ms": {
-                "median": float(np.median(ms)),
-                "p99": float(np.percentile(ms, 99)),
-            },
+            "acados_time_tot_ms": spread(self.acados_ms),
+            "acados_wall_ms": spread(self.wall_ms),
+            "stage0_box_ms": spread(self.bounds_ms),
             "stage0_misses": self.stage0_misses,
+            "qp_iterations": {
+                "mean": float(np.mean(self.qp_iterations)) if self.qp_iterations else np.nan,
+                "max": int(max(self.qp_iterations or [0])),
+            },
             "options": {k: v for k, v in self.opts.items()},
         }
+
+
+def _cython_solver(problem: AcadosOcp, json_file: str, folder: Path) -> Any:
+    """acados' Cython interface to the solver (its setters and getters in compiled code,
+    not ctypes): generated, built with ``make ocp_cython`` and imported from ``folder``."""
+    AcadosOcpSolver.generate(problem, json_file=json_file)
+    AcadosOcpSolver.build(problem.code_export_directory, with_cython=True, verbose=False)
+    library = Path(problem.code_export_directory)
+    if not list(library.glob("acados_ocp_solver_pyx*.so")):
+        raise RuntimeError(
+            f"acados' Cython interface was not built in {library} (needs cython in the "
+            "peer's environment: `make acados`)"
+        )
+    sys.path.insert(0, str(folder))
+    try:
+        return AcadosOcpSolver.create_cython_solver(json_file)
+    finally:
+        sys.path.remove(str(folder))
 
 
 def _scalar(value: Any) -> float:

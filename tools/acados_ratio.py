@@ -47,7 +47,7 @@ def timed_controller(case: Any) -> tuple[Any, list[float]]:
         times.append(time.perf_counter() - start)
         return out
 
-    controller.step = step
+    controller.step = step  # type: ignore[method-assign]
     return controller, times
 
 

@@ -97,12 +97,13 @@ def libraries(folder: Path) -> list[tuple[str, bool]]:
 
 @pytest.fixture(scope="module")
 def warm(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A cache holding smoke.yaml's inmpc (sqp): its stage library and the engine."""
+    """A cache holding smoke.yaml's inmpc (sqp): its stage library, the engine and the
+    auxiliary law a step reports."""
     folder = tmp_path_factory.mktemp("warm")
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("AUVDP_CACHE_DIR", str(folder))
         assert isinstance(build_inmpc().solver, Engine)
-    assert [name.split("-")[0] for name, _ in libraries(folder)] == ["engine", "stages"]
+    assert [name.split("-")[0] for name, _ in libraries(folder)] == ["engine", "law", "stages"]
     return folder
 
 

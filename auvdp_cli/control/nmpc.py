@@ -43,11 +43,13 @@ from pydantic import Field, model_validator
 from auvdp_cli.control.base import Controller, StepInfo, StepInput
 from auvdp_cli.control.nlp import engine
 from auvdp_cli.control.nlp.backends import BACKENDS, NLPSolver, make_solver
+from auvdp_cli.control.nlp.compiled import CompiledFunction
 from auvdp_cli.control.nlp.ocp import StageOCP
 from auvdp_cli.control.observer import DisturbanceEstimate, DisturbanceObserver, body_force
 from auvdp_cli.model.allocation import (
     attainable_set,
     least_norm_thrusts,
+    null_basis,
     scenario_box,
 )
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
@@ -223,6 +225,11 @@ class NMPC(Controller):
         self.dt = scenario.dt
         self.box = scenario_box(scenario)
         self.law = AuxiliaryLaw(vehicle, scenario.auxiliary)
+        # what a step evaluates outside the NLP, made once: tau_a(x) as compiled C (the
+        # gains an input: one library for every gain), the null space of B, a zero force
+        self._tau_a_at = CompiledFunction(self.law.tau_a_of, "law")
+        self._null = null_basis(vehicle)
+        self._no_force = np.zeros(NTAU)
         self.horizon = self.preview = spec.horizon
         self.backend = spec.solver
         self.nz = NTAU  # a stage decides the force tau, in input-scale units
@@ -273,7 +280,7 @@ class NMPC(Controller):
 
     def _thrusts(self, z0: np.ndarray) -> np.ndarray:
         """Thrusts to apply from the first decision force (N)."""
-        return least_norm_thrusts(self.vehicle, z0, self.box)
+        return least_norm_thrusts(self.vehicle, z0, self.box, self._null)
 
     def _candidate_thrusts(self, x: Any, w: Any) -> Any:
         """The theorem's feasible candidate at x, h(x) = B+ (tau_a(x) - w) (13), as thrusts
@@ -445,10 +452,11 @@ class NMPC(Controller):
         reset (or a failure) from the rolled-out candidate.
         """
         e = np.asarray(inp.e, dtype=float)
-        w_hat = np.zeros(NTAU) if self.observer is None else self.observer.update(e)
+        observer = self.observer
+        w_hat = self._no_force if observer is None else observer.update(e)
         start = time.perf_counter()  # the solve's time includes its start
         guess = None if self.solver.warm else self._rollout(e, w_hat)
-        p = np.concatenate([e, w_hat, self._tau_prev if self.rated else []])
+        p = np.concatenate([e, w_hat, self._tau_prev] if self.rated else [e, w_hat])
         sol = self.solver.solve(p, guess)
         elapsed = time.perf_counter() - start
         status, budget = sol.status, self.spec.max_solve_time
@@ -456,19 +464,20 @@ class NMPC(Controller):
         if late:
             status = f"over the time budget ({elapsed:.3g} s > {budget:g} s)"
         fallback = late or not sol.success
-        w = body_force(w_hat, e[2])
+        w = self._no_force if observer is None else body_force(w_hat, e[2])  # R^T 0 = 0
         u = self._fallback_thrusts(e, w) if fallback else self._thrusts(sol.x[:NTAU] * self.unit)
         self._tau_prev = self.vehicle.B_matrix @ u
-        if self.observer is not None:
-            self.observer.applied(e, self._tau_prev)
+        if observer is not None:
+            observer.applied(e, self._tau_prev)
+        (tau_a,) = self._tau_a_at(e, self.law.gains[:3], self.law.gains[3:])
         info = StepInfo(
             solve_time=elapsed,
-            h=self.law.tau(e) - w,
+            h=tau_a - w,
             iterations=sol.iterations,
             success=sol.success,
             fallback=fallback,
             status=status,
             backend="fallback" if fallback else sol.solver,
-            w_hat=None if self.observer is None else w_hat,
+            w_hat=None if observer is None else w_hat,
         )
         return u, info

@@ -112,15 +112,19 @@ def attainable_set(vehicle: Vehicle, box: ThrustBox) -> tuple[np.ndarray, np.nda
     return np.array(rows), np.array(lows), np.array(highs)
 
 
-def least_norm_thrusts(vehicle: Vehicle, tau: np.ndarray, box: ThrustBox) -> np.ndarray:
+def least_norm_thrusts(
+    vehicle: Vehicle, tau: np.ndarray, box: ThrustBox, null: np.ndarray | None = None
+) -> np.ndarray:
     """argmin |u|_2 s.t. B u = tau, u in the box, for an attainable tau; shape (m,).
 
     u = B+ tau + N s with N an orthonormal basis of the null space of B, so |u|^2 =
     |B+ tau|^2 + |s|^2: the smallest s within the box's constraints. One null direction
     (m = 4) is an interval in closed form; more are a small QP; none (m = 3) is B^-1 tau.
+    ``null`` is N when the caller has it (:func:`null_basis`, an SVD: once a controller
+    rather than once a step).
     """
     a = vehicle.B_pinv @ np.asarray(tau, dtype=float)
-    N = null_basis(vehicle)
+    N = null_basis(vehicle) if null is None else null
     if N.shape[1] == 0:
         return box.clip(a)
     if N.shape[1] == 1:

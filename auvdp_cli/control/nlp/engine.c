@@ -41,6 +41,8 @@ typedef struct {
   int qp_mode, qp_iter_max;         /* HPIPM: enum hpipm_mode, iterations a QP */
   double qp_tol;                    /* HPIPM's tolerance on each of its residuals */
   int riccati;                      /* HPIPM's recursion: 1 square-root, 0 classical */
+  int np, ntheta;                   /* sizes of a step's parameters p and of theta */
+  const double *theta;              /* the controller's constants (the INITIAL function's) */
 } auvdp_config;
 
 /* The Hessian of each QP */
@@ -76,11 +78,16 @@ enum { SOLVED = 0, NOT_FINITE = 1, FIRST_QP_FAILED = 2 };
 typedef int (*stage_fn)(const double **arg, double **res, cint *iw, double *w, int mem);
 
 /* the stage functions, in the order of stagewise.CODE_FIELDS */
-enum { FIRST, STAGE, TERMINAL, FIRST_H, STAGE_H, TERMINAL_H, FIRST_V, STAGE_V, TERMINAL_V, NFN };
+enum {
+  FIRST, STAGE, TERMINAL, FIRST_H, STAGE_H, TERMINAL_H, FIRST_V, STAGE_V, TERMINAL_V,
+  INITIAL, /* (p, theta) -> (x0, par): the step's measured state and parameters */
+  NFN
+};
 
 typedef struct {
-  int N, nx, nz, ng0, ng, ns, npar;
+  int N, nx, nz, ng0, ng, ns, npar, ntheta;
   stage_fn fn[NFN];
+  double *theta; /* the INITIAL function's constants */
   double *lbz, *ubz, *lbg0, *ubg0, *lbg, *ubg; /* bounds (inf allowed) */
   int *soft;                                   /* ns row indices of a generic stage's g */
   double penalty, slack_reg;
@@ -175,6 +182,7 @@ static void carve(driver *d, arena *a, const cint *work, size_t *hpipm) {
   d->w_trial = take(a, sizeof(double) * d->size);
   d->lbz = take(a, sizeof(double) * 2 * (nz + ng0 + ng)); /* the bounds, as in the config */
   d->soft = take(a, sizeof(int) * (d->ns + 1));
+  d->theta = take(a, sizeof(double) * (d->ntheta + 1));
 }
 
 /* The engine of one horizon, NULL when memory runs out. HPIPM's Riccati recursion:
@@ -186,6 +194,7 @@ driver *auvdp_create(const auvdp_config *c) {
   driver *d = calloc(1, sizeof(driver));
   if (!d) return NULL;
   d->N = N, d->nx = nx, d->nz = nz, d->ng0 = ng0, d->ng = ng, d->ns = ns, d->npar = c->npar;
+  d->ntheta = c->ntheta;
   for (i = 0; i < NFN; ++i) d->fn[i] = (stage_fn)c->functions[i];
   d->penalty = c->penalty, d->slack_reg = c->slack_regularization;
   d->size = nz + (N - 1) * (nx + nz) + nx;
@@ -228,6 +237,7 @@ driver *auvdp_create(const auvdp_config *c) {
   d->ubz = d->lbz + nz, d->lbg0 = d->ubz + nz, d->ubg0 = d->lbg0 + ng0;
   d->lbg = d->ubg0 + ng0, d->ubg = d->lbg + ng;
   memcpy(d->soft, c->soft, sizeof(int) * ns);
+  memcpy(d->theta, c->theta, sizeof(double) * c->ntheta);
 
   /* the structure that never changes: box indices, soft rows, their penalty */
   int *idx = (int *)d->tmp;
@@ -666,6 +676,21 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w,
   s->converged = converged, s->violation = viol, s->stationarity = du, s->cost = cost;
   s->stage0_excess = auvdp_stage0_excess(d, x0, par, w);
   return outcome;
+}
+
+/* One sample from a step's parameters p (engine.py's one call a step): x0 and par (nx and
+ * npar values, written here) by the INITIAL function of p and theta, then auvdp_solve at
+ * them (NOT_FINITE when INITIAL fails; values that are not finite meet auvdp_solve's own
+ * tests). */
+int auvdp_step(driver *d, const double *p, double *x0, double *par, double *w,
+               const auvdp_options *o, double *dw, auvdp_stats *s) {
+  d->arg[0] = p, d->arg[1] = d->theta, d->res[0] = x0, d->res[1] = par;
+  if (call(d, INITIAL)) {
+    memset(s, 0, sizeof(auvdp_stats));
+    s->bad_stage = s->bad_input = -1;
+    return NOT_FINITE;
+  }
+  return auvdp_solve(d, x0, par, w, o, dw, s);
 }
 
 /* The iterate w and the multipliers one stage later, the last stage's repeated (the first

@@ -3,7 +3,8 @@
 and dt), behind a typed façade: options records, the C records mirrored as ctypes
 structures field for field, named statistics, enums for the codes.
 
-One C call a sample loops over the stages, evaluates the compiled stage functions of
+One C call a sample computes the step's parameters (the compiled :attr:`.ocp.StageOCP.initial`),
+loops over the stages, evaluates the compiled stage functions of
 :mod:`.ocp` through their C symbols, fills HPIPM's OCP QP stage by stage (the HPIPM of the
 casadi package), solves it and takes the step. Before the iterate is applied, its z_0 is
 checked against the first stage's exact constraints (linear in z_0 at the measured state,
@@ -244,6 +245,8 @@ class _Config(ctypes.Structure):
         *[(n, _int) for n in ("qp_mode", "qp_iter_max")],
         ("qp_tol", _dbl),
         ("riccati", _int),
+        *[(n, _int) for n in ("np", "ntheta")],
+        ("theta", _dp),
     ]
 
 
@@ -289,6 +292,8 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.auvdp_create.argtypes = [ctypes.POINTER(_Config)]
     lib.auvdp_solve.restype = _int
     lib.auvdp_solve.argtypes = [_vp, _vp, _vp, _vp, ctypes.POINTER(_Iteration), _vp, _vp]
+    lib.auvdp_step.restype = _int
+    lib.auvdp_step.argtypes = [_vp] * 8
     lib.auvdp_shift.argtypes = [_vp, _vp]
     lib.auvdp_reset_multipliers.argtypes = [_vp]
     lib.auvdp_free.argtypes = [_vp]
@@ -310,7 +315,7 @@ class Engine:
     ) -> None:
         self.backend, self.ocp, self.N, self.options = options.backend, ocp, N, options
         self.size = ocp.nz + (N - 1) * (ocp.nx + ocp.nz) + ocp.nx
-        self._lib, self._initial, self._theta = lib, ocp.initial, ca.DM(ocp.theta)
+        self._lib = lib
         self._code = ctypes.CDLL(str(code.library))  # kept open: the engine calls into it
         symbols = [getattr(self._code, name) for name in code.names]
         functions = (_vp * len(symbols))(*[ctypes.cast(s, _vp) for s in symbols])
@@ -325,13 +330,16 @@ class Engine:
         )
         soft = np.flatnonzero(ocp.soft & options.softened).astype(np.int32)
         work = np.ascontiguousarray(work + 1, dtype=np.int64)
+        theta = np.ascontiguousarray(ocp.theta, dtype=float)
+        npar = ocp.first.size1_in(2)
         config = _Config(
             N=N, nx=ocp.nx, nz=ocp.nz, ng0=ocp.lbg0.size, ng=ocp.lbg.size, ns=soft.size,
-            npar=ocp.first.size1_in(2), functions=ctypes.cast(functions, _vp),
+            npar=npar, functions=ctypes.cast(functions, _vp),
             bounds=bounds.ctypes.data_as(_dp), soft=soft.ctypes.data_as(_ip),
             penalty=options.penalty, slack_regularization=SLACK_REGULARIZATION,
             work=work.ctypes.data_as(_lp), qp_mode=options.qp_mode,
             qp_iter_max=options.qp_iter_max, qp_tol=options.qp_tol, riccati=options.riccati,
+            np=ocp.initial.size1_in(0), ntheta=theta.size, theta=theta.ctypes.data_as(_dp),
         )  # fmt: skip
         pointer = lib.auvdp_create(ctypes.byref(config))
         if not pointer:
@@ -343,48 +351,49 @@ class Engine:
         cold = max(options.max_iter, options.max_iter_cold) if options.max_iter > 0 else 0
         self._cold_iteration = _Iteration(hessian, cold, tol, options.cold_line_search)
         self._nearest = Nearest(ocp)
-        self._w: np.ndarray | None = None
-        self._dw = np.zeros(self.size)
+        # a step's arrays, made once and passed to C by address: p (copied in), x0 and par
+        # (written by C), the iterate w (in place) and its step dw
+        self._p = np.zeros(ocp.initial.size1_in(0))
+        self._x0, self._par = np.zeros(ocp.nx), np.zeros(npar)
+        self._w, self._dw = np.zeros(self.size), np.zeros(self.size)
+        self._warm = False
         self.statistics = Statistics()
         self.projected = False  # whether the last sample's z_0 was projected
+        arrays = [a.ctypes.data for a in (self._p, self._x0, self._par, self._w)]
+        stats_at, dw_at = ctypes.addressof(self.statistics), self._dw.ctypes.data
+        self._step_args = {
+            warm: (pointer, *arrays, ctypes.addressof(iteration), dw_at, stats_at)
+            for warm, iteration in ((True, self._warm_iteration), (False, self._cold_iteration))
+        }
+        self._at = (pointer, self._x0.ctypes.data, self._par.ctypes.data, self._w.ctypes.data)
 
     @property
     def warm(self) -> bool:
         """Whether the next solve starts from the previous solution."""
-        return self._w is not None
+        return self._warm
 
     @property
     def start(self) -> np.ndarray | None:
         """The iterate the next solve starts from (a copy), None without a warm start."""
-        return None if self._w is None else self._w.copy()
+        return self._w.copy() if self._warm else None
 
     def reset(self) -> None:
         """Forget the warm start and the multipliers."""
-        self._w = None
+        self._warm = False
         self._lib.auvdp_reset_multipliers(self._pointer)
 
     def solve(self, p: np.ndarray, guess: np.ndarray | None = None) -> Solution:
         """One sample at the step's parameters p, from the warm start or else from
-        ``guess``."""
-        iteration = self._warm_iteration
-        if self._w is None:
+        ``guess``: one C call (``auvdp_step``) computes x0 and the stage functions'
+        parameters from p and solves."""
+        warm, w, stats = self._warm, self._w, self.statistics
+        if not warm:
             if guess is None:
                 raise ValueError("no warm start: an initial guess is needed")
-            self._w, iteration = np.array(guess, dtype=float), self._cold_iteration
-        w, stats = self._w, self.statistics
-        x0_dm, par_dm = self._initial(p, self._theta)
-        x0, par = x0_dm.full().ravel(), par_dm.full().ravel()
-        outcome = Outcome(
-            self._lib.auvdp_solve(
-                self._pointer,
-                x0.ctypes.data,
-                par.ctypes.data,
-                w.ctypes.data,
-                ctypes.byref(iteration),
-                self._dw.ctypes.data,
-                ctypes.byref(stats),
-            )
-        )
+            w[:] = guess
+        self._p[:] = p
+        outcome = Outcome(self._lib.auvdp_step(*self._step_args[warm]))
+        iteration = self._warm_iteration if warm else self._cold_iteration
         status, self.projected = self._status(outcome), False
         if outcome is Outcome.NOT_FINITE:
             self.reset()
@@ -393,12 +402,10 @@ class Engine:
             self.reset()
             return self._failure(0, f"{status} (no iteration)")
         tol_stage0 = self.options.tol_stage0
-        if np.isfinite(stats.stage0_excess) and stats.stage0_excess > tol_stage0:
-            self.projected = self._nearest(x0, par, w)
+        if math.isfinite(stats.stage0_excess) and stats.stage0_excess > tol_stage0:
+            self.projected = self._nearest(self._x0, self._par, w)
         if self.projected:
-            stats.stage0_excess = self._lib.auvdp_stage0_excess(
-                self._pointer, x0.ctypes.data, par.ctypes.data, w.ctypes.data
-            )
+            stats.stage0_excess = self._lib.auvdp_stage0_excess(*self._at)
             status += ", projected"
         if not stats.stage0_excess <= tol_stage0:  # NaN fails this test
             self.reset()
@@ -409,7 +416,8 @@ class Engine:
         # first QP: the next sample starts from a roll-out
         keep = self.backend == "sqp" or stats.qp_status == 0
         if outcome is Outcome.SOLVED and not self.projected and keep:
-            self._lib.auvdp_shift(self._pointer, w.ctypes.data)
+            self._lib.auvdp_shift(self._pointer, self._at[3])
+            self._warm = True
         else:
             self.reset()
         return Solution(z, True, stats.iterations, status, self.backend)

@@ -111,6 +111,9 @@ class StageCode:
 
     Values only: ``first_values`` and ``stage_values``: (x, z, par) -> (x_next, g, cost);
     ``terminal_values``: (x, par) -> cost.
+
+    The step's parameters: ``initial``, :attr:`StageOCP.initial` compiled, (p, theta) ->
+    (x0, par), which the engine evaluates in the call that solves the step.
     """
 
     library: Path
@@ -119,10 +122,13 @@ class StageCode:
 
 #: The stage functions of :class:`StageCode`, in the order of :func:`derivative_functions`
 #: (and of the engine's function table).
-CODE_FIELDS = tuple(
-    f"{kind}{part}"
-    for part in ("", "_hessian", "_values")
-    for kind in ("first", "stage", "terminal")
+CODE_FIELDS = (
+    *(
+        f"{kind}{part}"
+        for part in ("", "_hessian", "_values")
+        for kind in ("first", "stage", "terminal")
+    ),
+    "initial",
 )
 
 
@@ -166,6 +172,8 @@ def derivative_functions(ocp: StageOCP) -> list[ca.Function]:
         f"{name}_terminal_hessian", [x, par], hessians(cost, x)
     )
     functions["terminal_values"] = ca.Function(f"{name}_terminal_values", [x, par], [cost])
+    p, theta = (ca.SX.sym(n, ocp.initial.size1_in(i)) for i, n in enumerate(("p", "theta")))
+    functions["initial"] = ca.Function(f"{name}_initial", [p, theta], ocp.initial.call([p, theta]))
     return [functions[f] for f in CODE_FIELDS]
 
 

@@ -1,0 +1,91 @@
+"""What a step of the engine's NMPCs evaluates as compiled C outside CasADi's Python calls:
+a CasADi function called through ctypes (the auxiliary law tau_a(x) a step reports) and
+the step's parameters, computed in the engine's one C call. Each gives CasADi's values,
+bit for bit. No timing here: timing lives in ``auvdp bench``."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from auvdp_cli import cache
+from auvdp_cli.control.base import StepInput
+from auvdp_cli.control.nlp.compiled import CompiledFunction
+from auvdp_cli.control.nlp.engine import Engine
+from auvdp_cli.model.allocation import least_norm_thrusts, null_basis, scenario_box
+from auvdp_cli.model.lyapunov import AuxiliaryLaw
+from auvdp_cli.model.vehicle import vehicle_of
+from tests.conftest import STATES, build_controller, paper_scenario
+
+
+def law() -> AuxiliaryLaw:
+    s = paper_scenario()
+    return AuxiliaryLaw(vehicle_of(s), s.auxiliary)
+
+
+def test_a_compiled_function_gives_casadis_values() -> None:
+    """tau_a(x, kp, kd) called as C equals CasADi's evaluation bit for bit at random states
+    and gains; its outputs are arrays the next call overwrites."""
+    aux, rng = law(), np.random.default_rng(3)
+    f = CompiledFunction(aux.tau_a_of, "law")
+    if not f.compiled:
+        pytest.skip(f"no compiled code: {f.problem}")
+    first = None
+    for _ in range(20):
+        x, kp, kd = rng.normal(size=6) * 5, rng.uniform(0, 20, 3), rng.uniform(0, 20, 3)
+        (out,) = f(x, kp, kd)
+        assert np.array_equal(out, aux.tau_a_of(x, kp, kd).full().ravel())
+        first = out if first is None else first
+    assert first is out  # one buffer, overwritten
+
+
+def test_without_a_compiler_it_runs_as_casadi(monkeypatch) -> None:
+    """When the code cannot be compiled, the function runs as CasADi evaluates it."""
+    monkeypatch.setattr(cache, "library", lambda source, prefix, flags=(): (None, "no C"))
+    x = ca.SX.sym("x", 2)
+    f = CompiledFunction(ca.Function("twice", [x], [2 * x, ca.sum1(x)]), "twice")
+    assert not f.compiled and f.problem == "no C"
+    twice, total = f(np.array([1.0, 2.0]))
+    assert np.array_equal(twice, [2.0, 4.0]) and np.array_equal(total, [3.0])
+
+
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_a_step_reports_h_of_the_law(name: str) -> None:
+    """The h(x) a step reports is tau_a(x) of the law (CasADi's values), with no force
+    estimate."""
+    ctrl, s = build_controller(name, f"controllers.{name}.solver=rti")
+    for e in STATES[:3]:
+        _, info = ctrl.step(StepInput.at(e, vehicle_of(s).n_thrusters))
+        assert np.array_equal(info.h, ctrl.law.tau(e))
+
+
+def test_the_engine_computes_the_steps_parameters_as_the_ocp_says() -> None:
+    """The engine's one C call computes x0 and the stage functions' parameters from p as
+    StageOCP.initial does, bit for bit: with the rate term (x0 carries the previous force
+    over the input scale) and a force estimate in p."""
+    ctrl, _ = build_controller(
+        "inmpc", "controllers.inmpc.solver=rti", "controllers.inmpc.R_delta=[1, 1, 1]"
+    )
+    solver = ctrl.solver
+    if not isinstance(solver, Engine):
+        pytest.skip("no C compiler: no engine")
+    ocp, rng = solver.ocp, np.random.default_rng(5)
+    for e in STATES[:3]:
+        p = np.concatenate([e, rng.normal(size=3) * 10, rng.normal(size=3) * 50])
+        solver.reset()
+        assert solver.solve(p, ctrl._rollout(e, p[6:9])).success
+        x0, par = (m.full().ravel() for m in ocp.initial(p, ocp.theta))
+        assert np.array_equal(solver._x0, x0) and np.array_equal(solver._par, par)
+
+
+def test_least_norm_thrusts_with_the_null_space_given() -> None:
+    """The least-norm thrusts with the null basis given equal those that compute it."""
+    s = paper_scenario()
+    v, box = vehicle_of(s), scenario_box(s)
+    null, rng = null_basis(v), np.random.default_rng(1)
+    for _ in range(20):
+        tau = v.B_matrix @ rng.uniform(box.lo, box.hi)
+        assert np.array_equal(
+            least_norm_thrusts(v, tau, box, null), least_norm_thrusts(v, tau, box)
+        )

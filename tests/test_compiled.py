@@ -13,7 +13,12 @@ from auvdp_cli import cache
 from auvdp_cli.control.base import StepInput
 from auvdp_cli.control.nlp.compiled import CompiledFunction
 from auvdp_cli.control.nlp.engine import Engine
-from auvdp_cli.model.allocation import least_norm_thrusts, null_basis, scenario_box
+from auvdp_cli.model.allocation import (
+    LeastNormThrusts,
+    least_norm_thrusts,
+    null_basis,
+    scenario_box,
+)
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.vehicle import vehicle_of
 from tests.conftest import STATES, build_controller, paper_scenario
@@ -79,13 +84,21 @@ def test_the_engine_computes_the_steps_parameters_as_the_ocp_says() -> None:
         assert np.array_equal(solver._x0, x0) and np.array_equal(solver._par, par)
 
 
-def test_least_norm_thrusts_with_the_null_space_given() -> None:
-    """The least-norm thrusts with the null basis given equal those that compute it."""
+def test_least_norm_thrusts_made_once_hold_the_force_and_the_box() -> None:
+    """The least-norm thrusts of a controller (made once) give B u = tau within the box,
+    and u is the least-norm one: no step along the null space of B that stays within the
+    box shortens it."""
     s = paper_scenario()
     v, box = vehicle_of(s), scenario_box(s)
-    null, rng = null_basis(v), np.random.default_rng(1)
+    thrusts, rng = LeastNormThrusts(v, box), np.random.default_rng(1)
+    n = null_basis(v)[:, 0]
     for _ in range(20):
         tau = v.B_matrix @ rng.uniform(box.lo, box.hi)
-        assert np.array_equal(
-            least_norm_thrusts(v, tau, box, null), least_norm_thrusts(v, tau, box)
-        )
+        u = thrusts(tau)
+        assert np.array_equal(u, least_norm_thrusts(v, tau, box))
+        assert np.allclose(v.B_matrix @ u, tau, atol=1e-9)
+        assert np.all(u >= box.lo) and np.all(u <= box.hi)
+        for step in (-1e-3, 1e-3):
+            other = u + step * n
+            inside = np.all(other >= box.lo) and np.all(other <= box.hi)
+            assert not inside or np.linalg.norm(other) >= np.linalg.norm(u) - 1e-12

@@ -47,9 +47,8 @@ from auvdp_cli.control.nlp.compiled import CompiledFunction
 from auvdp_cli.control.nlp.ocp import StageOCP
 from auvdp_cli.control.observer import DisturbanceEstimate, DisturbanceObserver, body_force
 from auvdp_cli.model.allocation import (
+    LeastNormThrusts,
     attainable_set,
-    least_norm_thrusts,
-    null_basis,
     scenario_box,
 )
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
@@ -226,9 +225,9 @@ class NMPC(Controller):
         self.box = scenario_box(scenario)
         self.law = AuxiliaryLaw(vehicle, scenario.auxiliary)
         # what a step evaluates outside the NLP, made once: tau_a(x) as compiled C (the
-        # gains an input: one library for every gain), the null space of B, a zero force
+        # gains an input: one library for every gain), the least-norm thrusts, a zero force
         self._tau_a_at = CompiledFunction(self.law.tau_a_of, "law")
-        self._null = null_basis(vehicle)
+        self._least_norm = LeastNormThrusts(vehicle, self.box)
         self._no_force = np.zeros(NTAU)
         self.horizon = self.preview = spec.horizon
         self.backend = spec.solver
@@ -280,7 +279,7 @@ class NMPC(Controller):
 
     def _thrusts(self, z0: np.ndarray) -> np.ndarray:
         """Thrusts to apply from the first decision force (N)."""
-        return least_norm_thrusts(self.vehicle, z0, self.box, self._null)
+        return self._least_norm(z0)
 
     def _candidate_thrusts(self, x: Any, w: Any) -> Any:
         """The theorem's feasible candidate at x, h(x) = B+ (tau_a(x) - w) (13), as thrusts

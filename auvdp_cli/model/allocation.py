@@ -112,33 +112,46 @@ def attainable_set(vehicle: Vehicle, box: ThrustBox) -> tuple[np.ndarray, np.nda
     return np.array(rows), np.array(lows), np.array(highs)
 
 
-def least_norm_thrusts(
-    vehicle: Vehicle, tau: np.ndarray, box: ThrustBox, null: np.ndarray | None = None
-) -> np.ndarray:
-    """argmin |u|_2 s.t. B u = tau, u in the box, for an attainable tau; shape (m,).
+def least_norm_thrusts(vehicle: Vehicle, tau: np.ndarray, box: ThrustBox) -> np.ndarray:
+    """argmin |u|_2 s.t. B u = tau, u in the box, for an attainable tau; shape (m,)
+    (:class:`LeastNormThrusts`, which a controller makes once)."""
+    return LeastNormThrusts(vehicle, box)(tau)
+
+
+class LeastNormThrusts:
+    """argmin |u|_2 s.t. B u = tau, u in the box, for an attainable tau, of one vehicle and
+    box: what does not change from one force to the next (the null space of B, an SVD) made
+    once.
 
     u = B+ tau + N s with N an orthonormal basis of the null space of B, so |u|^2 =
     |B+ tau|^2 + |s|^2: the smallest s within the box's constraints. One null direction
     (m = 4) is an interval in closed form; more are a small QP; none (m = 3) is B^-1 tau.
-    ``null`` is N when the caller has it (:func:`null_basis`, an SVD: once a controller
-    rather than once a step).
     """
-    a = vehicle.B_pinv @ np.asarray(tau, dtype=float)
-    N = null_basis(vehicle) if null is None else null
-    if N.shape[1] == 0:
-        return box.clip(a)
-    if N.shape[1] == 1:
-        n = N[:, 0]
-        with np.errstate(divide="ignore"):
-            ends = np.stack([(box.lo - a) / n, (box.hi - a) / n])
-        moving = np.abs(n) > 1e-12
-        lo = np.max(ends.min(axis=0)[moving])
-        hi = np.min(ends.max(axis=0)[moving])
-        s = float(np.clip(0.0, lo, hi)) if lo <= hi else 0.5 * (lo + hi)  # (hi < lo: rounding)
-        return box.clip(a + s * n)
-    qp = _null_space_qp(N.shape[0], N.shape[1])
-    sol = qp(h=ca.DM.eye(N.shape[1]), a=ca.DM(N), lba=box.lo - a, uba=box.hi - a)
-    return box.clip(a + N @ np.asarray(sol["x"]).ravel())
+
+    def __init__(self, vehicle: Vehicle, box: ThrustBox) -> None:
+        self.B_pinv, self.box, self.N = vehicle.B_pinv, box, null_basis(vehicle)
+        n = self.N[:, 0] if self.N.shape[1] == 1 else np.zeros(0)
+        # one null direction: the thrusters it moves (the others bound no s)
+        self._n, self._moving = n, np.abs(n) > 1e-12
+        self._n_moving = n[self._moving]
+        self._lo_moving, self._hi_moving = box.lo[self._moving], box.hi[self._moving]
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray:
+        """The thrusts of the force tau (3,), N."""
+        box, N = self.box, self.N
+        a = self.B_pinv @ np.asarray(tau, dtype=float)
+        if N.shape[1] == 0:
+            return box.clip(a)
+        if N.shape[1] == 1:
+            at, n = a[self._moving], self._n_moving
+            first, second = (self._lo_moving - at) / n, (self._hi_moving - at) / n
+            lo = float(np.minimum(first, second).max())
+            hi = float(np.maximum(first, second).min())
+            s = min(max(0.0, lo), hi) if lo <= hi else 0.5 * (lo + hi)  # (hi < lo: rounding)
+            return box.clip(a + s * self._n)
+        qp = _null_space_qp(N.shape[0], N.shape[1])
+        sol = qp(h=ca.DM.eye(N.shape[1]), a=ca.DM(N), lba=box.lo - a, uba=box.hi - a)
+        return box.clip(a + N @ np.asarray(sol["x"]).ravel())
 
 
 @lru_cache(maxsize=8)

@@ -95,15 +95,20 @@ def libraries(folder: Path) -> list[tuple[str, bool]]:
     )
 
 
+def built(folder: Path) -> list[tuple[str, bool]]:
+    """:func:`libraries` of a controller's build alone, the engine and the stage code (a
+    closed loop adds the compiled plant and law, :mod:`auvdp_cli.model.native`)."""
+    return [lib for lib in libraries(folder) if lib[0].split("-")[0] in ("engine", "stages")]
+
+
 @pytest.fixture(scope="module")
 def warm(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A cache holding smoke.yaml's inmpc (sqp): its stage library, the engine and the
-    auxiliary law a step reports."""
+    """A cache holding smoke.yaml's inmpc (sqp): its stage library and the engine."""
     folder = tmp_path_factory.mktemp("warm")
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("AUVDP_CACHE_DIR", str(folder))
         assert isinstance(build_inmpc().solver, Engine)
-    assert [name.split("-")[0] for name, _ in libraries(folder)] == ["engine", "law", "stages"]
+    assert [name.split("-")[0] for name, _ in libraries(folder)] == ["engine", "stages"]
     return folder
 
 
@@ -243,7 +248,7 @@ def test_a_damaged_stage_library_is_rebuilt_by_the_next_build_in_this_process(
     (warning,) = caught
     assert f"{stages} is damaged" in str(warning.message)
     assert isinstance(ctrl.solver, Engine) and step(ctrl, STATES[1])[1].success
-    assert libraries(folder) == libraries(warm)
+    assert built(folder) == built(warm)
 
 
 @pytest.mark.slow  # a fresh interpreter and a cold build: seconds
@@ -266,7 +271,7 @@ def test_a_fresh_process_rebuilds_both_libraries_and_the_cli_run_completes(
         "the SHA-256 in its name), not loaded: compiling it again"
         for path, size in sizes.items()
     )
-    assert libraries(folder) == libraries(warm)
+    assert built(folder) == built(warm)
 
 
 # --- a cache folder that cannot be used ------------------------------------------------------

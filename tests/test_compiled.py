@@ -1,17 +1,14 @@
 """What a step of the engine's NMPCs evaluates as compiled C outside CasADi's Python calls:
-a CasADi function called through ctypes (the auxiliary law tau_a(x) a step reports) and
-the step's parameters, computed in the engine's one C call. Each gives CasADi's values,
-bit for bit. No timing here: timing lives in ``auvdp bench``."""
+the auxiliary law tau_a(x) a step reports (:class:`auvdp_cli.model.native.Native`, tested in
+tests/test_native.py) and the step's parameters, computed in the engine's one C call. Each
+gives CasADi's values, bit for bit. No timing here: timing lives in ``auvdp bench``."""
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 import pytest
 
-from auvdp_cli import cache
 from auvdp_cli.control.base import StepInput
-from auvdp_cli.control.nlp.compiled import CompiledFunction
 from auvdp_cli.control.nlp.engine import Engine
 from auvdp_cli.model.allocation import (
     LeastNormThrusts,
@@ -27,32 +24,6 @@ from tests.conftest import STATES, build_controller, paper_scenario
 def law() -> AuxiliaryLaw:
     s = paper_scenario()
     return AuxiliaryLaw(vehicle_of(s), s.auxiliary)
-
-
-def test_a_compiled_function_gives_casadis_values() -> None:
-    """tau_a(x, kp, kd) called as C equals CasADi's evaluation bit for bit at random states
-    and gains; its outputs are arrays the next call overwrites."""
-    aux, rng = law(), np.random.default_rng(3)
-    f = CompiledFunction(aux.tau_a_of, "law")
-    if not f.compiled:
-        pytest.skip(f"no compiled code: {f.problem}")
-    first = None
-    for _ in range(20):
-        x, kp, kd = rng.normal(size=6) * 5, rng.uniform(0, 20, 3), rng.uniform(0, 20, 3)
-        (out,) = f(x, kp, kd)
-        assert np.array_equal(out, aux.tau_a_of(x, kp, kd).full().ravel())
-        first = out if first is None else first
-    assert first is out  # one buffer, overwritten
-
-
-def test_without_a_compiler_it_runs_as_casadi(monkeypatch) -> None:
-    """When the code cannot be compiled, the function runs as CasADi evaluates it."""
-    monkeypatch.setattr(cache, "library", lambda source, prefix, flags=(): (None, "no C"))
-    x = ca.SX.sym("x", 2)
-    f = CompiledFunction(ca.Function("twice", [x], [2 * x, ca.sum1(x)]), "twice")
-    assert not f.compiled and f.problem == "no C"
-    twice, total = f(np.array([1.0, 2.0]))
-    assert np.array_equal(twice, [2.0, 4.0]) and np.array_equal(total, [3.0])
 
 
 @pytest.mark.parametrize("name", ["nmpc", "inmpc"])

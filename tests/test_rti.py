@@ -142,10 +142,9 @@ def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, mo
     before = len(cache.compiled_libraries())
     first, _ = build("inmpc", "controllers.inmpc.horizon=2")
     built = cache.compiled_libraries()[before:]
-    # the stage code, the C engine that loops over the stages (engine.c), and the
-    # auxiliary law tau_a(x) that a step reports (its gains an input)
+    # the stage code and the C engine that loops over the stages (engine.c)
     assert isinstance(first.solver, Engine)
-    assert sorted(p.name.split("-")[0] for p in built) == ["engine", "law", "stages"]
+    assert sorted(p.name.split("-")[0] for p in built) == ["engine", "stages"]
     assert sorted(tmp_path.glob("*.so")) == sorted(built)
     stamp = built[0].stat().st_mtime_ns
     for overrides in (

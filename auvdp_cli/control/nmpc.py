@@ -43,7 +43,6 @@ from pydantic import Field, model_validator
 from auvdp_cli.control.base import Controller, StepInfo, StepInput
 from auvdp_cli.control.nlp import engine
 from auvdp_cli.control.nlp.backends import BACKENDS, NLPSolver, make_solver
-from auvdp_cli.control.nlp.compiled import CompiledFunction
 from auvdp_cli.control.nlp.ocp import StageOCP
 from auvdp_cli.control.observer import DisturbanceEstimate, DisturbanceObserver, body_force
 from auvdp_cli.model.allocation import (
@@ -224,9 +223,8 @@ class NMPC(Controller):
         self.dt = scenario.dt
         self.box = scenario_box(scenario)
         self.law = AuxiliaryLaw(vehicle, scenario.auxiliary)
-        # what a step evaluates outside the NLP, made once: tau_a(x) as compiled C (the
-        # gains an input: one library for every gain), the least-norm thrusts, a zero force
-        self._tau_a_at = CompiledFunction(self.law.tau_a_of, "law")
+        # what a step evaluates outside the NLP, made once: the least-norm thrusts, a zero
+        # force (tau_a(x) is the law's one C call: AuxiliaryLaw.tau)
         self._least_norm = LeastNormThrusts(vehicle, self.box)
         self._no_force = np.zeros(NTAU)
         self.horizon = self.preview = spec.horizon
@@ -468,7 +466,7 @@ class NMPC(Controller):
         self._tau_prev = self.vehicle.B_matrix @ u
         if observer is not None:
             observer.applied(e, self._tau_prev)
-        (tau_a,) = self._tau_a_at(e, self.law.gains[:3], self.law.gains[3:])
+        tau_a = self.law.tau(e)
         info = StepInfo(
             solve_time=elapsed,
             h=tau_a - w,

@@ -219,7 +219,9 @@ def test_the_default_report_fits_80_columns_and_explains_each_header(width: int)
     text = "\n".join(lines)
     flat = " ".join(text.split())
     headers = [line.split() for line in lines if line.startswith("controller ")]
-    assert headers[0] == [h for h in BENCH_COLUMNS if h != "N"]  # the file records no N
+    result = measured()
+    recorded = any(r.horizon is not None for runs in result.runs.values() for r in runs.values())
+    assert headers[0] == [h for h in BENCH_COLUMNS if recorded or h != "N"]  # older files: no N
     assert headers[1] == ["controller", "backend", "N=5", "N=10", "N=20", "N=40", "p"]
     for header in [*headers[0], "N=n", "p", "ref", "-"]:
         assert f"{header}: {' '.join(MEANING[header].split())}" in flat, header
@@ -227,10 +229,12 @@ def test_the_default_report_fits_80_columns_and_explains_each_header(width: int)
     for line in lines:  # the step table's rows: the first of each pair
         if line.startswith("nmpc "):
             rows.setdefault(tuple(line.split()[:2]), line.split())
-    assert rows[("nmpc", "ipopt")][4:6] == ["ref", "ref"]  # the reference itself
-    assert rows[("nmpc", "rti")][4:6] == ["35.1x", "-36.83%"]
+    at = headers[0].index("speed-up")
+    assert rows[("nmpc", "ipopt")][at : at + 2] == ["ref", "ref"]  # the reference itself
+    rti = result.runs["nmpc"]["rti"]
+    assert rows[("nmpc", "rti")][at : at + 2] == [f"{rti.speedup:.1f}x", f"{rti.cost_change:+.2%}"]
     (pd,) = [line.split() for line in lines if line.startswith("pd ")]
-    assert pd[4:6] == ["-", "-"]
+    assert pd[at : at + 2] == ["-", "-"]
     assert "ratio: the time on 2 workers over the time on 1" in flat
 
 

@@ -49,13 +49,12 @@ class AuxiliaryLaw:
         self.gains = np.concatenate([np.diag(self.Kp), np.diag(self.Kd)])
         x = ca.SX.sym("x", NX)
         tau = ca.SX.sym("tau", NTAU)
-        kp, kd = ca.SX.sym("kp", 3), ca.SX.sym("kd", 3)
+        kp = ca.SX.sym("kp", 3)
         eta, nu = x[0:3], x[3:6]
-        tau_a = _tau_a(x, kp, kd)
         V = 0.5 * ca.bilin(ca.DM(vehicle.M), nu, nu) + 0.5 * ca.sum1(kp * eta * eta)
         dV = ca.jacobian(V, x)
         xdot = vehicle.dynamics(x, tau, ca.DM.zeros(NTAU))
-        self.tau_a_of = ca.Function("tau_a", [x, kp, kd], [tau_a], ["x", "kp", "kd"], ["tau_a"])
+        self.tau_a_of = _tau_a_function()  # the Function that tau() calls as C, too
         self.rate_of = ca.Function(
             "rate", [x, tau, kp], [ca.mtimes(dV, xdot)], ["x", "tau", "kp"], ["rate"]
         )
@@ -73,7 +72,7 @@ class AuxiliaryLaw:
 
     @cached_property
     def _tau(self) -> Native:
-        return Native(_tau_a_function())
+        return Native(self.tau_a_of)
 
     def lyapunov(self, x: np.ndarray) -> float:
         """V(x)."""

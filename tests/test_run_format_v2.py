@@ -241,8 +241,11 @@ def test_v2_and_v3_files_of_one_run_read_the_same(rewritten: tuple[Path, Traject
     def described(attrs: dict[str, Any]) -> dict[str, Any]:  # not HDF5's references
         return {k: v for k, v in attrs.items() if k in ("long_name", "units", "columns")}
 
+    reworded = {"solve_time"}  # says what a compiled loop logs (issue 29)
     for key, attrs in new.items():  # the same descriptions but those of the labels
-        if key not in ("x", "x_meas", "state"):
+        if key in reworded:
+            assert described(old[key])["units"] == described(attrs)["units"], key
+        elif key not in ("x", "x_meas", "state"):
             assert described(old[key]) == described(attrs), key
         else:
             assert described(old[key]) != described(attrs), key

@@ -7,7 +7,9 @@ checkout (e.g. a worktree of an earlier revision), each side in its own processe
 ``loops``: per round and side, one process builds the paper scenario's controllers, runs
 each closed loop once to warm up, then times one more: the loop's wall time (the whole
 ``simulate``) and the sum of the wall times of its ``controller.step`` calls; the overhead
-is their difference. ``run``: per round and side, ``auvdp run paper --no-plots`` in a fresh
+is their difference (the PD law's closed loop runs compiled and calls no ``step`` on a
+revision that has :mod:`auvdp_cli.experiment.compiled`: its step time is 0 there).
+``run``: per round and side, ``auvdp run paper --no-plots`` in a fresh
 process, its wall time and that of its closed loops (``simulate``), the rest being the work
 outside them. The sides alternate round by round; the medians over the rounds are printed
 as JSON, with ``uptime``.

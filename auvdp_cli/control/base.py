@@ -59,6 +59,28 @@ class StepInfo:
 
 
 @dataclass(frozen=True)
+class StaticLaw:
+    """A controller that is a fixed function of the error state, as a CasADi Function:
+    ``u, h = function(e, parameters)``, with e (6,) the error state, u (m,) the thrusts and
+    h (3,) what :attr:`StepInfo.h` reports. A closed loop runs such a law compiled, many
+    samples in one C call (:mod:`auvdp_cli.experiment.compiled`), instead of calling
+    :meth:`Controller.step` a sample.
+
+    Attributes
+    ----------
+    function : casadi.Function
+        (e, parameters) -> (u, h), SX or expandable to it; its code should depend only on
+        the vehicle's shape (m), the numbers being in ``parameters``, so that one compiled
+        loop serves every gain and limit.
+    parameters : ndarray
+        The values of its second input.
+    """
+
+    function: Any
+    parameters: np.ndarray
+
+
+@dataclass(frozen=True)
 class StepInput:
     """What a controller sees at one sample: a frozen record, so that new fields reach every
     kind without changing any kind's signature.
@@ -151,3 +173,9 @@ class Controller(ControllerKind):
         """The m thrusts to apply over the next sampling period, N, and what the step
         reports."""
         raise NotImplementedError(f"{type(self).__name__}.step")
+
+    def static_law(self) -> StaticLaw | None:
+        """The kind's :meth:`step` as a :class:`StaticLaw`, when it is a fixed function of
+        the error state (same thrusts, same h; the closed loop then runs it compiled and
+        does not call :meth:`step`); None by default."""
+        return None

@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
+from functools import cache
 from typing import Any
 
+import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from auvdp_cli.control.base import Controller, StepInfo, StepInput
+from auvdp_cli.control.base import Controller, StaticLaw, StepInfo, StepInput
 from auvdp_cli.control.integral import IntegralTerm
 from auvdp_cli.model.allocation import allocate, scenario_box
-from auvdp_cli.model.lyapunov import AuxiliaryLaw
-from auvdp_cli.model.vehicle import Vehicle
+from auvdp_cli.model.lyapunov import AuxiliaryLaw, tau_a_function
+from auvdp_cli.model.vehicle import NTAU, NX, Vehicle
 from auvdp_cli.scenario.controllers import ControllerSpec
 from auvdp_cli.scenario.schema import Scenario
 
@@ -59,3 +61,24 @@ class PD(Controller):
         u = allocate(self.vehicle, tau_a + self.integral.force(e), self.box)
         self.integral.update(e)
         return u, StepInfo(solve_time=time.perf_counter() - start, h=tau_a)
+
+    def static_law(self) -> StaticLaw | None:
+        """The law (5) with allocation (10) as a Function of e and [kp, kd, B+, the box];
+        None with an integral term (the law then has a state)."""
+        if self.integral.active:
+            return None
+        B_pinv, box = self.vehicle.B_pinv, self.box
+        values = np.concatenate([self.law.gains, B_pinv.ravel(order="F"), box.lo, box.hi])
+        return StaticLaw(_law_function(self.vehicle.n_thrusters), values)
+
+
+@cache
+def _law_function(m: int) -> ca.Function:
+    """(e, p) -> (u, tau_a) of :meth:`PD.step` for m thrusters, the numbers in p: one
+    Function of the process for every vehicle, gain and limit."""
+    e, p = ca.SX.sym("e", NX), ca.SX.sym("p", 6 + 5 * m)
+    tau_a = tau_a_function()(e, p[:3], p[3:6])
+    B_pinv = ca.reshape(p[6 : 6 + NTAU * m], m, NTAU)
+    lo, hi = p[6 + NTAU * m : 6 + 4 * m], p[6 + 4 * m :]
+    u = ca.fmin(ca.fmax(ca.mtimes(B_pinv, tau_a), lo), hi)
+    return ca.Function("pd_law", [e, p], [u, tau_a], ["e", "p"], ["u", "h"])

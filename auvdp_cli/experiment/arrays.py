@@ -128,7 +128,8 @@ ARRAYS = (
     Array("lyapunov_rate_aux", ("t_input",), "dV/dx f(x, h(x)) under the candidate h: the "
           "right-hand side of (4d)/(19f) as enforced", "W"),
     Array("solve_time", ("t_input",), "wall-clock time of the step's controller call (the "
-          "NLP solve)", "s"),
+          "NLP solve); a static law's compiled loop (pd) logs its chunk's time divided by "
+          "its samples", "s"),
     Array("iterations", ("t_input",), "solver iterations (0 for pd)", "1"),
     Array("success", ("t_input",), "solver success (true for pd)", "1"),
     Array("fallback", ("t_input",), "the step applied the auxiliary law: the solve failed "

@@ -10,12 +10,14 @@ traceback, or the value returned, below it.
 
 from __future__ import annotations
 
+import math
 import traceback
 from dataclasses import dataclass
 
 import numpy as np
 
 from auvdp_cli.control.base import StepInfo
+from auvdp_cli.experiment.trajectory import error_state
 
 
 @dataclass(frozen=True)
@@ -25,7 +27,7 @@ class Ending:
     Attributes
     ----------
     status : str
-        ``"ok"`` or why not, one line: ``"diverged: ..."`` (:mod:`.simulate`),
+        ``"ok"`` or why not, one line: ``"diverged: ..."`` (:func:`diverged`),
         ``"failed: ..."`` or ``"timed out: ..."`` (here).
     log : str
         The text of the run's log file: for a failed or timed-out run its status, then the
@@ -82,3 +84,17 @@ def _kind(value: object) -> str:
     if type(value) is tuple:
         return f"a tuple of {len(value)}"
     return type(value).__name__
+
+
+def diverged(
+    x: np.ndarray, target: np.ndarray, bound: float, t: float
+) -> tuple[np.ndarray | None, str]:
+    """The error state at x and "ok", or None and why the run diverged there: a state not
+    finite, or an error larger than ``metrics.divergence_bound``."""
+    if not np.all(np.isfinite(x)):
+        return None, f"diverged: non-finite state at t={t:g} s"
+    e = error_state(x, target)
+    size = math.sqrt(float(e @ e))  # np.linalg.norm(e), without its checks
+    if size > bound:
+        return None, f"diverged: |error| = {size:.3g} > {bound:g} at t={t:g} s"
+    return e, "ok"

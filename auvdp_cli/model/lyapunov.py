@@ -54,7 +54,7 @@ class AuxiliaryLaw:
         V = 0.5 * ca.bilin(ca.DM(vehicle.M), nu, nu) + 0.5 * ca.sum1(kp * eta * eta)
         dV = ca.jacobian(V, x)
         xdot = vehicle.dynamics(x, tau, ca.DM.zeros(NTAU))
-        self.tau_a_of = _tau_a_function()  # the Function that tau() calls as C, too
+        self.tau_a_of = tau_a_function()  # the Function that tau() calls as C, too
         self.rate_of = ca.Function(
             "rate", [x, tau, kp], [ca.mtimes(dV, xdot)], ["x", "tau", "kp"], ["rate"]
         )
@@ -92,7 +92,7 @@ def _tau_a(x: Any, kp: Any, kd: Any) -> Any:
 
 
 @cache
-def _tau_a_function() -> ca.Function:
+def tau_a_function() -> ca.Function:
     """(x, kp, kd) -> tau_a, one Function of the process (its compiled code serves every
     vehicle and gain)."""
     x, kp, kd = ca.SX.sym("x", NX), ca.SX.sym("kp", 3), ca.SX.sym("kd", 3)

@@ -56,8 +56,11 @@ class Native:
         getattr(self._library, f"{name}_work")(*map(ctypes.byref, sizes))
         self._iw = np.zeros(max(1, sizes[2].value), dtype=np.int64)
         self._w = np.zeros(max(1, sizes[3].value))
-        self._arg = (_vp * len(self._inputs))(*[a.ctypes.data for a in self._inputs])
-        self._res = (_vp * 1)(self._output.ctypes.data)
+        # CasADi's convention: sz_arg and sz_res slots, the calls inside it use those
+        # beyond the function's own inputs and outputs (a mapaccum's calls do)
+        n_arg, n_res = max(len(self._inputs), sizes[0].value), max(1, sizes[1].value)
+        self._arg = (_vp * n_arg)(*[a.ctypes.data for a in self._inputs])
+        self._res = (_vp * n_res)(self._output.ctypes.data)
         call = getattr(self._library, name)
         call.argtypes = [_vp, _vp, _vp, _vp, ctypes.c_int]
         args = (

@@ -86,19 +86,50 @@ class Plant:
             return x.copy()
         return x + self._noise_std * self._meas_rng.standard_normal(6)
 
+    @property
+    def rotates(self) -> bool:
+        """Whether :meth:`external_force` rotates a force fixed in the earth frame into the
+        body frame (the one part of it that depends on the state)."""
+        return self._dist.frame == "inertial" and not self._held
+
     def external_force(self, t: float, x: np.ndarray) -> np.ndarray:
         """w over [t, t + dt) in the body frame, shape (3,), N and N m."""
         if self._held:  # the same force at every sample
             return self._constant.copy()
-        d = self._dist
+        w = self._unrotated_force(t)
+        if self.rotates:  # the force is fixed in the earth frame: rotate into the body
+            w = rotation(float(x[2])).T @ w
+        return w
+
+    def _unrotated_force(self, t: float) -> np.ndarray:
+        """w at t in the disturbance's own frame (one draw of its noise)."""
         w = self._constant.copy()
-        for wave in d.waves:
+        for wave in self._dist.waves:
             w += np.asarray(wave.amplitude) * np.sin(2 * np.pi * t / wave.period + wave.phase)
         if self._force_std.any():
             w += self._force_std * self._dist_rng.standard_normal(NTAU)
-        if d.frame == "inertial":  # the force is fixed in the earth frame: rotate into the body
-            w = rotation(float(x[2])).T @ w
         return w
+
+    def schedule(self, K: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What the first K samples draw or compute that does not depend on the state, all
+        at once, from the same streams in the same order as K calls of :meth:`measure`,
+        :meth:`external_force` and :meth:`delivered` (after :meth:`reset`): the measurement
+        noise (K, 6), w in the disturbance's frame (K, 3; rotated a sample at a time when
+        :attr:`rotates`) and the thrusters' capacity (K, m)."""
+        if self._exact:
+            noise = np.zeros((K, 6))
+        else:
+            noise = self._noise_std * self._meas_rng.standard_normal((K, 6))
+        t = np.arange(K) * self.dt
+        if self._held:
+            w = np.tile(self._constant, (K, 1))
+        else:
+            w = np.array([self._unrotated_force(float(tk)) for tk in t]).reshape(K, NTAU)
+        capacity = np.ones((K, self.vehicle.n_thrusters))
+        for fault in self._faults:
+            column = capacity[:, fault.thruster - 1]
+            column[t >= fault.start] = np.minimum(column[t >= fault.start], fault.capacity)
+        return noise, w, capacity
 
     def delivered(self, t: float, u: np.ndarray) -> np.ndarray:
         """The thrusts the thrusters produce for the command u at time t, shape (m,)."""
@@ -113,6 +144,11 @@ class Plant:
     def step(self, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
         """The state one sampling period later under the delivered thrusts u and force w."""
         return self._step(x, self._B @ u, w, self.dt)
+
+    @property
+    def period(self) -> ca.Function:
+        """One sampling period, F(x, tau, w, dt) -> x_next (SX)."""
+        return self._F
 
 
 @lru_cache(maxsize=32)

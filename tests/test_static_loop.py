@@ -131,3 +131,12 @@ def test_the_static_law_gives_the_step_thrusts() -> None:
         np.testing.assert_allclose(got_u, u, rtol=0, atol=1e-12)
         np.testing.assert_allclose(got_h, info.h, rtol=0, atol=1e-12)
         assert isinstance(law.function, ca.Function)
+
+
+def test_one_state_error_is_the_rows_error() -> None:
+    """error_state's one-state path (the loop's) gives the many-state path's numbers."""
+    rng = np.random.default_rng(11)
+    xs, target = rng.normal(size=(300, 6)) * 7, np.array([1.5, -2.0, 2.7])
+    rows = error_state(xs, target)
+    for x, row in zip(xs, rows, strict=True):
+        np.testing.assert_allclose(error_state(x, target), row, rtol=0, atol=1e-14)

@@ -48,7 +48,7 @@ def problem(out: object, m: int) -> str:
         return f"returned u of type {_kind(u)}, expected an array of {m} numbers"
     if u.shape != (m,):
         return f"returned shape {u.shape}, expected ({m},)"
-    if np.isfinite(u).all():
+    if math.isfinite(u.sum()) or np.isfinite(u).all():  # the sum may overflow: then look
         return ""
     return "returned NaN" if np.isnan(u).any() else "returned inf"
 
@@ -91,10 +91,10 @@ def diverged(
 ) -> tuple[np.ndarray | None, str]:
     """The error state at x and "ok", or None and why the run diverged there: a state not
     finite, or an error larger than ``metrics.divergence_bound``."""
-    if not np.all(np.isfinite(x)):
-        return None, f"diverged: non-finite state at t={t:g} s"
     e = error_state(x, target)
     size = math.sqrt(float(e @ e))  # np.linalg.norm(e), without its checks
-    if size > bound:
-        return None, f"diverged: |error| = {size:.3g} > {bound:g} at t={t:g} s"
-    return e, "ok"
+    if size <= bound:  # x finite (NaN and inf fail this test)
+        return e, "ok"
+    if not np.all(np.isfinite(x)):
+        return None, f"diverged: non-finite state at t={t:g} s"
+    return None, f"diverged: |error| = {size:.3g} > {bound:g} at t={t:g} s"

@@ -232,6 +232,12 @@ def error_state(x: np.ndarray, target: np.ndarray) -> np.ndarray:
     target = np.asarray(target, dtype=float)
     e = np.array(x, copy=True)
     rot_t = _rotation(float(target[2]))[:2, :2]
+    if x.shape == (6,):  # one state, a sample of a closed loop: the same sums, sooner
+        dx, dy = float(x[0] - target[0]), float(x[1] - target[1])
+        e[0] = dx * rot_t[0, 0] + dy * rot_t[1, 0]
+        e[1] = dx * rot_t[0, 1] + dy * rot_t[1, 1]
+        e[2] = wrap_angle(float(x[2] - target[2]))
+        return e
     e[..., 0:2] = (x[..., 0:2] - target[0:2]) @ rot_t  # row vectors: (R^T d)^T = d^T R
     e[..., 2] = wrap_angle(x[..., 2] - target[2])
     return e

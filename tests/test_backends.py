@@ -162,9 +162,10 @@ def test_compiled_code_is_cached_and_reused(tmp_path: Path, monkeypatch) -> None
     before = len(cache.compiled_libraries())
     first, _ = build("inmpc", "sqp", "controllers.inmpc.horizon=1")
     built = cache.compiled_libraries()[before:]
-    # the stage code, whatever the horizon, and the C engine that loops over the stages
+    # the stage code, whatever the horizon, the C engine that loops over the stages and
+    # the roll-out of the candidate (auvdp-native: model/native.py)
     assert isinstance(first.solver, Engine)
-    assert sorted(p.name.split("-")[0] for p in built) == ["engine", "stages"]
+    assert sorted(p.name.split("-")[0] for p in built) == ["auvdp", "engine", "stages"]
     assert sorted(tmp_path.glob("*.so")) == sorted(built)
     stamps = {p: p.stat().st_mtime_ns for p in built}
     ctrl, _ = build(

@@ -96,19 +96,20 @@ def libraries(folder: Path) -> list[tuple[str, bool]]:
 
 
 def built(folder: Path) -> list[tuple[str, bool]]:
-    """:func:`libraries` of a controller's build alone, the engine and the stage code (a
-    closed loop adds the compiled plant and law, :mod:`auvdp_cli.model.native`)."""
+    """:func:`libraries` of a controller's build, the engine and the stage code (it also
+    compiles its roll-out, and a closed loop the plant and law: :mod:`auvdp_cli.model.native`)."""
     return [lib for lib in libraries(folder) if lib[0].split("-")[0] in ("engine", "stages")]
 
 
 @pytest.fixture(scope="module")
 def warm(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A cache holding smoke.yaml's inmpc (sqp): its stage library and the engine."""
+    """A cache holding smoke.yaml's inmpc (sqp): its stage library, the engine and its
+    roll-out (``auvdp-native``)."""
     folder = tmp_path_factory.mktemp("warm")
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("AUVDP_CACHE_DIR", str(folder))
         assert isinstance(build_inmpc().solver, Engine)
-    assert [name.split("-")[0] for name, _ in libraries(folder)] == ["engine", "stages"]
+    assert [name.split("-")[0] for name, _ in libraries(folder)] == ["auvdp", "engine", "stages"]
     return folder
 
 

@@ -142,9 +142,10 @@ def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, mo
     before = len(cache.compiled_libraries())
     first, _ = build("inmpc", "controllers.inmpc.horizon=2")
     built = cache.compiled_libraries()[before:]
-    # the stage code and the C engine that loops over the stages (engine.c)
+    # the stage code, the C engine that loops over the stages (engine.c) and the roll-out
+    # of the candidate (auvdp-native: model/native.py)
     assert isinstance(first.solver, Engine)
-    assert sorted(p.name.split("-")[0] for p in built) == ["engine", "stages"]
+    assert sorted(p.name.split("-")[0] for p in built) == ["auvdp", "engine", "stages"]
     assert sorted(tmp_path.glob("*.so")) == sorted(built)
     stamp = built[0].stat().st_mtime_ns
     for overrides in (

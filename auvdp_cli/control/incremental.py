@@ -121,5 +121,13 @@ class IncrementalNMPC(NMPC):
         """The feasible candidate (33), h(x) = tau_a(x) - w, within the box (19c)."""
         return ca.fmin(ca.fmax(self.law.tau_a(x) - w, -self.tau_max), self.tau_max)
 
+    def _candidate_values(self) -> np.ndarray:
+        return np.array([self.tau_max])
+
+    def _candidate_of(
+        self, x: Symbolic, w: Symbolic, kp: Symbolic, kd: Symbolic, c: Symbolic
+    ) -> Symbolic:
+        return ca.fmin(ca.fmax(self.law.tau_a_of(x, kp, kd) - w, -c[0]), c[0])
+
     def _fallback_thrusts(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         return allocate(self.vehicle, self._candidate_input(x, w))

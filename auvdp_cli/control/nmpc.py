@@ -51,6 +51,7 @@ from auvdp_cli.model.allocation import (
     scenario_box,
 )
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
+from auvdp_cli.model.native import Native
 from auvdp_cli.model.vehicle import NTAU, NX, Vehicle
 from auvdp_cli.scenario.controllers import ControllerSpec
 from auvdp_cli.scenario.schema import Scenario, as_matrix
@@ -171,6 +172,10 @@ class _Constraints:
         self.soft += [soft] * n
 
 
+#: Stages of the roll-out a C call (the paper's horizon): its code holds no horizon.
+ROLLOUT_CHUNK = 5
+
+
 class NMPC(Controller):
     """Problem (4): the forces over the horizon decide within the attainable set of the
     thrusts u_min <= u <= u_max (4c), the contraction (4d).
@@ -244,6 +249,9 @@ class NMPC(Controller):
         self.unit = self._input_scale()  # newtons per unit of z
         self.ocp = self.stage_ocp()
         self._roll = self._rollout_function()
+        self._roll_values = np.concatenate(
+            [[self.dt, self.unit], self.law.gains, self._candidate_values()]
+        )
         self.solver: NLPSolver = make_solver(
             self.backend,
             f"{self.code_name}_{self.name}",
@@ -422,25 +430,56 @@ class NMPC(Controller):
 
     def _rollout(self, x: np.ndarray, w_hat: np.ndarray) -> np.ndarray:
         """Initial guess: the candidate solution (13)/(33), the auxiliary law rolled out
-        from x, in the NLP's layout and scale (one evaluation of :meth:`_rollout_function`).
+        from x, in the NLP's layout and scale (C calls of :meth:`_rollout_function`, a
+        chunk of ``ROLLOUT_CHUNK`` stages each, the last state of one the start of the next).
         """
-        return np.asarray(self._roll(x, w_hat), dtype=float).ravel()
+        chunks, x_at = [], slice(NTAU, NTAU + NX)  # x_(k+1) within a stage's block
+        for _ in range(-(-self.horizon // ROLLOUT_CHUNK)):
+            blocks = self._roll(x, w_hat, self._roll_values).reshape(ROLLOUT_CHUNK, -1)
+            chunks.append(blocks)
+            x = blocks[-1, x_at]
+        return np.concatenate(chunks)[: self.horizon].ravel()
 
-    def _rollout_function(self) -> ca.Function:
-        """(x, w_hat) -> the roll-out: one stage, z_k = h(x_k) with w_k = R(psi_k)^T w_hat
-        and x_(k+1) = F(x_k, tau(z_k), w_k), accumulated over the horizon by ``mapaccum``
-        (evaluated by CasADi's virtual machine: nothing compiled, the same graph at any N)."""
+    def _rollout_function(self) -> Native:
+        """(x, w_hat, r) -> ``ROLLOUT_CHUNK`` stages of the roll-out: one stage, z_k = h(x_k)
+        with w_k = R(psi_k)^T w_hat and x_(k+1) = F(x_k, tau(z_k), w_k), accumulated by
+        ``mapaccum`` and compiled (:class:`~auvdp_cli.model.native.Native`). The numbers are
+        in r (dt, the input scale, the gains, :meth:`_candidate_values`): its code holds the
+        vehicle and the kind, and serves every horizon, gain, limit and dt."""
         x, w_hat = ca.SX.sym("x", NX), ca.SX.sym("w_hat", NTAU)
+        r = ca.SX.sym("r", 8 + self._candidate_values().size)
+        dt, unit, kp, kd, c = r[0], r[1], r[2:5], r[5:8], r[8:]
         w = body_force(w_hat, x[2])
-        tau = self._candidate(x, w)
-        x_next = self.predict(x, tau, w)
-        z = tau / self.unit
+        tau = self._candidate_of(x, w, kp, kd, c)
+        spec = self.spec.prediction
+        x_next = self.vehicle.sampled(spec.substeps, spec.method)(x, tau, w, dt)
+        z = tau / unit
         block = ca.vertcat(z, x_next, z) if self.rated else ca.vertcat(z, x_next)
-        stage = ca.Function("candidate_stage", [x, w_hat], [x_next, block])
-        x0, w0 = ca.MX.sym("x", NX), ca.MX.sym("w_hat", NTAU)
-        _, blocks = stage.mapaccum(self.horizon)(x0, ca.repmat(w0, 1, self.horizon))
-        guess = ca.vec(blocks)
-        return ca.Function("candidate_rollout", [x0, w0], [guess])
+        stage = ca.Function("candidate_stage", [x, w_hat, r], [x_next, block])
+        x0, w0, r0 = ca.MX.sym("x", NX), ca.MX.sym("w_hat", NTAU), ca.MX.sym("r", r.numel())
+        n = ROLLOUT_CHUNK
+        _, blocks = stage.mapaccum(n)(x0, ca.repmat(w0, 1, n), ca.repmat(r0, 1, n))
+        return Native(ca.Function("candidate_rollout", [x0, w0, r0], [ca.vec(blocks)]), ("-O2",))
+
+    def _candidate_values(self) -> np.ndarray:
+        """The numbers of :meth:`_candidate_of`: B+, B (column-major) and the thrust box."""
+        v, box = self.vehicle, self.box
+        return np.concatenate(
+            [v.B_pinv.ravel(order="F"), v.B_matrix.ravel(order="F"), box.lo, box.hi]
+        )
+
+    def _candidate_of(
+        self, x: Symbolic, w: Symbolic, kp: Symbolic, kd: Symbolic, c: Symbolic
+    ) -> Symbolic:
+        """:meth:`_candidate` with the gains and :meth:`_candidate_values` as symbols."""
+        m = self.vehicle.n_thrusters
+        B_pinv, B = (
+            ca.reshape(c[: NTAU * m], m, NTAU),
+            ca.reshape(c[NTAU * m : 2 * NTAU * m], NTAU, m),
+        )
+        lo, hi = c[2 * NTAU * m : 2 * NTAU * m + m], c[2 * NTAU * m + m :]
+        u = ca.mtimes(B_pinv, self.law.tau_a_of(x, kp, kd) - w)
+        return ca.mtimes(B, ca.fmin(ca.fmax(u, lo), hi))
 
     def step(self, inp: StepInput) -> tuple[np.ndarray, StepInfo]:
         """Solve the NLP at the error state inp.e (6,); thrusts of the first stage.

@@ -331,8 +331,8 @@ MEANING_CASES = {
         "disturbance.waves.0.amplitude",
         "1",
     ),
-    "vehicle.mass": ("vehicle.mass=[1]", "vehicle.mass", "1"),
-    "vehicle.linear_damping": ("vehicle.linear_damping=[1]", "vehicle.linear_damping", "1"),
+    "vehicle.mass": ("vehicle.mass=[1]", "vehicle.mass", "[1]"),
+    "vehicle.linear_damping": ("vehicle.linear_damping=[1]", "vehicle.linear_damping", "[1]"),
     "vehicle.quadratic_damping": (
         "vehicle.quadratic_damping=[1]",
         "vehicle.quadratic_damping",

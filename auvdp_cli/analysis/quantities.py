@@ -26,10 +26,15 @@ def damping_bound(vehicle: Vehicle, x0_norm: float) -> tuple[float, float]:
     """(d0_bar, d_bar) of Lemma 2, eq. (30): d_bar = sqrt3 d0_bar ||x(0)||_2, N s/m.
 
     d0_bar = max(D_u + X_u / ||x(0)||, D_v + Y_v / ||x(0)||, D_r + N_r / ||x(0)||) is
-    infinite at x(0) = 0, where d_bar = sqrt3 max(X_u, Y_v, N_r).
+    infinite at x(0) = 0, where d_bar = sqrt3 max(X_u, Y_v, N_r). With a full linear
+    damping D, max(D_u, D_v, D_r) ||x(0)|| + ||D||_2 takes the place of the maximum (an
+    upper bound of the same role).
     """
     pairs = ((vehicle.D_u, vehicle.X_u), (vehicle.D_v, vehicle.Y_v), (vehicle.D_r, vehicle.N_r))
     d_bar = math.sqrt(3.0) * max(quad * x0_norm + lin for quad, lin in pairs)
+    if any(vehicle.D_coupling):  # a full linear D: its spectral norm bounds ||D v|| / ||v||
+        linear = float(np.linalg.norm(vehicle.D_linear, 2))
+        d_bar = math.sqrt(3.0) * (max(q for q, _ in pairs) * x0_norm + linear)
     d0_bar = d_bar / (math.sqrt(3.0) * x0_norm) if x0_norm > 0 else math.inf
     return d0_bar, d_bar
 

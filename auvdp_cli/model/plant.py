@@ -6,6 +6,7 @@ thruster faults. Everything is seeded: the same scenario gives the same run, bit
 from __future__ import annotations
 
 import dataclasses
+import math
 from functools import lru_cache
 
 import casadi as ca
@@ -38,7 +39,19 @@ def plant_vehicle(scenario: Scenario, nominal: Vehicle | None = None) -> Vehicle
         D_v=nominal.D_v * quad[1],
         D_r=nominal.D_r * quad[2],
         B=tuple(tuple(float(b) for b in row) for row in B),
+        # off-diagonal entries by sqrt(f_i f_j): S M S and S D S with S = diag(sqrt f)
+        M_coupling=tuple(  # type: ignore[arg-type]
+            c * math.sqrt(M[i] * M[j]) for c, (i, j) in zip(nominal.M_coupling, _UPPER, strict=True)
+        ),
+        D_coupling=tuple(  # type: ignore[arg-type]
+            c * math.sqrt(lin[i] * lin[j])
+            for c, (i, j) in zip(nominal.D_coupling, _OFF, strict=True)
+        ),
     )
+
+
+_UPPER = ((0, 1), (0, 2), (1, 2))  # the entries of Vehicle.M_coupling
+_OFF = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))  # those of Vehicle.D_coupling
 
 
 class Plant:

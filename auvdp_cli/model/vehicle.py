@@ -45,6 +45,14 @@ class Vehicle:
         Quadratic damping, positive numbers.
     B : tuple of tuples, shape (3, m)
         Thrust configuration matrix, tau = B u, for m >= 3 thrusters.
+    M_coupling : tuple of 3 floats
+        The off-diagonal entries M_12, M_13, M_23 of a symmetric M (Fossen's 3-DOF model;
+        zero in the paper's).
+    D_coupling : tuple of 6 floats
+        The off-diagonal entries D_12, D_13, D_21, D_23, D_31, D_32 of the linear damping
+        (which need not be symmetric), as positive-damping numbers like X_u.
+    coriolis : bool
+        Whether C(v) of the mass matrix acts (False: a linear DP model, as MSS ``supply.m``).
     """
 
     M_udot: float
@@ -57,24 +65,36 @@ class Vehicle:
     D_v: float
     D_r: float
     B: tuple[tuple[float, ...], ...]
+    M_coupling: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    D_coupling: tuple[float, float, float, float, float, float] = (0.0,) * 6
+    coriolis: bool = True
 
     @classmethod
     def from_spec(cls, spec: VehicleSpec) -> Vehicle:
         """The vehicle a scenario's (resolved) ``vehicle`` section describes."""
-        (M_u, M_v, M_r), (X_u, Y_v, N_r) = spec.mass, spec.linear_damping
+        M, D = spec.mass_matrix, spec.damping_matrix
         D_u, D_v, D_r = spec.quadratic_damping
         return cls(
-            M_udot=float(M_u),
-            M_vdot=float(M_v),
-            M_rdot=float(M_r),
-            X_u=float(X_u),
-            Y_v=float(Y_v),
-            N_r=float(N_r),
+            M_udot=float(M[0, 0]),
+            M_vdot=float(M[1, 1]),
+            M_rdot=float(M[2, 2]),
+            X_u=float(D[0, 0]),
+            Y_v=float(D[1, 1]),
+            N_r=float(D[2, 2]),
             D_u=float(D_u),
             D_v=float(D_v),
             D_r=float(D_r),
             B=tuple(tuple(float(b) for b in row) for row in spec.B_matrix),
+            M_coupling=(float(M[0, 1]), float(M[0, 2]), float(M[1, 2])),
+            D_coupling=tuple(float(D[i, j]) for i, j in _OFF_DIAGONAL),  # type: ignore[arg-type]
+            coriolis=spec.coriolis == "from-mass",
         )
+
+    @property
+    def coupled(self) -> bool:
+        """Whether M or the linear damping has off-diagonal entries (the paper's are
+        diagonal)."""
+        return any(self.M_coupling) or any(self.D_coupling)
 
     @property
     def n_thrusters(self) -> int:
@@ -83,8 +103,19 @@ class Vehicle:
 
     @property
     def M(self) -> np.ndarray:
-        """Inertia matrix M, shape (3, 3)."""
-        return np.diag([self.M_udot, self.M_vdot, self.M_rdot])
+        """Inertia matrix M, rigid body plus added mass, symmetric, shape (3, 3)."""
+        M = np.diag([self.M_udot, self.M_vdot, self.M_rdot])
+        M[0, 1], M[0, 2], M[1, 2] = self.M_coupling
+        M[1, 0], M[2, 0], M[2, 1] = self.M_coupling
+        return M
+
+    @property
+    def D_linear(self) -> np.ndarray:
+        """The linear damping matrix, shape (3, 3) (D(v) at v = 0)."""
+        D = np.diag([self.X_u, self.Y_v, self.N_r])
+        for (i, j), d in zip(_OFF_DIAGONAL, self.D_coupling, strict=True):
+            D[i, j] = d
+        return D
 
     @property
     def B_matrix(self) -> np.ndarray:
@@ -105,28 +136,29 @@ class Vehicle:
     @property
     def m_underbar(self) -> float:
         """Smallest eigenvalue of M (property P-1)."""
-        return float(min(self.M_udot, self.M_vdot, self.M_rdot))
+        if not any(self.M_coupling):
+            return float(min(self.M_udot, self.M_vdot, self.M_rdot))
+        return float(np.linalg.eigvalsh(self.M)[0])
 
     def C(self, nu):
-        """Coriolis and centripetal matrix C(v), skew-symmetric (P-2)."""
-        u, v = nu[0], nu[1]
-        z = 0 * u
-        rows = [
-            [z, z, -self.M_vdot * v],
-            [z, z, self.M_udot * u],
-            [self.M_vdot * v, -self.M_udot * u, z],
-        ]
+        """Coriolis and centripetal matrix C(v) of M, skew-symmetric (P-2): with a = M v,
+        [[0, 0, -a_2], [0, 0, a_1], [a_2, -a_1, 0]] (Fossen's 3-DOF form); zero without
+        ``coriolis``."""
+        M, z = self.M, 0 * nu[0]
+        if not self.coriolis:
+            return _matrix([[z, z, z], [z, z, z], [z, z, z]], nu)
+        # -a_i as the sum of -M_ij v_j: the paper's (-M_vdot) v for a diagonal M
+        a1, a2, minus_a1, minus_a2 = (_dot(row, nu) for row in (M[0], M[1], -M[0], -M[1]))
+        rows = [[z, z, minus_a2], [z, z, a1], [a2, minus_a1, z]]
         return _matrix(rows, nu)
 
     def D(self, nu):
-        """Damping matrix D(v) = diag(X_u, Y_v, N_r) + diag(D_u|u|, D_v|v|, D_r|r|) (P-4)."""
-        u, v, r = nu[0], nu[1], nu[2]
-        z = 0 * u
-        rows = [
-            [self.X_u + self.D_u * _abs(u), z, z],
-            [z, self.Y_v + self.D_v * _abs(v), z],
-            [z, z, self.N_r + self.D_r * _abs(r)],
-        ]
+        """Damping matrix D(v) = D_linear + diag(D_u|u|, D_v|v|, D_r|r|) (P-4)."""
+        quadratic = (self.D_u * _abs(nu[0]), self.D_v * _abs(nu[1]), self.D_r * _abs(nu[2]))
+        D, z = self.D_linear, 0 * nu[0]
+        rows = [[float(D[i, j]) + z if D[i, j] else z for j in range(3)] for i in range(3)]
+        for i in range(3):
+            rows[i][i] = float(D[i, i]) + quadratic[i]
         return _matrix(rows, nu)
 
     @cached_property
@@ -204,6 +236,19 @@ def wrap_angle(a):
     a = np.asarray(a, dtype=float)
     w = np.mod(a + np.pi, 2 * np.pi) - np.pi
     return np.where(w == -np.pi, np.pi, w)
+
+
+#: The off-diagonal (row, column) pairs of a 3 x 3 matrix, in the order of ``D_coupling``.
+_OFF_DIAGONAL = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
+
+
+def _dot(row, nu):
+    """sum_j row_j nu_j over the nonzero row_j (an SX expression keeps no zero terms)."""
+    terms = [float(c) * nu[j] for j, c in enumerate(row) if c]
+    total = terms[0] if terms else 0 * nu[0]
+    for term in terms[1:]:
+        total = total + term
+    return total
 
 
 def _is_casadi(x) -> bool:

@@ -116,8 +116,10 @@ MEANING: dict[str, str] = {
     "disturbance.constant": "3 numbers, a force (N, N, N m)",
     "disturbance.noise_std": "3 standard deviations >= 0 of the force (N, N, N m)",
     "disturbance.waves.*.amplitude": "3 amplitudes (N, N, N m)",
-    "vehicle.mass": "3 positive numbers, the diagonal of M (kg, kg, kg m^2)",
-    "vehicle.linear_damping": "3 numbers >= 0, X_u, Y_v, N_r (N s/m, N s/m, N m s)",
+    "vehicle.mass": "3 positive numbers, the diagonal of M (kg, kg, kg m^2), or M as 3 rows "
+    "of 3 numbers",
+    "vehicle.linear_damping": "3 numbers >= 0, X_u, Y_v, N_r (N s/m, N s/m, N m s), or D as "
+    "3 rows of 3 numbers",
     "vehicle.quadratic_damping": "3 numbers >= 0, X_u|u|, Y_v|v|, N_r|r| (N s^2/m^2, "
     "N s^2/m^2, N m s^2)",
     "vehicle.thrusters": "at least 3 thrusters, each {x, y, angle}",
@@ -245,8 +247,16 @@ def _collapse(entries: list[_Entry], data: dict[str, Any]) -> list[_Entry | Prob
         group = groups[slot]
         at = len(slot)
         tags = list(dict.fromkeys(e.steps[at][1] for e in group))
+        # a branch got into the value when it has an error below it that is not an element
+        # of another shape (a number where it wants a list: [1] is no matrix, nor [[1, 0]]
+        # a diagonal)
         deeper = [
-            t for t in tags if any(e.steps[at][1] == t and len(e.steps) > at + 1 for e in group)
+            t
+            for t in tags
+            if any(
+                e.steps[at][1] == t and len(e.steps) > at + 1 and not _other_shape(e, at)
+                for e in group
+            )
         ]
         if len(tags) == 1 or deeper:
             # one branch (a controller's kind), or the branch the value got into: its errors
@@ -264,6 +274,15 @@ def _collapse(entries: list[_Entry], data: dict[str, Any]) -> list[_Entry | Prob
         else:
             out.append(_union_problem(group, [p for _, p in slot], data))
     return out
+
+
+def _other_shape(entry: _Entry, at: int) -> bool:
+    """Whether the error is an element of a union's value (the union's tag at ``at``) that
+    has another shape than the branch wants: a number for a list, a list for a number."""
+    if len(entry.steps) != at + 2:
+        return False
+    kind, value = entry.err["type"], entry.err.get("input")
+    return kind in _LIST_TYPES or (kind in _TYPE_WORDS and isinstance(value, (list, dict)))
 
 
 def _union_problem(group: list[_Entry], keys: list[Any], data: dict[str, Any]) -> Problem:

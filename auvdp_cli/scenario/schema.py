@@ -102,12 +102,14 @@ class Mismatch(Record):
         1.0,
         title="inertia factor",
         description="factor on the plant's inertia (with added mass): a number or 3 (surge, "
-        "sway, yaw); the controllers keep the nominal model",
+        "sway, yaw; an off-diagonal entry M_ij by sqrt(f_i f_j)); the controllers keep the "
+        "nominal model",
     )
     linear_damping: Scale3 = Field(
         1.0,
         title="linear damping factor",
-        description="factor on the plant's linear damping: a number or 3 (surge, sway, yaw)",
+        description="factor on the plant's linear damping: a number or 3 (surge, sway, yaw; "
+        "an off-diagonal entry D_ij by sqrt(f_i f_j))",
     )
     quadratic_damping: Scale3 = Field(
         1.0,

@@ -1,9 +1,10 @@
 """The ``vehicle`` section of a scenario: a preset, and keys that override its numbers.
 
-The model class is the paper's (eqs. (1)-(3)): a diagonal inertia M (rigid body plus added
-mass), diagonal linear and quadratic damping, C(v) built from M, and tau = B u for any
-number m >= 3 of thrusters with rank B = 3. ``B`` is given as a 3 x m matrix, or computed
-from ``thrusters`` geometry: column i is [cos a_i, sin a_i, x_i sin a_i - y_i cos a_i].
+The model class is the paper's (eqs. (1)-(3)) or Fossen's 3-DOF model: an inertia M (rigid
+body plus added mass), diagonal or a full symmetric matrix; linear damping, diagonal or a full
+matrix; diagonal quadratic damping; C(v) built from M (or none); and tau = B u for any number
+m >= 3 of thrusters with rank B = 3. ``B`` is given as a 3 x m matrix, or computed from
+``thrusters`` geometry: column i is [cos a_i, sin a_i, x_i sin a_i - y_i cos a_i].
 
 The presets' numbers live here and nowhere else (``docs/reference/vehicles/`` gives their sources).
 A loaded scenario carries the resolved vehicle: a run file reruns from its own config.
@@ -46,6 +47,8 @@ PRESETS: dict[str, dict[str, Any]] = {
 Preset = Literal["falcon", "bluerov2-heavy"]
 Diag3 = Annotated[list[Positive], Field(min_length=3, max_length=3)]
 Damping3 = Annotated[list[NonNegative], Field(min_length=3, max_length=3)]
+Row3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Matrix3 = Annotated[list[Row3], Field(min_length=3, max_length=3)]
 
 
 class Thruster(BaseModel):
@@ -78,15 +81,22 @@ class VehicleSpec(BaseModel):
         description="`falcon` (the paper's Saab SeaEye Falcon) or `bluerov2-heavy`; the keys "
         "below override the preset's numbers",
     )
-    mass: Diag3 = Field(
+    mass: Diag3 | Matrix3 = Field(
         PRESETS["falcon"]["mass"],
-        description="diagonal of M, rigid body plus added mass: m - X_udot, m - Y_vdot, "
-        "I_z - N_rdot (kg, kg, kg m^2); default: the preset's",
+        description="M, rigid body plus added mass: its diagonal m - X_udot, m - Y_vdot, "
+        "I_z - N_rdot (kg, kg, kg m^2), or the 3 x 3 matrix of Fossen's 3-DOF model, "
+        "symmetric positive definite; default: the preset's",
     )
-    linear_damping: Damping3 = Field(
+    linear_damping: Damping3 | Matrix3 = Field(
         PRESETS["falcon"]["linear_damping"],
-        description="X_u, Y_v, N_r as positive numbers (N s/m, N s/m, N m s); default: the "
-        "preset's",
+        description="X_u, Y_v, N_r as positive numbers (N s/m, N s/m, N m s), or the 3 x 3 "
+        "linear damping matrix D (need not be symmetric; D + D^T positive semidefinite); "
+        "default: the preset's",
+    )
+    coriolis: Literal["from-mass", "none"] = Field(
+        "from-mass",
+        description="`from-mass`: C(v) built from M (skew-symmetric, P-2); `none`: no "
+        "Coriolis and centripetal terms (a linear low-speed DP model)",
     )
     quadratic_damping: Damping3 = Field(
         PRESETS["falcon"]["quadratic_damping"],
@@ -138,6 +148,8 @@ class VehicleSpec(BaseModel):
                 )
             if lengths.pop() < 3:
                 raise ValueError("B: expected at least 3 thrusters (columns)")
+        _check_mass(self.mass_matrix)
+        _check_damping(self.damping_matrix)
         B = self.B_matrix
         rank = int(np.linalg.matrix_rank(B))
         if rank < 3:
@@ -147,6 +159,16 @@ class VehicleSpec(BaseModel):
                 "(surge, sway, yaw) force"
             )
         return self
+
+    @property
+    def mass_matrix(self) -> np.ndarray:
+        """M, shape (3, 3), from ``mass``."""
+        return _square(self.mass)
+
+    @property
+    def damping_matrix(self) -> np.ndarray:
+        """The linear damping D, shape (3, 3), from ``linear_damping``."""
+        return _square(self.linear_damping)
 
     @property
     def B_matrix(self) -> np.ndarray:
@@ -161,3 +183,37 @@ class VehicleSpec(BaseModel):
         if self.thrusters is not None:
             return len(self.thrusters)
         return len(self.B[0]) if self.B else 0
+
+
+def _square(value: list[float] | list[list[float]]) -> np.ndarray:
+    """A 3 x 3 matrix from its diagonal or from its rows."""
+    a = np.array(value, dtype=float)
+    return np.diag(a) if a.ndim == 1 else a
+
+
+def _check_mass(M: np.ndarray) -> None:
+    """M symmetric positive definite: the paper's property P-1 (and V of (6) a norm)."""
+    asymmetry = np.abs(M - M.T).max()
+    if asymmetry > 1e-12 * np.abs(M).max():
+        i, j = np.unravel_index(np.argmax(np.abs(M - M.T)), M.shape)
+        raise ValueError(
+            f"mass: M must be symmetric, but M[{i + 1}][{j + 1}] = {M[i, j]:g} and "
+            f"M[{j + 1}][{i + 1}] = {M[j, i]:g}"
+        )
+    smallest = float(np.linalg.eigvalsh(M)[0])
+    if not smallest > 0:
+        raise ValueError(
+            f"mass: M must be positive definite (property P-1 of the paper's proof, "
+            f"m_underbar > 0); its smallest eigenvalue is {smallest:.4g}"
+        )
+
+
+def _check_damping(D: np.ndarray) -> None:
+    """D + D^T positive semidefinite: the damping dissipates, v^T D v >= 0 (P-4)."""
+    smallest = float(np.linalg.eigvalsh(D + D.T)[0])
+    if smallest < -1e-12 * np.abs(D).max():
+        raise ValueError(
+            "linear_damping: D + D^T must be positive semidefinite (the damping's passivity, "
+            f"v^T D v >= 0, property P-4 of the paper's proof); its smallest eigenvalue is "
+            f"{smallest:.4g}"
+        )

@@ -116,3 +116,27 @@ def test_a_diagonal_given_as_a_matrix_is_the_diagonal_model() -> None:
         )
     )
     assert as_matrix == plain and not as_matrix.coupled
+
+
+@pytest.mark.parametrize(
+    ("preset", "M", "D", "B_yaw"),
+    [
+        ("supply", SUPPLY_M, SUPPLY_D, [30, 22, -22, -30, -8, 8]),
+        (
+            "cybership2",
+            [[25.8, 0, 0], [0, 33.8, 1.0115], [0, 1.0115, 2.76]],
+            [[2.0, 0, 0], [0, 7.0, 0.1], [0, 0.1, 0.5]],
+            [0.075, -0.075, 0.465],
+        ),
+    ],
+)
+def test_the_ship_presets_are_their_sources_models(preset, M, D, B_yaw) -> None:
+    """MSS supply.m with the Python Vehicle Simulator's thrusters; MSS initCS2.m's thrust-
+    producing actuators (docs/reference/vehicles/)."""
+    scenario = load_scenario(str(CONFIGS / "paper.yaml"), [f"vehicle.preset={preset}"])
+    vehicle = vehicle_of(scenario)
+    np.testing.assert_array_equal(vehicle.M, M)
+    np.testing.assert_array_equal(vehicle.D_linear, D)
+    assert not vehicle.coriolis and (vehicle.D_u, vehicle.D_v, vehicle.D_r) == (0, 0, 0)
+    np.testing.assert_allclose(vehicle.B_matrix[2], B_yaw, atol=1e-12)
+    assert scenario.vehicle.coriolis == "none"  # logged with the run: it reruns as it ran

@@ -317,8 +317,8 @@ class Scenario(Record):
     )
     vehicle: VehicleSpec = Field(
         VehicleSpec(),
-        description="the vehicle: a preset (`falcon`, `bluerov2-heavy`) and keys that override "
-        "its numbers (docs/reference/vehicles/)",
+        description="the vehicle: a preset (`falcon`, `bluerov2-heavy`, `supply`, "
+        "`cybership2`) and keys that override its numbers (docs/reference/vehicles/)",
     )
     limits: Limits = Field(Limits(), description="actuator limits of the thrusters")
     plant: Plant = Field(

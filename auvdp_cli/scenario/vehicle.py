@@ -12,6 +12,7 @@ A loaded scenario carries the resolved vehicle: a run file reruns from its own c
 
 from __future__ import annotations
 
+import copy
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -43,8 +44,34 @@ PRESETS: dict[str, dict[str, Any]] = {
             [0.1888, -0.1888, -0.1888, 0.1888],
         ],
     },
+    # MSS supply.m (Fossen, Sagatun and Sorensen 1996): docs/reference/vehicles/supply.md;
+    # the thrusters of the Python Vehicle Simulator's supply.py
+    "supply": {
+        "mass": [[6.7644e6, 0.0, 0.0], [0.0, 1.13412e7, -3.40157e7], [0.0, -3.40157e7, 4.45238e9]],
+        "linear_damping": [
+            [7.7071e4, 0.0, 0.0],
+            [0.0, 2.54679e5, -2.03416e6],
+            [0.0, -6.72585e5, 3.85007e8],
+        ],
+        "quadratic_damping": [0.0, 0.0, 0.0],
+        "coriolis": "none",
+        "thrusters": [
+            *({"x": x, "y": 0.0, "angle": 90.0} for x in (30.0, 22.0, -22.0, -30.0)),
+            {"x": -38.1, "y": 8.0, "angle": 0.0},
+            {"x": -38.1, "y": -8.0, "angle": 0.0},
+        ],
+    },
+    # MSS initCS2.m: docs/reference/vehicles/cybership2.md; the propellers and the bow
+    # tunnel thruster, the first three columns of its T (the rudders are left out)
+    "cybership2": {
+        "mass": [[25.8, 0.0, 0.0], [0.0, 33.8, 1.0115], [0.0, 1.0115, 2.76]],
+        "linear_damping": [[2.0, 0.0, 0.0], [0.0, 7.0, 0.1], [0.0, 0.1, 0.5]],
+        "quadratic_damping": [0.0, 0.0, 0.0],
+        "coriolis": "none",
+        "B": [[1.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.075, -0.075, 0.465]],
+    },
 }
-Preset = Literal["falcon", "bluerov2-heavy"]
+Preset = Literal["falcon", "bluerov2-heavy", "supply", "cybership2"]
 Diag3 = Annotated[list[Positive], Field(min_length=3, max_length=3)]
 Damping3 = Annotated[list[NonNegative], Field(min_length=3, max_length=3)]
 Row3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
@@ -78,7 +105,8 @@ class VehicleSpec(BaseModel):
 
     preset: Preset = Field(
         "falcon",
-        description="`falcon` (the paper's Saab SeaEye Falcon) or `bluerov2-heavy`; the keys "
+        description="`falcon` (the paper's Saab SeaEye Falcon), `bluerov2-heavy`, `supply` (MSS's "
+        "offshore supply vessel, 76 m) or `cybership2` (NTNU's 1:70 model ship); the keys "
         "below override the preset's numbers",
     )
     mass: Diag3 | Matrix3 = Field(
@@ -94,7 +122,7 @@ class VehicleSpec(BaseModel):
         "default: the preset's",
     )
     coriolis: Literal["from-mass", "none"] = Field(
-        "from-mass",
+        "from-mass",  # the preset's (none for supply and cybership2, linear DP models)
         description="`from-mass`: C(v) built from M (skew-symmetric, P-2); `none`: no "
         "Coriolis and centripetal terms (a linear low-speed DP model)",
     )
@@ -127,9 +155,14 @@ class VehicleSpec(BaseModel):
         out = dict(data)
         for key in ("mass", "linear_damping", "quadratic_damping"):
             if out.get(key) is None:
-                out[key] = list(preset[key])
+                out[key] = copy.deepcopy(preset[key])
+        if out.get("coriolis") is None:
+            out["coriolis"] = preset.get("coriolis", "from-mass")
         if out.get("B") is None and out.get("thrusters") is None:
-            out["B"] = [list(row) for row in preset["B"]]
+            if "B" in preset:
+                out["B"] = [list(row) for row in preset["B"]]
+            else:
+                out["thrusters"] = [dict(t) for t in preset["thrusters"]]
         return out
 
     @model_validator(mode="after")

@@ -117,10 +117,13 @@ class Vehicle:
             D[i, j] = d
         return D
 
-    @property
+    @cached_property
     def B_matrix(self) -> np.ndarray:
-        """Thrust configuration matrix B, shape (3, m)."""
-        return np.array(self.B, dtype=float)
+        """Thrust configuration matrix B, shape (3, m), read-only (made once: a step uses
+        it)."""
+        B = np.array(self.B, dtype=float)
+        B.setflags(write=False)
+        return B
 
     @cached_property
     def B_pinv(self) -> np.ndarray:

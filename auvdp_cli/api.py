@@ -12,13 +12,10 @@ import json
 import time
 from collections.abc import Callable, MutableMapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from auvdp_cli.analysis import verdicts
-from auvdp_cli.analysis.check import RunCheck, check_runs
 from auvdp_cli.analysis.conditions import check_scenario
-from auvdp_cli.analysis.fix import joint_fix
-from auvdp_cli.analysis.minimum_time import minimum_time
 from auvdp_cli.analysis.time_bound import with_time_bound
 from auvdp_cli.analysis.verdicts import CONSEQUENCE, FLAG_COLUMNS, condition_flags
 from auvdp_cli.atomic import output_folder
@@ -34,13 +31,13 @@ from auvdp_cli.scenario.load import load_scenario, scenario_from_dict
 from auvdp_cli.scenario.schema import Scenario
 from auvdp_cli.store.runs import folder_order, read_run, read_runs, run_files, write_run
 from auvdp_cli.store.summary import run_rows, write_summary
-from auvdp_cli.study import effects
-from auvdp_cli.study.executors import make_executor
-from auvdp_cli.study.folder import study_id
-from auvdp_cli.study.grid import Axis, Point, build_axes, expand
-from auvdp_cli.study.sweep import SweepProgress, load_sweep, point_conditions, run_sweep
 from auvdp_cli.timing import add, phase
 from auvdp_cli.viz.options import FigureOptions
+
+if TYPE_CHECKING:  # the studies' and the checks' modules: imported by the functions using them
+    from auvdp_cli.analysis.check import RunCheck
+    from auvdp_cli.study.grid import Axis, Point
+    from auvdp_cli.study.sweep import SweepProgress
 
 __all__ = [
     "load_scenario",
@@ -120,7 +117,7 @@ def run_scenario(
     if out_dir is not None:  # the folder's table and figures show all of its runs
         with phase(timings, "summary.csv"):
             order = [*(c.name for c in whole.controllers), *folder_order(out_dir)]
-            stored = read_runs(out_dir, order)
+            stored = read_runs(out_dir, order, written=runs)
             write_summary(summary_rows(stored), out_dir)
         if plots:
             with phase(timings, "figures"):
@@ -237,6 +234,9 @@ def plan_sweep(
     ConfigError
         For a point that is not a valid scenario, or an axis that changes nothing.
     """
+    from auvdp_cli.study import effects
+    from auvdp_cli.study.grid import build_axes, expand
+
     axes = build_axes(scenario, grids, zips)
     points = expand(scenario, axes)
     effects.refuse_idle_axes(points, axes)
@@ -266,6 +266,10 @@ def sweep_scenario(
     afresh. ``notify`` gets one line on what is left to do. ``figures``: the formats, dpi,
     style, axis labels and tick format of the figures (default PNG).
     """
+    from auvdp_cli.study.executors import make_executor
+    from auvdp_cli.study.folder import study_id
+    from auvdp_cli.study.sweep import run_sweep
+
     axes, points = plan_sweep(scenario, grids, zips)
     out = output_folder(out_dir)
     rows = run_sweep(
@@ -301,6 +305,8 @@ def sweep_failures(
 ) -> list[tuple[str, int, int]]:
     """The conditions of the paper that fail at some run of the study: (equation, runs
     where it fails, runs)."""
+    from auvdp_cli.study.sweep import point_conditions
+
     _, points = plan_sweep(scenario, grids, zips)
     flags = [f for f in map(point_conditions, points) if f]  # {}: not a valid run
     failures = [
@@ -316,6 +322,8 @@ def first_failing_point(
     """The axis values of the study's first point where one of the paper's conditions fails,
     as ``KEY=VALUE`` overrides (``[]`` if they hold at every point): what ``auvdp check``
     needs, beside the scenario, to say why and how to fix them there."""
+    from auvdp_cli.study.sweep import point_conditions
+
     _, points = plan_sweep(scenario, grids, zips)
     for point in points:
         flags = point_conditions(point)
@@ -329,6 +337,8 @@ def sweep_notes(
 ) -> list[str]:
     """Notes on how the study runs: controllers whose points share closed loops (run once,
     measured per point)."""
+    from auvdp_cli.study import effects
+
     _, points = plan_sweep(scenario, grids, zips)
     return effects.shared_notes(points)
 
@@ -339,6 +349,7 @@ def redraw(path: str | Path, figures: FigureOptions | None = None) -> list[tuple
     axis labels and tick format; default PNG); returns
     each folder with the files written. A run folder's legend order is that of its
     ``summary.csv`` (the order ``auvdp run`` drew), then by file name."""
+    from auvdp_cli.study.sweep import load_sweep
     from auvdp_cli.viz.figures import plot_runs
     from auvdp_cli.viz.sweep_figures import plot_sweep
 
@@ -363,6 +374,9 @@ def check(scenario: Scenario, bound: bool = False) -> dict[str, Any]:
     """The paper's conditions for a scenario (:func:`check_scenario`) and their joint fix
     (:func:`joint_fix`, under ``"fix"``) as JSON-able data; with ``bound``, also the
     minimum times of :mod:`auvdp_cli.analysis.minimum_time`."""
+    from auvdp_cli.analysis.fix import joint_fix
+    from auvdp_cli.analysis.minimum_time import minimum_time
+
     conditions = check_scenario(scenario)
     report = conditions.to_json_dict()
     report["fix"] = joint_fix(scenario, conditions).to_json_dict()
@@ -378,6 +392,8 @@ def check_folder(path: str | Path) -> list[RunCheck]:
     """The a-posteriori check of a run folder or a sweep folder (its ``runs/``), the runs
     in the scenario's order of the entries (that of the folder's ``summary.csv``; without
     one, by file name)."""
+    from auvdp_cli.analysis.check import check_runs
+
     folder = Path(path)
     order = folder_order(folder)  # the scenario's order of the entries, as summary.csv has it
     if (folder / "sweep.yaml").exists():

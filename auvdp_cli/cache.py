@@ -1,5 +1,7 @@
 """The compiled-code cache: CasADi functions generated as C, compiled with the system
-compiler once, and kept on disk under :func:`cache_dir`, keyed by a hash of the source.
+compiler once, and kept on disk under :func:`cache_dir`, keyed by a hash of the source
+(for CasADi functions, :func:`compiled`, of their serialization, which fixes the source:
+generating the C costs more than the lookup).
 
 A second build of the same functions, in this process or another, loads the cached
 library. A library's name ends in the SHA-256 of its bytes, checked before it is handed to
@@ -20,7 +22,7 @@ import shutil
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import suppress
 from functools import cache
 from pathlib import Path
@@ -109,6 +111,22 @@ def source_of(functions: Sequence[ca.Function], name: str = "auvdp_nlp") -> str:
     return str(generator.dump())
 
 
+def compiled(
+    functions: Sequence[ca.Function],
+    prefix: str,
+    name: str = "auvdp_nlp",
+    flags: Sequence[str] = (),
+) -> tuple[Path | None, str]:
+    """:func:`library` of the functions' C source (:func:`source_of` with ``name``), keyed
+    by their serialization instead: the source is generated only when the cache has no
+    library of them. The serialization fixes the source, given CasADi's version (in the
+    key)."""
+    serialized = "\n".join([name, *(f.serialize() for f in functions)])
+    return _library(
+        f"{prefix}-{_key(serialized, flags)}", lambda: source_of(functions, name), flags
+    )
+
+
 def library(source: str, prefix: str, flags: Sequence[str] = ()) -> tuple[Path | None, str]:
     """The compiled library of a C source, from the cache or compiled now, and why not
     (no compiler, gcc's message, nowhere to write it) when it is None; ``flags`` are the
@@ -119,7 +137,14 @@ def library(source: str, prefix: str, flags: Sequence[str] = ()) -> tuple[Path |
     so a file whose bytes do not hash to it is damaged. A damaged file is compiled again
     (with one warning each) and replaced, or removed when the new one has another name.
     """
-    stem = f"{prefix}-{_key(source, flags)}"
+    return _library(f"{prefix}-{_key(source, flags)}", lambda: source, flags)
+
+
+def _library(
+    stem: str, source_of_stem: Callable[[], str], flags: Sequence[str]
+) -> tuple[Path | None, str]:
+    """:func:`library` under the name ``<stem>-<digest>.so``, the source made only to be
+    compiled."""
     found, damaged = _cached(cache_dir(), stem)
     if found is not None:
         return found, ""
@@ -133,7 +158,7 @@ def library(source: str, prefix: str, flags: Sequence[str] = ()) -> tuple[Path |
         )
     if not compiler:
         return None, f"no C compiler {COMPILER!r}"
-    built, problem = _compile(source, flags)
+    built, problem = _compile(source_of_stem(), flags)
     if built is None:
         return None, problem
     try:

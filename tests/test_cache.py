@@ -21,6 +21,7 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import pytest
 
 from auvdp_cli import cache
@@ -406,3 +407,16 @@ def test_auvdp_run_with_a_cache_folder_that_is_a_file(tmp_path: Path) -> None:
         "folder): this process caches in "
     )
     assert not Path(warning.split(" caches in ")[1].split(" instead")[0]).exists()
+
+
+def test_cached_functions_are_found_without_generating_their_source(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
+    x = ca.SX.sym("x", 2)
+    functions = [ca.Function("auvdp_twice", [x], [2 * x])]
+    path, problem = cache.compiled(functions, "twice")
+    assert path is not None and problem == ""
+    monkeypatch.setattr(cache, "source_of", lambda *a, **k: pytest.fail("source generated"))
+    again = [ca.Function("auvdp_twice", [x], [2 * x])]  # the same functions, built again
+    assert cache.compiled(again, "twice") == (path, "")

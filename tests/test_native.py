@@ -45,7 +45,7 @@ def test_the_law_is_its_casadi_function_bit_for_bit() -> None:
 def test_without_a_compiler_the_function_itself_is_called(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    monkeypatch.setattr(native.cache, "library", lambda *a, **k: (None, "no C compiler"))
+    monkeypatch.setattr(native.cache, "compiled", lambda *a, **k: (None, "no C compiler"))
     x = ca.SX.sym("x", 2)
     f = ca.Function("f_no_compiler", [x], [ca.vertcat(x[0] * x[1], ca.sin(x[0]))])
     call = Native(f)

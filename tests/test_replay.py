@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -11,7 +13,7 @@ from typer.testing import CliRunner
 from auvdp_cli import api
 from auvdp_cli.cli import replay
 from auvdp_cli.cli.app import app
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, ROOT
 
 ARGS = ["sweep", str(CONFIGS / "smoke.yaml"), "--set", "duration=0.3", "--only", "pd"]
 ARGS += ["--workers", "1", "--grid", "auxiliary.kp=5,10", "--no-plots"]
@@ -69,3 +71,28 @@ def test_the_key_follows_the_scenario_file(tmp_path: Path) -> None:
     assert replay.key(config, {"grid": ["auxiliary.kp=5,11"]}) != first
     config.write_text("name: b\n")
     assert replay.key(config, {"grid": ["auxiliary.kp=5,10"]}) != first
+
+
+def test_a_replay_converts_no_option_and_loads_no_library(tmp_path: Path) -> None:
+    """Typer converts options with pydantic, whose import costs more than the replay: the
+    answer comes from the command's words alone."""
+    sweep(tmp_path)
+    code = (
+        "import sys\n"
+        "from auvdp_cli.cli.app import app\n"
+        "try:\n"
+        "    app(sys.argv[1:], prog_name='auvdp')\n"
+        "except SystemExit as exc:\n"
+        "    assert not exc.code, exc.code\n"
+        "print([m for m in ('pydantic', 'casadi', 'h5py', 'auvdp_cli.api') if m in sys.modules])"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, *ARGS, "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=os.getcwd(),  # the replay key holds the working folder
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    assert "nothing to run" in done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"

@@ -12,8 +12,8 @@ that cannot be read is computed again; one that cannot be written is not kept.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
-import sys
 from collections.abc import Callable, Mapping
 from contextlib import suppress
 from pathlib import Path
@@ -58,9 +58,12 @@ def _read(file: Path) -> float | None:
 
 
 def source_hash(*modules: str) -> str:
-    """The SHA-256 of the source files of the named (imported) modules: a change of the
-    code that computes a value is a change of its inputs."""
+    """The SHA-256 of the source files of the named modules (imported or not): a change of
+    the code that computes a value is a change of its inputs."""
     digest = hashlib.sha256()
     for module in modules:
-        digest.update(Path(str(sys.modules[module].__file__)).read_bytes())
+        spec = importlib.util.find_spec(module)
+        if spec is None or spec.origin is None:
+            raise ModuleNotFoundError(module)
+        digest.update(Path(spec.origin).read_bytes())
     return digest.hexdigest()

@@ -14,7 +14,6 @@ from typing import Any
 import casadi as ca
 
 from auvdp_cli.analysis import disk_cache
-from auvdp_cli.analysis.minimum_time import minimum_time
 from auvdp_cli.errors import SolverError
 from auvdp_cli.experiment.trajectory import Trajectory
 from auvdp_cli.model.plant import plant_vehicle
@@ -99,6 +98,8 @@ def _bound_inputs(problem: Scenario) -> dict[str, Any]:
 
 
 def _bound(problem: Scenario) -> float:
+    from auvdp_cli.analysis.minimum_time import minimum_time  # a solve: only on a cache miss
+
     try:
         return minimum_time(problem, plant_vehicle(problem))
     except SolverError:

@@ -13,10 +13,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Optional
 
 import typer
+from typer.core import TyperGroup
 
 from auvdp_cli import __version__
 from auvdp_cli.atomic import output_folder
-from auvdp_cli.cli import bench_tables, configs, tables
+from auvdp_cli.cli import configs, tables
 from auvdp_cli.cli.command import (
     Command,
     ConfigArg,
@@ -42,12 +43,26 @@ from auvdp_cli.viz.options import FigureOptions
 if TYPE_CHECKING:
     from auvdp_cli.scenario.schema import Scenario
 
+
+class _Auvdp(TyperGroup):
+    """The command group, which answers a sweep rerun with nothing to do from its words
+    (:func:`_replay_sweep`) before it converts any value: Typer converts them with pydantic,
+    whose import alone takes longer than that answer."""
+
+    def parse_args(self, ctx: Any, args: list[str]) -> list[str]:
+        command = self.get_command(ctx, "sweep")
+        if args[:1] == ["sweep"] and command is not None and not ctx.resilient_parsing:
+            _replay_sweep(command, ctx, args[1:])
+        return super().parse_args(ctx, args)
+
+
 app = group(
     "auvdp",
     help="Dynamic positioning of AUVs with Lyapunov-based NMPC (Shen and Shi).",
     no_args_is_help=True,
     add_completion=True,
     pretty_exceptions_enable=False,
+    cls=_Auvdp,
 )
 app.add_typer(configs.app)
 
@@ -169,6 +184,7 @@ def run(
 
 @app.command(cls=Command, short_help="Run a parameter study over grids of keys (resumable).")
 def sweep(
+    ctx: typer.Context,
     config: ConfigArg,
     grid: Annotated[
         Optional[list[str]],
@@ -239,18 +255,9 @@ def sweep(
     """Run a parameter study: every point of the grids for every controller, resumable."""
     from auvdp_cli.cli import replay  # its hashing: only for a sweep
 
+    stamp = "" if force else ctx.meta.get(_REPLAY_KEY, "")  # see _replay_sweep
     with session(quiet, verbose, as_json) as (output, seconds):
         figure_options = FigureOptions.from_cli(formats, dpi, style, labels, tick_format)
-        options = {
-            "grid": grid, "zip": zipped, "set": overrides, "only": only, "out": out,
-            "plots": plots, "figures": figure_options, "cwd": Path.cwd(),
-        }  # fmt: skip
-        stamp = "" if force else _replay_key(config, options)
-        known = _replay_folder(out, config, overrides)
-        recorded = replay.load(known, stamp) if known is not None and stamp else None
-        if recorded is not None:
-            _print_sweep(output, config, overrides, recorded, as_json, done=True)
-            return
         with phase(seconds, "imports"):
             from auvdp_cli import api
         with phase(seconds, "scenario, plan and conditions"):
@@ -284,6 +291,46 @@ def sweep(
         _print_sweep(output, config, overrides, answer, as_json)
         if stamp and all((out_dir / "runs" / f"{r['run_id']}.h5").is_file() for r in rows):
             replay.save(out_dir, stamp, answer)
+
+
+#: Where the group leaves a sweep's replay key for the command (in the context's meta).
+_REPLAY_KEY = "auvdp.sweep-replay"
+#: The parameters of a sweep that its answer follows from, beside its scenario file's
+#: bytes: not those of how it runs (--workers, --executor, --scheduler) or prints.
+_REPLAY_OPTIONS = (
+    "config", "grid", "zipped", "overrides", "only", "out", "plots", "formats", "dpi",
+    "style", "labels", "tick_format",
+)  # fmt: skip
+
+
+def _replay_sweep(command: Any, ctx: Any, words: list[str]) -> None:
+    """Answer ``auvdp sweep WORDS`` from its folder's record when it has nothing to do, and
+    exit; else leave its replay key in ``ctx.meta`` (for :func:`sweep` to record its
+    answer under) and return. The words are only split into options by click's parser,
+    not converted (the key follows them as written: ``--out x`` and ``--out ./x`` are two
+    keys); words that do not parse, ``--force`` and ``--help`` replay nothing."""
+    from auvdp_cli.cli import replay
+
+    parser = command.make_parser(command.context_class(command, info_name="sweep", parent=ctx))
+    try:
+        options, _, _ = parser.parse_args(args=list(words))
+    except typer.TyperException:  # a usage error: the usual path says what is wrong
+        return
+    config = options.get("config")
+    if not isinstance(config, str) or options.get("force") or options.get("help"):
+        return
+    keyed = {name: options.get(name) for name in _REPLAY_OPTIONS} | {"cwd": str(Path.cwd())}
+    stamp = _replay_key(config, keyed)
+    ctx.meta[_REPLAY_KEY] = stamp
+    out, overrides = options.get("out"), options.get("overrides")
+    known = _replay_folder(None if out is None else Path(out), config, overrides)
+    recorded = replay.load(known, stamp) if known is not None and stamp else None
+    if recorded is None:
+        return
+    flags = [bool(options.get(name)) for name in ("quiet", "verbose", "as_json")]
+    with session(*flags) as (output, _):
+        _print_sweep(output, config, overrides, recorded, flags[2], done=True)
+    raise typer.Exit()
 
 
 def _replay_key(config: str, options: dict[str, Any]) -> str:
@@ -470,6 +517,7 @@ def bench(
         from auvdp_cli.bench.peer import PEERS, add_peers, parse_options, peer_python
         from auvdp_cli.bench.solvers import format_bench, run_bench
         from auvdp_cli.bench.sweep import format_speedup, parallel_speedup
+        from auvdp_cli.cli import bench_tables
         from auvdp_cli.control.nlp.backends import BACKENDS
 
         path = resolve(config)

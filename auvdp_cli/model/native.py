@@ -88,7 +88,6 @@ def _library(function: ca.Function, flags: tuple[str, ...]) -> ctypes.CDLL | Non
     (generating its source costs milliseconds), None without a compiler."""
     key = (id(function), flags)
     if key not in _libraries:  # the Function is kept with it, so that its id stays its own
-        source = cache.source_of([function], "auvdp_native")
-        path, _ = cache.library(source, "auvdp-native", flags)
+        path, _ = cache.compiled([function], "auvdp-native", "auvdp_native", flags)
         _libraries[key] = (function, None if path is None else ctypes.CDLL(str(path)))
     return _libraries[key][1]

@@ -15,6 +15,7 @@ read, a short one whose aliases add more than :data:`MAX_ALIAS_VALUES` values is
 from __future__ import annotations
 
 import re
+from functools import lru_cache
 from typing import Any
 
 import yaml
@@ -193,12 +194,17 @@ def parse_yaml(text: str) -> Any:
         raise yaml.YAMLError(f"a value cannot be read: {exc}") from None
 
 
-def _represent_str(dumper: yaml.SafeDumper, value: str) -> yaml.ScalarNode:
+@lru_cache(maxsize=4096)  # the same keys and names recur in every config written
+def _reads_as_itself(value: str) -> bool:
+    """Whether a text, written unquoted, reads back as that text."""
     try:
-        plain = parse_yaml(value) == value
+        return bool(parse_yaml(value) == value)
     except yaml.YAMLError:
-        plain = False
-    style = None if plain else "'"
+        return False
+
+
+def _represent_str(dumper: yaml.SafeDumper, value: str) -> yaml.ScalarNode:
+    style = None if _reads_as_itself(value) else "'"
     return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
 
 

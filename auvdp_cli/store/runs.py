@@ -224,10 +224,15 @@ def run_files(folder: str | Path) -> list[Path]:
     return sorted(p for p in Path(folder).glob("*.h5") if not p.name.startswith("."))
 
 
-def read_runs(folder: str | Path, order: Sequence[str] = ()) -> list[Trajectory]:
+def read_runs(
+    folder: str | Path, order: Sequence[str] = (), written: Sequence[Trajectory] = ()
+) -> list[Trajectory]:
     """Every run file of a folder: the runs named in ``order`` first, in that order, then
-    the others by file name."""
-    runs = [read_run(p) for p in run_files(folder)]
+    the others by file name. ``written``: runs this process has just written there with
+    :func:`write_run` (as ``<name>.h5``), taken as they are instead of read back (a file
+    reads back as the run it was written from)."""
+    fresh = {f"{r.name}.h5": r for r in written}
+    runs = [fresh[p.name] if p.name in fresh else read_run(p) for p in run_files(folder)]
     rank = {name: i for i, name in enumerate(dict.fromkeys(order))}
     return sorted(runs, key=lambda r: rank.get(r.name, len(rank)))  # stable: file names
 

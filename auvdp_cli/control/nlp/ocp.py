@@ -200,7 +200,7 @@ def compile_stages(ocp: StageOCP) -> tuple[StageCode | None, str]:
     """The derivative functions compiled once (cached by a hash of their C source, which
     holds neither N nor dt), or None and why not (no compiler, the compiler's message)."""
     functions = derivative_functions(ocp)
-    path, problem = cache.library(cache.source_of(functions), f"stages-{ocp.name}")
+    path, problem = cache.compiled(functions, f"stages-{ocp.name}")
     if path is None:
         return None, problem
     return StageCode(path, tuple(f.name() for f in functions)), ""

@@ -1,7 +1,7 @@
 """The compiled-code cache: CasADi functions generated as C, compiled with the system
-compiler once, and kept on disk under :func:`cache_dir`, keyed by a hash of the source
-(for CasADi functions, :func:`compiled`, of their serialization, which fixes the source:
-generating the C costs more than the lookup).
+compiler once, and kept on disk under :func:`cache_dir`, keyed by a hash of the source,
+or of a text that fixes the source and costs less to make (:func:`library_of`: CasADi
+functions' serialization, say), the source then made only to be compiled.
 
 A second build of the same functions, in this process or another, loads the cached
 library. A library's name ends in the SHA-256 of its bytes, checked before it is handed to
@@ -117,14 +117,27 @@ def compiled(
     name: str = "auvdp_nlp",
     flags: Sequence[str] = (),
 ) -> tuple[Path | None, str]:
-    """:func:`library` of the functions' C source (:func:`source_of` with ``name``), keyed
-    by their serialization instead: the source is generated only when the cache has no
-    library of them. The serialization fixes the source, given CasADi's version (in the
-    key)."""
-    serialized = "\n".join([name, *(f.serialize() for f in functions)])
-    return _library(
-        f"{prefix}-{_key(serialized, flags)}", lambda: source_of(functions, name), flags
+    """:func:`library` of the functions' C source (:func:`source_of` with ``name``), looked
+    up by their serialization (:func:`library_of`): the source is generated only to be
+    compiled."""
+    return library_of(
+        serialized(functions, name), lambda: source_of(functions, name), prefix, flags
     )
+
+
+def serialized(functions: Sequence[ca.Function], name: str = "auvdp_nlp") -> str:
+    """The functions as CasADi serializes them, and the name of their C file: what fixes
+    their C source, given CasADi's version."""
+    return "\n".join([name, *(f.serialize() for f in functions)])
+
+
+def library_of(
+    key: str, source: Callable[[], str], prefix: str, flags: Sequence[str] = ()
+) -> tuple[Path | None, str]:
+    """:func:`library` of the C source ``source()``, looked up by ``key`` in its place:
+    a text that fixes that source (as :func:`serialized` does), cheaper to make than the
+    source itself, which is made only when the cache has no sound library of the key."""
+    return _library(f"{prefix}-{_key(key, flags)}", source, flags)
 
 
 def library(source: str, prefix: str, flags: Sequence[str] = ()) -> tuple[Path | None, str]:

@@ -27,6 +27,7 @@ import pytest
 from auvdp_cli import cache
 from auvdp_cli.cache import DIGITS
 from auvdp_cli.control import make_controller
+from auvdp_cli.control.nlp import ocp
 from auvdp_cli.control.nlp.engine import Engine
 from auvdp_cli.errors import AuvdpWarning
 from auvdp_cli.scenario.load import load_scenario
@@ -420,3 +421,12 @@ def test_cached_functions_are_found_without_generating_their_source(
     monkeypatch.setattr(cache, "source_of", lambda *a, **k: pytest.fail("source generated"))
     again = [ca.Function("auvdp_twice", [x], [2 * x])]  # the same functions, built again
     assert cache.compiled(again, "twice") == (path, "")
+
+
+def test_cached_stage_code_is_loaded_without_deriving_it(
+    warm: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    copy_of(warm, tmp_path / "cache", monkeypatch)
+    monkeypatch.setattr(ocp, "derivative_functions", lambda *a: pytest.fail("derived"))
+    ctrl = build_inmpc()
+    assert isinstance(ctrl.solver, Engine) and step(ctrl, STATES[1])[1].success

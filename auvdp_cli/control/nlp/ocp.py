@@ -197,13 +197,19 @@ def convexified(H: Any) -> Any:
 
 
 def compile_stages(ocp: StageOCP) -> tuple[StageCode | None, str]:
-    """The derivative functions compiled once (cached by a hash of their C source, which
-    holds neither N nor dt), or None and why not (no compiler, the compiler's message)."""
-    functions = derivative_functions(ocp)
-    path, problem = cache.compiled(functions, f"stages-{ocp.name}")
+    """The derivative functions compiled once, or None and why not (no compiler, the
+    compiler's message). Cached by what they follow from, the stage functions and this
+    module's code (neither N nor dt), so that they are derived only to be compiled."""
+    given = cache.serialized([ocp.first, ocp.stage, ocp.terminal, ocp.initial], ocp.name)
+    key = "\n".join([given, Path(__file__).read_text(encoding="utf-8")])
+
+    def source() -> str:
+        return cache.source_of(derivative_functions(ocp))
+
+    path, problem = cache.library_of(key, source, f"stages-{ocp.name}")
     if path is None:
         return None, problem
-    return StageCode(path, tuple(f.name() for f in functions)), ""
+    return StageCode(path, tuple(f"{ocp.name}_{field}" for field in CODE_FIELDS)), ""
 
 
 #: The smallest pivot of a stage's Hessian block in the QP, relative to 1 + |H_jj|.

@@ -1,8 +1,9 @@
 """A sweep rerun with nothing to do, answered from its folder without loading the library.
 
 After a sweep whose every point has its run file, the folder keeps ``.sweep-replay.json``:
-the key of what the sweep followed from (its options, the scenario file's bytes, the
-package's source and the versions of CasADi and numpy), the size and modification time
+the key of what the sweep followed from (its options as written on the command line and
+the working folder, the scenario file's bytes, the package's source and the versions of
+CasADi and numpy: ``auvdp_cli.cli.app._replay_sweep``), the size and modification time
 of every file in the folder, and what the command printed from them (the conditions'
 warning, the notes, the rows). The same command again, with the same key and every file
 as it was left, prints the same from that record in the time the CLI takes to start;

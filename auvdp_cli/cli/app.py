@@ -8,6 +8,8 @@ sweep, plot), written after the command like its other options.
 
 from __future__ import annotations
 
+import atexit
+import gc
 import shlex
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Optional
@@ -65,6 +67,13 @@ app = group(
     cls=_Auvdp,
 )
 app.add_typer(configs.app)
+
+# At exit the interpreter's last garbage collections walk every object the libraries made
+# (some 56,000 after a run: pydantic's validators, Typer's commands, CasADi's functions),
+# to free memory that the operating system takes back anyway: 0.1 to 0.2 s of a command's
+# wall time. Frozen (gc.freeze), they are left to it. atexit calls this last, after the
+# handlers registered later (the cache's temporary folder, the sweep's workers).
+atexit.register(gc.freeze)
 
 
 def _scenario(config: str, overrides: list[str] | None, only: list[str] | None) -> Scenario:

@@ -52,9 +52,8 @@ class _Auvdp(TyperGroup):
     whose import alone takes longer than that answer."""
 
     def parse_args(self, ctx: Any, args: list[str]) -> list[str]:
-        command = self.get_command(ctx, "sweep")
-        if args[:1] == ["sweep"] and command is not None and not ctx.resilient_parsing:
-            _replay_sweep(command, ctx, args[1:])
+        if args[:1] == ["sweep"] and not ctx.resilient_parsing:  # not while completing
+            _replay_sweep(self.get_command(ctx, "sweep"), ctx, args[1:])
         return super().parse_args(ctx, args)
 
 

@@ -154,7 +154,7 @@ def library(source: str, prefix: str, flags: Sequence[str] = ()) -> tuple[Path |
 
 
 def _library(
-    stem: str, source_of_stem: Callable[[], str], flags: Sequence[str]
+    stem: str, make_source: Callable[[], str], flags: Sequence[str]
 ) -> tuple[Path | None, str]:
     """:func:`library` under the name ``<stem>-<digest>.so``, the source made only to be
     compiled."""
@@ -171,7 +171,7 @@ def _library(
         )
     if not compiler:
         return None, f"no C compiler {COMPILER!r}"
-    built, problem = _compile(source_of_stem(), flags)
+    built, problem = _compile(make_source(), flags)
     if built is None:
         return None, problem
     try:

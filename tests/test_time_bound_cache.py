@@ -152,6 +152,6 @@ def test_the_cached_bound_is_the_solved_bound_bit_for_bit(
     def unsolvable(*args: object, **kwargs: object) -> float:
         raise AssertionError("solved again")
 
-    monkeypatch.setattr(time_bound, "minimum_time", unsolvable)
+    monkeypatch.setattr("auvdp_cli.analysis.minimum_time.minimum_time", unsolvable)
     assert time_bound.time_bound(scenario) == solved  # from the file
     assert time_bound.time_bound(load_scenario(SMOKE)) == solved  # du_max and H: same problem

@@ -1,5 +1,7 @@
 """The compiled-code cache: CasADi functions generated as C, compiled with the system
-compiler once, and kept on disk under :func:`cache_dir`, keyed by a hash of the source.
+compiler once, and kept on disk under :func:`cache_dir`, keyed by a hash of the source,
+or of a text that fixes the source and costs less to make (:func:`library_of`: CasADi
+functions' serialization, say), the source then made only to be compiled.
 
 A second build of the same functions, in this process or another, loads the cached
 library. A library's name ends in the SHA-256 of its bytes, checked before it is handed to
@@ -20,7 +22,7 @@ import shutil
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import suppress
 from functools import cache
 from pathlib import Path
@@ -109,6 +111,35 @@ def source_of(functions: Sequence[ca.Function], name: str = "auvdp_nlp") -> str:
     return str(generator.dump())
 
 
+def compiled(
+    functions: Sequence[ca.Function],
+    prefix: str,
+    name: str = "auvdp_nlp",
+    flags: Sequence[str] = (),
+) -> tuple[Path | None, str]:
+    """:func:`library` of the functions' C source (:func:`source_of` with ``name``), looked
+    up by their serialization (:func:`library_of`): the source is generated only to be
+    compiled."""
+    return library_of(
+        serialized(functions, name), lambda: source_of(functions, name), prefix, flags
+    )
+
+
+def serialized(functions: Sequence[ca.Function], name: str = "auvdp_nlp") -> str:
+    """The functions as CasADi serializes them, and the name of their C file: what fixes
+    their C source, given CasADi's version."""
+    return "\n".join([name, *(f.serialize() for f in functions)])
+
+
+def library_of(
+    key: str, source: Callable[[], str], prefix: str, flags: Sequence[str] = ()
+) -> tuple[Path | None, str]:
+    """:func:`library` of the C source ``source()``, looked up by ``key`` in its place:
+    a text that fixes that source (as :func:`serialized` does), cheaper to make than the
+    source itself, which is made only when the cache has no sound library of the key."""
+    return _library(f"{prefix}-{_key(key, flags)}", source, flags)
+
+
 def library(source: str, prefix: str, flags: Sequence[str] = ()) -> tuple[Path | None, str]:
     """The compiled library of a C source, from the cache or compiled now, and why not
     (no compiler, gcc's message, nowhere to write it) when it is None; ``flags`` are the
@@ -119,7 +150,14 @@ def library(source: str, prefix: str, flags: Sequence[str] = ()) -> tuple[Path |
     so a file whose bytes do not hash to it is damaged. A damaged file is compiled again
     (with one warning each) and replaced, or removed when the new one has another name.
     """
-    stem = f"{prefix}-{_key(source, flags)}"
+    return _library(f"{prefix}-{_key(source, flags)}", lambda: source, flags)
+
+
+def _library(
+    stem: str, make_source: Callable[[], str], flags: Sequence[str]
+) -> tuple[Path | None, str]:
+    """:func:`library` under the name ``<stem>-<digest>.so``, the source made only to be
+    compiled."""
     found, damaged = _cached(cache_dir(), stem)
     if found is not None:
         return found, ""
@@ -133,7 +171,7 @@ def library(source: str, prefix: str, flags: Sequence[str] = ()) -> tuple[Path |
         )
     if not compiler:
         return None, f"no C compiler {COMPILER!r}"
-    built, problem = _compile(source, flags)
+    built, problem = _compile(make_source(), flags)
     if built is None:
         return None, problem
     try:

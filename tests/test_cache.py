@@ -21,11 +21,13 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import pytest
 
 from auvdp_cli import cache
 from auvdp_cli.cache import DIGITS
 from auvdp_cli.control import make_controller
+from auvdp_cli.control.nlp import ocp
 from auvdp_cli.control.nlp.engine import Engine
 from auvdp_cli.errors import AuvdpWarning
 from auvdp_cli.scenario.load import load_scenario
@@ -407,3 +409,25 @@ def test_auvdp_run_with_a_cache_folder_that_is_a_file(tmp_path: Path) -> None:
         "folder): this process caches in "
     )
     assert not Path(warning.split(" caches in ")[1].split(" instead")[0]).exists()
+
+
+def test_cached_functions_are_found_without_generating_their_source(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("AUVDP_CACHE_DIR", str(tmp_path))
+    x = ca.SX.sym("x", 2)
+    functions = [ca.Function("auvdp_twice", [x], [2 * x])]
+    path, problem = cache.compiled(functions, "twice")
+    assert path is not None and problem == ""
+    monkeypatch.setattr(cache, "source_of", lambda *a, **k: pytest.fail("source generated"))
+    again = [ca.Function("auvdp_twice", [x], [2 * x])]  # the same functions, built again
+    assert cache.compiled(again, "twice") == (path, "")
+
+
+def test_cached_stage_code_is_loaded_without_deriving_it(
+    warm: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    copy_of(warm, tmp_path / "cache", monkeypatch)
+    monkeypatch.setattr(ocp, "derivative_functions", lambda *a: pytest.fail("derived"))
+    ctrl = build_inmpc()
+    assert isinstance(ctrl.solver, Engine) and step(ctrl, STATES[1])[1].success

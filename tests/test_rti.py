@@ -132,6 +132,38 @@ def test_softened_rows_are_exact_when_feasible() -> None:
     assert finished >= 20 and worst <= 1e-6
 
 
+def _qp_iterations(ctrl, s, samples: int) -> list[int]:
+    """HPIPM's iterations of each of ``samples`` samples of a closed loop from STATES[0]."""
+    solver, e, out = ctrl.solver, STATES[0], []
+    for _ in range(samples):
+        p = np.concatenate([e, np.zeros(3)])
+        sol = solver.solve(p, None if solver.warm else ctrl._rollout(e, np.zeros(3)))
+        assert sol.success
+        out.append(solver.statistics.qp_iterations)
+        u = ctrl._thrusts(sol.x[:3] * ctrl.unit)
+        e = FALCON.discretize(s.dt)(e, B @ u, np.zeros(3)).full().ravel()
+    return out
+
+
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_warm_started_qps_take_fewer_iterations_within_the_cap(name: str, monkeypatch) -> None:
+    """rti starts each warm QP's interior-point iteration from the last QP's multipliers
+    and slacks (RTIOptions.qp_warm_start): within the cap on every sample, and fewer in
+    all than HPIPM's cold start on the same samples (sqp keeps the cold start)."""
+    from auvdp_cli.control.nlp import engine
+
+    assert engine.RTIOptions.qp_warm_start == 1 and engine.SQPOptions.qp_warm_start == 0
+    ctrl, s = build(name)
+    if not isinstance(ctrl.solver, Engine):
+        pytest.skip("no C compiler: no engine")
+    cap = ctrl.solver.options.qp_iter_max
+    warm = _qp_iterations(ctrl, s, 80)
+    monkeypatch.setattr(engine.RTIOptions, "qp_warm_start", 0)
+    cold = _qp_iterations(*build(name), 80)
+    assert max(warm) <= cap and max(cold) <= cap
+    assert sum(warm) < sum(cold)
+
+
 def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, monkeypatch) -> None:
     """Issue 17: the stage code's cache key holds neither N nor dt. The first build
     compiles one library; other horizons, another dt, other weights and limits compile

@@ -63,4 +63,4 @@ def test_the_reference_shows_each_options_valid_values() -> None:
         assert f"`solver_options` of `solver: {backend}`" in text
         for f in dataclasses.fields(options):
             assert f"| `{f.name}` | `{getattr(options, f.name)!r}` | " in text
-    assert "| `qp_iter_max` | `8` | an integer >= 1 |" in text
+    assert "| `qp_iter_max` | `20` | an integer >= 1 |" in text

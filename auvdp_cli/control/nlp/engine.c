@@ -43,6 +43,8 @@ typedef struct {
   int riccati;                      /* HPIPM's recursion: 1 square-root, 0 classical */
   int np, ntheta;                   /* sizes of a step's parameters p and of theta */
   const double *theta;              /* the controller's constants (the INITIAL function's) */
+  int warm_start; /* 1: each QP after the first of a warm start starts from the last QP's
+                     multipliers and slacks (shifted by auvdp_shift), 0: HPIPM's cold start */
 } auvdp_config;
 
 /* The Hessian of each QP */
@@ -111,6 +113,7 @@ typedef struct {
   double *w_trial;
   int size, rows;
   int failed; /* the last QP failed: HPIPM's workspace is made anew before the next */
+  int warm_start, warm; /* the config's; whether HPIPM's solution holds a warm start now */
   int bad_stage, bad_input; /* where convex() last failed: the stage and the pivot's input */
   double filter[2 * FILTER_SIZE]; /* the filter line search's (violation, cost) pairs */
   int filter_size;
@@ -194,7 +197,7 @@ driver *auvdp_create(const auvdp_config *c) {
   driver *d = calloc(1, sizeof(driver));
   if (!d) return NULL;
   d->N = N, d->nx = nx, d->nz = nz, d->ng0 = ng0, d->ng = ng, d->ns = ns, d->npar = c->npar;
-  d->ntheta = c->ntheta;
+  d->ntheta = c->ntheta, d->warm_start = c->warm_start;
   for (i = 0; i < NFN; ++i) d->fn[i] = (stage_fn)c->functions[i];
   d->penalty = c->penalty, d->slack_reg = c->slack_regularization;
   d->size = nz + (N - 1) * (nx + nz) + nx;
@@ -590,6 +593,19 @@ double auvdp_stage0_excess(driver *d, const double *x0, const double *par, doubl
   return excess(d->ng0, d->lbg0, d->ubg0, g, excess(d->nz, d->lbz, d->ubz, w, -INFINITY));
 }
 
+/* HPIPM's solution of a solved QP as the next QP's start (warm_start), after its full step:
+ * the primal step is zero at the new iterate; the multipliers, the constraints' slacks t
+ * (their distances at the new iterate, as linearized) and the soft rows' slack variables
+ * stay. auvdp_shift moves them one stage on; HPIPM lifts multipliers and slacks below 0.1
+ * to 0.1 (its warm_start 2). A QP at its cap, a failed one or a reset leaves none. */
+static void warm_here(driver *d) {
+  for (int k = 0; k <= d->N; ++k) {
+    int n = k == d->N ? d->nx : (k == 0 ? d->nz : d->nx + d->nz);
+    memset(d->sol.ux[k].pa, 0, sizeof(double) * n);
+  }
+  d->warm = 1;
+}
+
 /* Up to o->max_iter SQP iterations from w (updated in place), reported in *s.
  *
  * hessian: GAUSS_NEWTON (the cost's, convexified), EXACT_CONVEXIFIED (the Lagrangian's with
@@ -642,7 +658,10 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w,
       d_ocp_qp_ipm_ws_create(&d->dim, &d->ipm, &d->ws, d->ws_mem);
       d->failed = 0;
     }
+    int warm = d->warm_start && d->warm ? 2 : 0;
+    d_ocp_qp_ipm_arg_set_warm_start(&warm, &d->ipm);
     d_ocp_qp_ipm_solve(&d->qp, &d->sol, &d->ipm, &d->ws);
+    d->warm = 0;
     int iters = 0;
     d_ocp_qp_ipm_get_status(&d->ws, &status);
     d_ocp_qp_ipm_get_iter(&d->ws, &iters);
@@ -671,6 +690,7 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w,
     }
     for (i = 0; i < d->size; ++i) w[i] += alpha * dw[i];
     last = alpha;
+    if (d->warm_start && status == 0 && alpha == 1.0) warm_here(d); /* the next QP's start */
   }
   s->iterations = it, s->qp_status = status, s->qp_iterations = qp_iters;
   s->converged = converged, s->violation = viol, s->stationarity = du, s->cost = cost;
@@ -704,9 +724,20 @@ void auvdp_shift(driver *d, double *w) {
   memmove(d->pi, d->pi + nx, sizeof(double) * (N - 1) * nx);
   memmove(d->lam_z, d->lam_z + nz, sizeof(double) * (N - 1) * nz);
   if (ng && N > 2) memmove(d->lam_g + d->ng0, d->lam_g + d->ng0 + ng, sizeof(double) * (N - 2) * ng);
+  if (d->warm) { /* HPIPM's start too: stages 1 .. N-2 take the next stage's (2 .. N-1 have
+                    the same sizes), the first and the last keep theirs */
+    int nc = 2 * (nz + ng + d->ns), k;
+    for (k = 0; k + 1 < N; ++k) memcpy(d->sol.pi[k].pa, d->sol.pi[k + 1].pa, sizeof(double) * nx);
+    for (k = 1; k + 1 < N; ++k) {
+      memcpy(d->sol.lam[k].pa, d->sol.lam[k + 1].pa, sizeof(double) * nc);
+      memcpy(d->sol.t[k].pa, d->sol.t[k + 1].pa, sizeof(double) * nc);
+      memcpy(d->sol.ux[k].pa + nv, d->sol.ux[k + 1].pa + nv, sizeof(double) * 2 * d->ns);
+    }
+  }
 }
 
 void auvdp_reset_multipliers(driver *d) {
+  d->warm = 0;
   memset(d->pi, 0, sizeof(double) * d->N * d->nx);
   memset(d->lam_g, 0, sizeof(double) * (d->rows + 1));
   memset(d->lam_z, 0, sizeof(double) * d->N * 2 * d->nz);

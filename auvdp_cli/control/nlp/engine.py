@@ -74,21 +74,25 @@ class RTIOptions:
     scaled objective's units; an exact penalty above the rows' multipliers); ``tol_stage0``
     the tolerance of the first-stage check (in the rows' own units); ``qp_iter_max``
     HPIPM's iterations a QP (a QP stopped there is applied when its first stage holds, else
-    projected onto it, and gives no warm start; 8 bounds the step's time in the transient,
-    where HPIPM takes 15 to 50); ``qp_tol`` HPIPM's tolerance on each of its residuals
-    (stationarity, equalities, inequalities, complementarity); ``hessian`` ``gauss-newton``
-    or ``exact`` (convexified).
+    projected onto it, and gives no warm start; 20 bounds the step's time in the transient,
+    where the warm-started QPs of the paper scenario take 5 to 15); ``qp_tol`` HPIPM's
+    tolerance on each of its residuals (stationarity, equalities, inequalities,
+    complementarity); ``hessian`` ``gauss-newton`` or ``exact`` (convexified).
 
     HPIPM runs in ``speed`` mode: the iteration uses the QP's primal step and, with the
     exact Hessian only, its multipliers as estimates for the next QP; its square-root
     Riccati recursion needs every cost-to-go positive definite, which these Hessians keep.
+    Each QP of a warm start starts HPIPM's interior-point iteration from the last solved
+    QP's multipliers and slacks, shifted by one stage with the iterate (``engine.c``,
+    ``warm_here``): about 3 to 5 iterations a step on the paper scenario where a cold start
+    took 4 to 8 and, in the transient, 10 to 25.
     """
 
     max_iter: int = 1
     penalty: float = 1e3
     tol_stage0: float = 1e-7
-    qp_iter_max: int = 8
-    qp_tol: float = 1e-8
+    qp_iter_max: int = 20
+    qp_tol: float = 1e-6
     hessian: str = "gauss-newton"
 
     backend: ClassVar[str] = "rti"
@@ -102,6 +106,7 @@ class RTIOptions:
     cold_line_search: ClassVar[LineSearch] = LineSearch.FULL_STEPS
     qp_mode: ClassVar[QPMode] = QPMode.SPEED
     riccati: ClassVar[int] = 1  # square-root
+    qp_warm_start: ClassVar[int] = 1  # from the shifted last QP's multipliers and slacks
 
     @property
     def max_iter_cold(self) -> int:
@@ -148,6 +153,7 @@ class SQPOptions:
     cold_line_search: ClassVar[LineSearch] = LineSearch.FILTER
     qp_mode: ClassVar[QPMode] = QPMode.BALANCE
     riccati: ClassVar[int] = 0  # classical
+    qp_warm_start: ClassVar[int] = 0  # HPIPM's cold start
 
 
 Options = RTIOptions | SQPOptions
@@ -247,6 +253,7 @@ class _Config(ctypes.Structure):
         ("riccati", _int),
         *[(n, _int) for n in ("np", "ntheta")],
         ("theta", _dp),
+        ("warm_start", _int),
     ]
 
 
@@ -340,6 +347,7 @@ class Engine:
             work=work.ctypes.data_as(_lp), qp_mode=options.qp_mode,
             qp_iter_max=options.qp_iter_max, qp_tol=options.qp_tol, riccati=options.riccati,
             np=ocp.initial.size1_in(0), ntheta=theta.size, theta=theta.ctypes.data_as(_dp),
+            warm_start=options.qp_warm_start,
         )  # fmt: skip
         pointer = lib.auvdp_create(ctypes.byref(config))
         if not pointer:

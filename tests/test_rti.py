@@ -164,6 +164,33 @@ def test_warm_started_qps_take_fewer_iterations_within_the_cap(name: str, monkey
     assert sum(warm) < sum(cold)
 
 
+def test_only_finite_bounds_are_boxes_and_the_qp_stays_the_same(monkeypatch) -> None:
+    """rti's QP boxes only the decisions with a finite bound (RTIOptions.finite_boxes; none
+    of nmpc's forces): the closed loop's steps are those with every decision boxed and the
+    infinite bounds masked, within HPIPM's tolerance."""
+    from auvdp_cli.control.nlp import engine
+
+    assert engine.RTIOptions.finite_boxes == 1 and engine.SQPOptions.finite_boxes == 0
+    steps = []
+    for boxes in (1, 0):
+        monkeypatch.setattr(engine.RTIOptions, "finite_boxes", boxes)
+        ctrl, s = build("nmpc")
+        if not isinstance(ctrl.solver, Engine):
+            pytest.skip("no C compiler: no engine")
+        assert not np.isfinite(ctrl.solver.ocp.lbz).any()
+        solver, e, out = ctrl.solver, STATES[0], []
+        for _ in range(10):
+            p = np.concatenate([e, np.zeros(3)])
+            sol = solver.solve(p, None if solver.warm else ctrl._rollout(e, np.zeros(3)))
+            out.append((sol.x, solver.statistics.qp_iterations))
+            u = ctrl._thrusts(sol.x[:3] * ctrl.unit)
+            e = FALCON.discretize(s.dt)(e, B @ u, np.zeros(3)).full().ravel()
+        steps.append(out)
+    for (x, iterations), (x_masked, iterations_masked) in zip(*steps, strict=True):
+        assert iterations == iterations_masked
+        assert np.allclose(x, x_masked, rtol=1e-6, atol=1e-6)
+
+
 def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, monkeypatch) -> None:
     """Issue 17: the stage code's cache key holds neither N nor dt. The first build
     compiles one library; other horizons, another dt, other weights and limits compile

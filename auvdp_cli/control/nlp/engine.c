@@ -45,6 +45,8 @@ typedef struct {
   const double *theta;              /* the controller's constants (the INITIAL function's) */
   int warm_start; /* 1: each QP after the first of a warm start starts from the last QP's
                      multipliers and slacks (shifted by auvdp_shift), 0: HPIPM's cold start */
+  int finite_boxes; /* 1: the QP boxes only the decisions with a finite bound, 0: all of
+                       them, the infinite bounds masked */
 } auvdp_config;
 
 /* The Hessian of each QP */
@@ -114,6 +116,7 @@ typedef struct {
   int size, rows;
   int failed; /* the last QP failed: HPIPM's workspace is made anew before the next */
   int warm_start, warm; /* the config's; whether HPIPM's solution holds a warm start now */
+  int nb, *idxb; /* the boxed decisions of a stage (nb of nz) and their indices */
   int bad_stage, bad_input; /* where convex() last failed: the stage and the pivot's input */
   double filter[2 * FILTER_SIZE]; /* the filter line search's (violation, cost) pairs */
   int filter_size;
@@ -186,6 +189,7 @@ static void carve(driver *d, arena *a, const cint *work, size_t *hpipm) {
   d->lbz = take(a, sizeof(double) * 2 * (nz + ng0 + ng)); /* the bounds, as in the config */
   d->soft = take(a, sizeof(int) * (d->ns + 1));
   d->theta = take(a, sizeof(double) * (d->ntheta + 1));
+  d->idxb = take(a, sizeof(int) * (nz + 1));
 }
 
 /* The engine of one horizon, NULL when memory runs out. HPIPM's Riccati recursion:
@@ -203,13 +207,17 @@ driver *auvdp_create(const auvdp_config *c) {
   d->size = nz + (N - 1) * (nx + nz) + nx;
   d->rows = ng0 + (N - 1) * ng;
 
+  int nb = 0, boxed[nz + 1]; /* the boxed decisions: all, or those with a finite bound */
+  for (i = 0; i < nz; ++i)
+    if (!c->finite_boxes || isfinite(c->bounds[i]) || isfinite(c->bounds[nz + i])) boxed[nb++] = i;
+  d->nb = nb;
   int dims[6 * (N + 1)]; /* nx, nu, nbx, nbu, ng, ns per stage */
   if (!(d->dim_mem = malloc(d_ocp_qp_dim_memsize(N) + 64))) goto fail;
   int *nxs = dims, *nus = nxs + N + 1, *nbx = nus + N + 1, *nbu = nbx + N + 1;
   int *ngs = nbu + N + 1, *nss = ngs + N + 1;
   for (k = 0; k <= N; ++k) {
     nxs[k] = k == 0 ? 0 : nx, nbx[k] = 0;
-    nus[k] = nbu[k] = k == N ? 0 : nz;
+    nus[k] = k == N ? 0 : nz, nbu[k] = k == N ? 0 : nb;
     ngs[k] = k == 0 ? ng0 : (k == N ? 0 : ng);
     nss[k] = (k == 0 || k == N) ? 0 : ns;
   }
@@ -243,9 +251,8 @@ driver *auvdp_create(const auvdp_config *c) {
   memcpy(d->theta, c->theta, sizeof(double) * c->ntheta);
 
   /* the structure that never changes: box indices, soft rows, their penalty */
-  int *idx = (int *)d->tmp;
-  for (i = 0; i < nz; ++i) idx[i] = i;
-  for (k = 0; k < N; ++k) d_ocp_qp_set_idxbu(k, idx, &d->qp);
+  memcpy(d->idxb, boxed, sizeof(int) * nb);
+  for (k = 0; k < N && nb > 0; ++k) d_ocp_qp_set_idxbu(k, d->idxb, &d->qp);
   double *zl = d->tmp + nz, *Zl = zl + ns + 1, *zero = Zl + ns + 1;
   int *sidx = (int *)(zero + ns + 1);
   for (i = 0; i < ns; ++i)
@@ -493,9 +500,13 @@ static void fill(driver *d, double *w) {
     for (i = 0; i < nx; ++i) b[i] = XN(d, k)[i] - next[i];
     d_ocp_qp_set_b(k, b, &d->qp);
     d_ocp_qp_set_B(k, BK(d, k), &d->qp);
-    relative(nz, d->lbz, d->ubz, z_of(d, w, k), l, u, ml, mu);
-    d_ocp_qp_set_lbu(k, l, &d->qp), d_ocp_qp_set_ubu(k, u, &d->qp);
-    d_ocp_qp_set_lbu_mask(k, ml, &d->qp), d_ocp_qp_set_ubu_mask(k, mu, &d->qp);
+    if (d->nb) {
+      relative(nz, d->lbz, d->ubz, z_of(d, w, k), l, u, ml, mu);
+      for (i = 0; i < d->nb; ++i) /* the boxed ones, in place (idxb is increasing) */
+        j = d->idxb[i], l[i] = l[j], u[i] = u[j], ml[i] = ml[j], mu[i] = mu[j];
+      d_ocp_qp_set_lbu(k, l, &d->qp), d_ocp_qp_set_ubu(k, u, &d->qp);
+      d_ocp_qp_set_lbu_mask(k, ml, &d->qp), d_ocp_qp_set_ubu_mask(k, mu, &d->qp);
+    }
     if (k == 0) {
       d_ocp_qp_set_R(0, HK(d, 0), &d->qp);
       d_ocp_qp_set_r(0, QK(d, 0), &d->qp);
@@ -544,9 +555,13 @@ static double step(driver *d, double *dw) {
       d_ocp_qp_sol_get_lam_ug(k, &d->sol, up);
       for (i = 0; i < n; ++i) lam[i] = up[i] - lo[i];
     }
-    d_ocp_qp_sol_get_lam_lbu(k, &d->sol, lo);
-    d_ocp_qp_sol_get_lam_ubu(k, &d->sol, up);
-    for (i = 0; i < nz; ++i) d->lam_z[(size_t)k * nz + i] = up[i] - lo[i];
+    double *lz = d->lam_z + (size_t)k * nz;
+    memset(lz, 0, sizeof(double) * nz);
+    if (d->nb) {
+      d_ocp_qp_sol_get_lam_lbu(k, &d->sol, lo);
+      d_ocp_qp_sol_get_lam_ubu(k, &d->sol, up);
+      for (i = 0; i < d->nb; ++i) lz[d->idxb[i]] = up[i] - lo[i];
+    }
   }
   for (i = 0; i < d->size; ++i) big = fmax(big, fabs(dw[i])), sum += dw[i];
   for (i = 0; i < N * nx; ++i) sum += d->pi[i];
@@ -726,7 +741,7 @@ void auvdp_shift(driver *d, double *w) {
   if (ng && N > 2) memmove(d->lam_g + d->ng0, d->lam_g + d->ng0 + ng, sizeof(double) * (N - 2) * ng);
   if (d->warm) { /* HPIPM's start too: stages 1 .. N-2 take the next stage's (2 .. N-1 have
                     the same sizes), the first and the last keep theirs */
-    int nc = 2 * (nz + ng + d->ns), k;
+    int nc = 2 * (d->nb + ng + d->ns), k;
     for (k = 0; k + 1 < N; ++k) memcpy(d->sol.pi[k].pa, d->sol.pi[k + 1].pa, sizeof(double) * nx);
     for (k = 1; k + 1 < N; ++k) {
       memcpy(d->sol.lam[k].pa, d->sol.lam[k + 1].pa, sizeof(double) * nc);

@@ -80,12 +80,15 @@ class RTIOptions:
     complementarity); ``hessian`` ``gauss-newton`` or ``exact`` (convexified).
 
     HPIPM runs in ``speed`` mode: the iteration uses the QP's primal step and, with the
-    exact Hessian only, its multipliers as estimates for the next QP; its square-root
-    Riccati recursion needs every cost-to-go positive definite, which these Hessians keep.
-    Each QP of a warm start starts HPIPM's interior-point iteration from the last solved
-    QP's multipliers and slacks, shifted by one stage with the iterate (``engine.c``,
-    ``warm_here``): about 3 to 5 iterations a step on the paper scenario where a cold start
-    took 4 to 8 and, in the transient, 10 to 25.
+    exact Hessian only, its multipliers as estimates for the next QP. Each QP of a warm
+    start starts HPIPM's interior-point iteration from the last solved QP's multipliers and
+    slacks, shifted by one stage with the iterate (``engine.c``, ``warm_here``): on the
+    paper scenario 2.9 to 5.9 iterations a step on average (N = 5 to 40), against 4.0 to
+    8.1 from HPIPM's cold start with the same cap and tolerance. Its Riccati recursion is
+    the classical one, which needs R + B'PB positive definite (these Hessians, positive
+    definite per stage, keep it so; 3-5% faster than the square-root one, the same
+    iterations), and the QP boxes only the decisions with a finite bound (none of
+    ``nmpc``'s forces: 4-5% of its C call).
     """
 
     max_iter: int = 1
@@ -105,8 +108,9 @@ class RTIOptions:
     line_search: ClassVar[LineSearch] = LineSearch.FULL_STEPS
     cold_line_search: ClassVar[LineSearch] = LineSearch.FULL_STEPS
     qp_mode: ClassVar[QPMode] = QPMode.SPEED
-    riccati: ClassVar[int] = 1  # square-root
+    riccati: ClassVar[int] = 0  # classical
     qp_warm_start: ClassVar[int] = 1  # from the shifted last QP's multipliers and slacks
+    finite_boxes: ClassVar[int] = 1  # only the decisions with a finite bound boxed
 
     @property
     def max_iter_cold(self) -> int:
@@ -154,6 +158,7 @@ class SQPOptions:
     qp_mode: ClassVar[QPMode] = QPMode.BALANCE
     riccati: ClassVar[int] = 0  # classical
     qp_warm_start: ClassVar[int] = 0  # HPIPM's cold start
+    finite_boxes: ClassVar[int] = 0  # every decision boxed, the infinite bounds masked
 
 
 Options = RTIOptions | SQPOptions
@@ -254,6 +259,7 @@ class _Config(ctypes.Structure):
         *[(n, _int) for n in ("np", "ntheta")],
         ("theta", _dp),
         ("warm_start", _int),
+        ("finite_boxes", _int),
     ]
 
 
@@ -347,7 +353,7 @@ class Engine:
             work=work.ctypes.data_as(_lp), qp_mode=options.qp_mode,
             qp_iter_max=options.qp_iter_max, qp_tol=options.qp_tol, riccati=options.riccati,
             np=ocp.initial.size1_in(0), ntheta=theta.size, theta=theta.ctypes.data_as(_dp),
-            warm_start=options.qp_warm_start,
+            warm_start=options.qp_warm_start, finite_boxes=options.finite_boxes,
         )  # fmt: skip
         pointer = lib.auvdp_create(ctypes.byref(config))
         if not pointer:

@@ -83,8 +83,8 @@ class RTIOptions:
     exact Hessian only, its multipliers as estimates for the next QP. Each QP of a warm
     start starts HPIPM's interior-point iteration from the last solved QP's multipliers and
     slacks, shifted by one stage with the iterate (``engine.c``, ``warm_here``): on the
-    paper scenario 2.9 to 5.9 iterations a step on average (N = 5 to 40), against 4.0 to
-    8.1 from HPIPM's cold start with the same cap and tolerance. Its Riccati recursion is
+    paper scenario 2.6 to 5.4 iterations a step on average (N = 5 to 40), against 3.8 to
+    7.2 from HPIPM's cold start with the same cap and tolerance. Its Riccati recursion is
     the classical one, which needs R + B'PB positive definite (these Hessians, positive
     definite per stage, keep it so; 3-5% faster than the square-root one, the same
     iterations), and the QP boxes only the decisions with a finite bound (none of
@@ -95,7 +95,7 @@ class RTIOptions:
     penalty: float = 1e3
     tol_stage0: float = 1e-7
     qp_iter_max: int = 20
-    qp_tol: float = 1e-6
+    qp_tol: float = 1e-5
     hessian: str = "gauss-newton"
 
     backend: ClassVar[str] = "rti"

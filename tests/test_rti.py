@@ -164,17 +164,21 @@ def test_warm_started_qps_take_fewer_iterations_within_the_cap(name: str, monkey
     assert sum(warm) < sum(cold)
 
 
-def test_only_finite_bounds_are_boxes_and_the_qp_stays_the_same(monkeypatch) -> None:
+@pytest.mark.parametrize("option", ["finite_boxes", "scale_rows"])
+def test_the_qps_form_leaves_its_steps_as_they_were(option: str, monkeypatch) -> None:
     """rti's QP boxes only the decisions with a finite bound (RTIOptions.finite_boxes; none
-    of nmpc's forces): the closed loop's steps are those with every decision boxed and the
-    infinite bounds masked, within HPIPM's tolerance."""
+    of nmpc's forces) and divides each hard row by its largest bound (scale_rows): the
+    closed loop's steps are those of the QP as written, every decision boxed and the
+    infinite bounds masked, within 1e-6 at HPIPM's tolerance 1e-9 (at the default 1e-5 the
+    scaled and the unscaled rows stop HPIPM at different points, up to 4e-3 apart)."""
     from auvdp_cli.control.nlp import engine
 
-    assert engine.RTIOptions.finite_boxes == 1 and engine.SQPOptions.finite_boxes == 0
+    assert getattr(engine.RTIOptions, option) == 1 and getattr(engine.SQPOptions, option) == 0
     steps = []
-    for boxes in (1, 0):
-        monkeypatch.setattr(engine.RTIOptions, "finite_boxes", boxes)
-        ctrl, s = build("nmpc")
+    for value in (1, 0):
+        monkeypatch.setattr(engine.RTIOptions, option, value)
+        options = "controllers.nmpc.solver_options"
+        ctrl, s = build("nmpc", f"{options}.qp_tol=1e-9", f"{options}.qp_iter_max=100")
         if not isinstance(ctrl.solver, Engine):
             pytest.skip("no C compiler: no engine")
         assert not np.isfinite(ctrl.solver.ocp.lbz).any()
@@ -186,9 +190,9 @@ def test_only_finite_bounds_are_boxes_and_the_qp_stays_the_same(monkeypatch) -> 
             u = ctrl._thrusts(sol.x[:3] * ctrl.unit)
             e = FALCON.discretize(s.dt)(e, B @ u, np.zeros(3)).full().ravel()
         steps.append(out)
-    for (x, iterations), (x_masked, iterations_masked) in zip(*steps, strict=True):
-        assert iterations == iterations_masked
-        assert np.allclose(x, x_masked, rtol=1e-6, atol=1e-6)
+    for (x, iterations), (x_written, iterations_written) in zip(*steps, strict=True):
+        assert option == "scale_rows" or iterations == iterations_written
+        assert np.allclose(x, x_written, rtol=1e-6, atol=1e-6)
 
 
 def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, monkeypatch) -> None:

@@ -47,6 +47,8 @@ typedef struct {
                      multipliers and slacks (shifted by auvdp_shift), 0: HPIPM's cold start */
   int finite_boxes; /* 1: the QP boxes only the decisions with a finite bound, 0: all of
                        them, the infinite bounds masked */
+  int scale_rows; /* 1: the QP's hard rows divided by their largest finite bound (none, or
+                     a soft row: 1), 0: the rows as written */
 } auvdp_config;
 
 /* The Hessian of each QP */
@@ -117,6 +119,8 @@ typedef struct {
   int failed; /* the last QP failed: HPIPM's workspace is made anew before the next */
   int warm_start, warm; /* the config's; whether HPIPM's solution holds a warm start now */
   int nb, *idxb; /* the boxed decisions of a stage (nb of nz) and their indices */
+  int scaled;             /* the config's scale_rows */
+  double *sg0, *sg;       /* the rows' scales: the first stage's, a generic stage's */
   int bad_stage, bad_input; /* where convex() last failed: the stage and the pivot's input */
   double filter[2 * FILTER_SIZE]; /* the filter line search's (violation, cost) pairs */
   int filter_size;
@@ -190,6 +194,16 @@ static void carve(driver *d, arena *a, const cint *work, size_t *hpipm) {
   d->soft = take(a, sizeof(int) * (d->ns + 1));
   d->theta = take(a, sizeof(double) * (d->ntheta + 1));
   d->idxb = take(a, sizeof(int) * (nz + 1));
+  d->sg0 = take(a, sizeof(double) * (ng0 + 1));
+  d->sg = take(a, sizeof(double) * (ng + 1));
+}
+
+/* a row's scale: its largest finite bound in magnitude, 1 when it has none (or 0) */
+static double row_scale(double lo, double up) {
+  double m = 0.0;
+  if (isfinite(lo)) m = fmax(m, fabs(lo));
+  if (isfinite(up)) m = fmax(m, fabs(up));
+  return m > 0.0 ? m : 1.0;
 }
 
 /* The engine of one horizon, NULL when memory runs out. HPIPM's Riccati recursion:
@@ -248,6 +262,10 @@ driver *auvdp_create(const auvdp_config *c) {
   d->ubz = d->lbz + nz, d->lbg0 = d->ubz + nz, d->ubg0 = d->lbg0 + ng0;
   d->lbg = d->ubg0 + ng0, d->ubg = d->lbg + ng;
   memcpy(d->soft, c->soft, sizeof(int) * ns);
+  d->scaled = c->scale_rows;
+  for (i = 0; i < ng0; ++i) d->sg0[i] = d->scaled ? row_scale(d->lbg0[i], d->ubg0[i]) : 1.0;
+  for (i = 0; i < ng; ++i) d->sg[i] = d->scaled ? row_scale(d->lbg[i], d->ubg[i]) : 1.0;
+  for (i = 0; i < ns; ++i) d->sg[c->soft[i]] = 1.0; /* soft rows: in the penalty's units */
   memcpy(d->theta, c->theta, sizeof(double) * c->ntheta);
 
   /* the structure that never changes: box indices, soft rows, their penalty */
@@ -489,12 +507,28 @@ static int convex(driver *d) {
   return 1;
 }
 
+/* The n rows C dx + D dz (column-major, C NULL at the first stage) and their bounds l, u
+ * (in place) divided by the rows' scales s: into Cs and Ds; returns the D to set (D as it
+ * is when the engine does not scale its rows) */
+static const double *scaled(driver *d, int n, const double *s, const double *C,
+                            const double *D, double *l, double *u, double *Cs, double *Ds) {
+  int i, j;
+  if (!d->scaled) return D;
+  for (i = 0; i < n; ++i) l[i] /= s[i], u[i] /= s[i];
+  for (j = 0; j < d->nx && C; ++j)
+    for (i = 0; i < n; ++i) Cs[i + j * n] = C[i + j * n] / s[i];
+  for (j = 0; j < d->nz; ++j)
+    for (i = 0; i < n; ++i) Ds[i + j * n] = D[i + j * n] / s[i];
+  return Ds;
+}
+
 /* HPIPM's QP at w from the evaluated stages */
 static void fill(driver *d, double *w) {
   int N = d->N, nx = d->nx, nz = d->nz, nv = nx + nz, k, i, j;
   double *b = d->tmp, *Q = b + nx, *S = Q + nx * nx, *R = S + nz * nx;
   double *l = R + nz * nz, *u = l + nv + d->ng0 + d->ng, *ml = u + nv + d->ng0 + d->ng;
-  double *mu = ml + nv + d->ng0 + d->ng;
+  double *mu = ml + nv + d->ng0 + d->ng, *Cs = mu + nv + d->ng0 + d->ng;
+  double *Ds = Cs + imax(d->ng0, d->ng) * nx;
   for (k = 0; k < N; ++k) {
     const double *next = x_of(d, w, k + 1);
     for (i = 0; i < nx; ++i) b[i] = XN(d, k)[i] - next[i];
@@ -511,8 +545,8 @@ static void fill(driver *d, double *w) {
       d_ocp_qp_set_R(0, HK(d, 0), &d->qp);
       d_ocp_qp_set_r(0, QK(d, 0), &d->qp);
       if (d->ng0) {
-        d_ocp_qp_set_D(0, DK(d, 0), &d->qp);
         relative(d->ng0, d->lbg0, d->ubg0, GK(d, 0), l, u, ml, mu);
+        d_ocp_qp_set_D(0, scaled(d, d->ng0, d->sg0, NULL, DK(d, 0), l, u, Cs, Ds), &d->qp);
         d_ocp_qp_set_lg(0, l, &d->qp), d_ocp_qp_set_ug(0, u, &d->qp);
         d_ocp_qp_set_lg_mask(0, ml, &d->qp), d_ocp_qp_set_ug_mask(0, mu, &d->qp);
       }
@@ -529,8 +563,9 @@ static void fill(driver *d, double *w) {
     d_ocp_qp_set_Q(k, Q, &d->qp), d_ocp_qp_set_S(k, S, &d->qp), d_ocp_qp_set_R(k, R, &d->qp);
     d_ocp_qp_set_q(k, QK(d, k), &d->qp), d_ocp_qp_set_r(k, QK(d, k) + nx, &d->qp);
     if (d->ng) {
-      d_ocp_qp_set_C(k, CK(d, k), &d->qp), d_ocp_qp_set_D(k, DK(d, k), &d->qp);
       relative(d->ng, d->lbg, d->ubg, GK(d, k), l, u, ml, mu);
+      d_ocp_qp_set_D(k, scaled(d, d->ng, d->sg, CK(d, k), DK(d, k), l, u, Cs, Ds), &d->qp);
+      d_ocp_qp_set_C(k, d->scaled ? Cs : CK(d, k), &d->qp);
       d_ocp_qp_set_lg(k, l, &d->qp), d_ocp_qp_set_ug(k, u, &d->qp);
       d_ocp_qp_set_lg_mask(k, ml, &d->qp), d_ocp_qp_set_ug_mask(k, mu, &d->qp);
     }
@@ -553,7 +588,8 @@ static double step(driver *d, double *dw) {
     if (n) {
       d_ocp_qp_sol_get_lam_lg(k, &d->sol, lo);
       d_ocp_qp_sol_get_lam_ug(k, &d->sol, up);
-      for (i = 0; i < n; ++i) lam[i] = up[i] - lo[i];
+      const double *sc = k == 0 ? d->sg0 : d->sg; /* per unit of the row as written */
+      for (i = 0; i < n; ++i) lam[i] = (up[i] - lo[i]) / sc[i];
     }
     double *lz = d->lam_z + (size_t)k * nz;
     memset(lz, 0, sizeof(double) * nz);

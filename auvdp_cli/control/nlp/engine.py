@@ -88,7 +88,12 @@ class RTIOptions:
     the classical one, which needs R + B'PB positive definite (these Hessians, positive
     definite per stage, keep it so; 3-5% faster than the square-root one, the same
     iterations), and the QP boxes only the decisions with a finite bound (none of
-    ``nmpc``'s forces: 4-5% of its C call).
+    ``nmpc``'s forces: 4-5% of its C call). Each hard row of the QP is divided by its
+    largest finite bound (the soft rows stay in their penalty's units): the warm start
+    lifts every multiplier and slack below 0.1 to 0.1, which on a row bounded by +-500 in
+    its own units put the complementarity of the inactive rows at 0.1 x 500 and cost
+    iterations (``nmpc`` 2.5 to 2.7 iterations a step instead of 2.6 to 3.2, ``inmpc`` at
+    N = 40 4.6 instead of 5.4).
     """
 
     max_iter: int = 1
@@ -111,6 +116,7 @@ class RTIOptions:
     riccati: ClassVar[int] = 0  # classical
     qp_warm_start: ClassVar[int] = 1  # from the shifted last QP's multipliers and slacks
     finite_boxes: ClassVar[int] = 1  # only the decisions with a finite bound boxed
+    scale_rows: ClassVar[int] = 1  # each hard row divided by its largest finite bound
 
     @property
     def max_iter_cold(self) -> int:
@@ -159,6 +165,7 @@ class SQPOptions:
     riccati: ClassVar[int] = 0  # classical
     qp_warm_start: ClassVar[int] = 0  # HPIPM's cold start
     finite_boxes: ClassVar[int] = 0  # every decision boxed, the infinite bounds masked
+    scale_rows: ClassVar[int] = 0  # the rows as written
 
 
 Options = RTIOptions | SQPOptions
@@ -260,6 +267,7 @@ class _Config(ctypes.Structure):
         ("theta", _dp),
         ("warm_start", _int),
         ("finite_boxes", _int),
+        ("scale_rows", _int),
     ]
 
 
@@ -354,6 +362,7 @@ class Engine:
             qp_iter_max=options.qp_iter_max, qp_tol=options.qp_tol, riccati=options.riccati,
             np=ocp.initial.size1_in(0), ntheta=theta.size, theta=theta.ctypes.data_as(_dp),
             warm_start=options.qp_warm_start, finite_boxes=options.finite_boxes,
+            scale_rows=options.scale_rows,
         )  # fmt: skip
         pointer = lib.auvdp_create(ctypes.byref(config))
         if not pointer:

@@ -132,6 +132,69 @@ def test_softened_rows_are_exact_when_feasible() -> None:
     assert finished >= 20 and worst <= 1e-6
 
 
+def _qp_iterations(ctrl, s, samples: int) -> list[int]:
+    """HPIPM's iterations of each of ``samples`` samples of a closed loop from STATES[0]."""
+    solver, e, out = ctrl.solver, STATES[0], []
+    for _ in range(samples):
+        p = np.concatenate([e, np.zeros(3)])
+        sol = solver.solve(p, None if solver.warm else ctrl._rollout(e, np.zeros(3)))
+        assert sol.success
+        out.append(solver.statistics.qp_iterations)
+        u = ctrl._thrusts(sol.x[:3] * ctrl.unit)
+        e = FALCON.discretize(s.dt)(e, B @ u, np.zeros(3)).full().ravel()
+    return out
+
+
+@pytest.mark.parametrize("name", ["nmpc", "inmpc"])
+def test_warm_started_qps_take_fewer_iterations_within_the_cap(name: str, monkeypatch) -> None:
+    """rti starts each warm QP's interior-point iteration from the last QP's multipliers
+    and slacks (RTIOptions.qp_warm_start): within the cap on every sample, and fewer in
+    all than HPIPM's cold start on the same samples (sqp keeps the cold start)."""
+    from auvdp_cli.control.nlp import engine
+
+    assert engine.RTIOptions.qp_warm_start == 1 and engine.SQPOptions.qp_warm_start == 0
+    ctrl, s = build(name)
+    if not isinstance(ctrl.solver, Engine):
+        pytest.skip("no C compiler: no engine")
+    cap = ctrl.solver.options.qp_iter_max
+    warm = _qp_iterations(ctrl, s, 80)
+    monkeypatch.setattr(engine.RTIOptions, "qp_warm_start", 0)
+    cold = _qp_iterations(*build(name), 80)
+    assert max(warm) <= cap and max(cold) <= cap
+    assert sum(warm) < sum(cold)
+
+
+@pytest.mark.parametrize("option", ["finite_boxes", "scale_rows"])
+def test_the_qps_form_leaves_its_steps_as_they_were(option: str, monkeypatch) -> None:
+    """rti's QP boxes only the decisions with a finite bound (RTIOptions.finite_boxes; none
+    of nmpc's forces) and divides each hard row by its largest bound (scale_rows): the
+    closed loop's steps are those of the QP as written, every decision boxed and the
+    infinite bounds masked, within 1e-6 at HPIPM's tolerance 1e-9 (at the default 1e-5 the
+    scaled and the unscaled rows stop HPIPM at different points, up to 4e-3 apart)."""
+    from auvdp_cli.control.nlp import engine
+
+    assert getattr(engine.RTIOptions, option) == 1 and getattr(engine.SQPOptions, option) == 0
+    steps = []
+    for value in (1, 0):
+        monkeypatch.setattr(engine.RTIOptions, option, value)
+        options = "controllers.nmpc.solver_options"
+        ctrl, s = build("nmpc", f"{options}.qp_tol=1e-9", f"{options}.qp_iter_max=100")
+        if not isinstance(ctrl.solver, Engine):
+            pytest.skip("no C compiler: no engine")
+        assert not np.isfinite(ctrl.solver.ocp.lbz).any()
+        solver, e, out = ctrl.solver, STATES[0], []
+        for _ in range(10):
+            p = np.concatenate([e, np.zeros(3)])
+            sol = solver.solve(p, None if solver.warm else ctrl._rollout(e, np.zeros(3)))
+            out.append((sol.x, solver.statistics.qp_iterations))
+            u = ctrl._thrusts(sol.x[:3] * ctrl.unit)
+            e = FALCON.discretize(s.dt)(e, B @ u, np.zeros(3)).full().ravel()
+        steps.append(out)
+    for (x, iterations), (x_written, iterations_written) in zip(*steps, strict=True):
+        assert option == "scale_rows" or iterations == iterations_written
+        assert np.allclose(x, x_written, rtol=1e-6, atol=1e-6)
+
+
 def test_stage_code_is_compiled_once_for_every_horizon_and_dt(tmp_path: Path, monkeypatch) -> None:
     """Issue 17: the stage code's cache key holds neither N nor dt. The first build
     compiles one library; other horizons, another dt, other weights and limits compile

@@ -43,6 +43,12 @@ typedef struct {
   int riccati;                      /* HPIPM's recursion: 1 square-root, 0 classical */
   int np, ntheta;                   /* sizes of a step's parameters p and of theta */
   const double *theta;              /* the controller's constants (the INITIAL function's) */
+  int warm_start; /* 1: each QP after the first of a warm start starts from the last QP's
+                     multipliers and slacks (shifted by auvdp_shift), 0: HPIPM's cold start */
+  int finite_boxes; /* 1: the QP boxes only the decisions with a finite bound, 0: all of
+                       them, the infinite bounds masked */
+  int scale_rows; /* 1: the QP's hard rows divided by their largest finite bound (none, or
+                     a soft row: 1), 0: the rows as written */
 } auvdp_config;
 
 /* The Hessian of each QP */
@@ -111,6 +117,10 @@ typedef struct {
   double *w_trial;
   int size, rows;
   int failed; /* the last QP failed: HPIPM's workspace is made anew before the next */
+  int warm_start, warm; /* the config's; whether HPIPM's solution holds a warm start now */
+  int nb, *idxb; /* the boxed decisions of a stage (nb of nz) and their indices */
+  int scaled;             /* the config's scale_rows */
+  double *sg0, *sg;       /* the rows' scales: the first stage's, a generic stage's */
   int bad_stage, bad_input; /* where convex() last failed: the stage and the pivot's input */
   double filter[2 * FILTER_SIZE]; /* the filter line search's (violation, cost) pairs */
   int filter_size;
@@ -183,6 +193,17 @@ static void carve(driver *d, arena *a, const cint *work, size_t *hpipm) {
   d->lbz = take(a, sizeof(double) * 2 * (nz + ng0 + ng)); /* the bounds, as in the config */
   d->soft = take(a, sizeof(int) * (d->ns + 1));
   d->theta = take(a, sizeof(double) * (d->ntheta + 1));
+  d->idxb = take(a, sizeof(int) * (nz + 1));
+  d->sg0 = take(a, sizeof(double) * (ng0 + 1));
+  d->sg = take(a, sizeof(double) * (ng + 1));
+}
+
+/* a row's scale: its largest finite bound in magnitude, 1 when it has none (or 0) */
+static double row_scale(double lo, double up) {
+  double m = 0.0;
+  if (isfinite(lo)) m = fmax(m, fabs(lo));
+  if (isfinite(up)) m = fmax(m, fabs(up));
+  return m > 0.0 ? m : 1.0;
 }
 
 /* The engine of one horizon, NULL when memory runs out. HPIPM's Riccati recursion:
@@ -194,19 +215,23 @@ driver *auvdp_create(const auvdp_config *c) {
   driver *d = calloc(1, sizeof(driver));
   if (!d) return NULL;
   d->N = N, d->nx = nx, d->nz = nz, d->ng0 = ng0, d->ng = ng, d->ns = ns, d->npar = c->npar;
-  d->ntheta = c->ntheta;
+  d->ntheta = c->ntheta, d->warm_start = c->warm_start;
   for (i = 0; i < NFN; ++i) d->fn[i] = (stage_fn)c->functions[i];
   d->penalty = c->penalty, d->slack_reg = c->slack_regularization;
   d->size = nz + (N - 1) * (nx + nz) + nx;
   d->rows = ng0 + (N - 1) * ng;
 
+  int nb = 0, boxed[nz + 1]; /* the boxed decisions: all, or those with a finite bound */
+  for (i = 0; i < nz; ++i)
+    if (!c->finite_boxes || isfinite(c->bounds[i]) || isfinite(c->bounds[nz + i])) boxed[nb++] = i;
+  d->nb = nb;
   int dims[6 * (N + 1)]; /* nx, nu, nbx, nbu, ng, ns per stage */
   if (!(d->dim_mem = malloc(d_ocp_qp_dim_memsize(N) + 64))) goto fail;
   int *nxs = dims, *nus = nxs + N + 1, *nbx = nus + N + 1, *nbu = nbx + N + 1;
   int *ngs = nbu + N + 1, *nss = ngs + N + 1;
   for (k = 0; k <= N; ++k) {
     nxs[k] = k == 0 ? 0 : nx, nbx[k] = 0;
-    nus[k] = nbu[k] = k == N ? 0 : nz;
+    nus[k] = k == N ? 0 : nz, nbu[k] = k == N ? 0 : nb;
     ngs[k] = k == 0 ? ng0 : (k == N ? 0 : ng);
     nss[k] = (k == 0 || k == N) ? 0 : ns;
   }
@@ -237,12 +262,15 @@ driver *auvdp_create(const auvdp_config *c) {
   d->ubz = d->lbz + nz, d->lbg0 = d->ubz + nz, d->ubg0 = d->lbg0 + ng0;
   d->lbg = d->ubg0 + ng0, d->ubg = d->lbg + ng;
   memcpy(d->soft, c->soft, sizeof(int) * ns);
+  d->scaled = c->scale_rows;
+  for (i = 0; i < ng0; ++i) d->sg0[i] = d->scaled ? row_scale(d->lbg0[i], d->ubg0[i]) : 1.0;
+  for (i = 0; i < ng; ++i) d->sg[i] = d->scaled ? row_scale(d->lbg[i], d->ubg[i]) : 1.0;
+  for (i = 0; i < ns; ++i) d->sg[c->soft[i]] = 1.0; /* soft rows: in the penalty's units */
   memcpy(d->theta, c->theta, sizeof(double) * c->ntheta);
 
   /* the structure that never changes: box indices, soft rows, their penalty */
-  int *idx = (int *)d->tmp;
-  for (i = 0; i < nz; ++i) idx[i] = i;
-  for (k = 0; k < N; ++k) d_ocp_qp_set_idxbu(k, idx, &d->qp);
+  memcpy(d->idxb, boxed, sizeof(int) * nb);
+  for (k = 0; k < N && nb > 0; ++k) d_ocp_qp_set_idxbu(k, d->idxb, &d->qp);
   double *zl = d->tmp + nz, *Zl = zl + ns + 1, *zero = Zl + ns + 1;
   int *sidx = (int *)(zero + ns + 1);
   for (i = 0; i < ns; ++i)
@@ -479,26 +507,46 @@ static int convex(driver *d) {
   return 1;
 }
 
+/* The n rows C dx + D dz (column-major, C NULL at the first stage) and their bounds l, u
+ * (in place) divided by the rows' scales s: into Cs and Ds; returns the D to set (D as it
+ * is when the engine does not scale its rows) */
+static const double *scaled(driver *d, int n, const double *s, const double *C,
+                            const double *D, double *l, double *u, double *Cs, double *Ds) {
+  int i, j;
+  if (!d->scaled) return D;
+  for (i = 0; i < n; ++i) l[i] /= s[i], u[i] /= s[i];
+  for (j = 0; j < d->nx && C; ++j)
+    for (i = 0; i < n; ++i) Cs[i + j * n] = C[i + j * n] / s[i];
+  for (j = 0; j < d->nz; ++j)
+    for (i = 0; i < n; ++i) Ds[i + j * n] = D[i + j * n] / s[i];
+  return Ds;
+}
+
 /* HPIPM's QP at w from the evaluated stages */
 static void fill(driver *d, double *w) {
   int N = d->N, nx = d->nx, nz = d->nz, nv = nx + nz, k, i, j;
   double *b = d->tmp, *Q = b + nx, *S = Q + nx * nx, *R = S + nz * nx;
   double *l = R + nz * nz, *u = l + nv + d->ng0 + d->ng, *ml = u + nv + d->ng0 + d->ng;
-  double *mu = ml + nv + d->ng0 + d->ng;
+  double *mu = ml + nv + d->ng0 + d->ng, *Cs = mu + nv + d->ng0 + d->ng;
+  double *Ds = Cs + imax(d->ng0, d->ng) * nx;
   for (k = 0; k < N; ++k) {
     const double *next = x_of(d, w, k + 1);
     for (i = 0; i < nx; ++i) b[i] = XN(d, k)[i] - next[i];
     d_ocp_qp_set_b(k, b, &d->qp);
     d_ocp_qp_set_B(k, BK(d, k), &d->qp);
-    relative(nz, d->lbz, d->ubz, z_of(d, w, k), l, u, ml, mu);
-    d_ocp_qp_set_lbu(k, l, &d->qp), d_ocp_qp_set_ubu(k, u, &d->qp);
-    d_ocp_qp_set_lbu_mask(k, ml, &d->qp), d_ocp_qp_set_ubu_mask(k, mu, &d->qp);
+    if (d->nb) {
+      relative(nz, d->lbz, d->ubz, z_of(d, w, k), l, u, ml, mu);
+      for (i = 0; i < d->nb; ++i) /* the boxed ones, in place (idxb is increasing) */
+        j = d->idxb[i], l[i] = l[j], u[i] = u[j], ml[i] = ml[j], mu[i] = mu[j];
+      d_ocp_qp_set_lbu(k, l, &d->qp), d_ocp_qp_set_ubu(k, u, &d->qp);
+      d_ocp_qp_set_lbu_mask(k, ml, &d->qp), d_ocp_qp_set_ubu_mask(k, mu, &d->qp);
+    }
     if (k == 0) {
       d_ocp_qp_set_R(0, HK(d, 0), &d->qp);
       d_ocp_qp_set_r(0, QK(d, 0), &d->qp);
       if (d->ng0) {
-        d_ocp_qp_set_D(0, DK(d, 0), &d->qp);
         relative(d->ng0, d->lbg0, d->ubg0, GK(d, 0), l, u, ml, mu);
+        d_ocp_qp_set_D(0, scaled(d, d->ng0, d->sg0, NULL, DK(d, 0), l, u, Cs, Ds), &d->qp);
         d_ocp_qp_set_lg(0, l, &d->qp), d_ocp_qp_set_ug(0, u, &d->qp);
         d_ocp_qp_set_lg_mask(0, ml, &d->qp), d_ocp_qp_set_ug_mask(0, mu, &d->qp);
       }
@@ -515,8 +563,9 @@ static void fill(driver *d, double *w) {
     d_ocp_qp_set_Q(k, Q, &d->qp), d_ocp_qp_set_S(k, S, &d->qp), d_ocp_qp_set_R(k, R, &d->qp);
     d_ocp_qp_set_q(k, QK(d, k), &d->qp), d_ocp_qp_set_r(k, QK(d, k) + nx, &d->qp);
     if (d->ng) {
-      d_ocp_qp_set_C(k, CK(d, k), &d->qp), d_ocp_qp_set_D(k, DK(d, k), &d->qp);
       relative(d->ng, d->lbg, d->ubg, GK(d, k), l, u, ml, mu);
+      d_ocp_qp_set_D(k, scaled(d, d->ng, d->sg, CK(d, k), DK(d, k), l, u, Cs, Ds), &d->qp);
+      d_ocp_qp_set_C(k, d->scaled ? Cs : CK(d, k), &d->qp);
       d_ocp_qp_set_lg(k, l, &d->qp), d_ocp_qp_set_ug(k, u, &d->qp);
       d_ocp_qp_set_lg_mask(k, ml, &d->qp), d_ocp_qp_set_ug_mask(k, mu, &d->qp);
     }
@@ -539,11 +588,16 @@ static double step(driver *d, double *dw) {
     if (n) {
       d_ocp_qp_sol_get_lam_lg(k, &d->sol, lo);
       d_ocp_qp_sol_get_lam_ug(k, &d->sol, up);
-      for (i = 0; i < n; ++i) lam[i] = up[i] - lo[i];
+      const double *sc = k == 0 ? d->sg0 : d->sg; /* per unit of the row as written */
+      for (i = 0; i < n; ++i) lam[i] = (up[i] - lo[i]) / sc[i];
     }
-    d_ocp_qp_sol_get_lam_lbu(k, &d->sol, lo);
-    d_ocp_qp_sol_get_lam_ubu(k, &d->sol, up);
-    for (i = 0; i < nz; ++i) d->lam_z[(size_t)k * nz + i] = up[i] - lo[i];
+    double *lz = d->lam_z + (size_t)k * nz;
+    memset(lz, 0, sizeof(double) * nz);
+    if (d->nb) {
+      d_ocp_qp_sol_get_lam_lbu(k, &d->sol, lo);
+      d_ocp_qp_sol_get_lam_ubu(k, &d->sol, up);
+      for (i = 0; i < d->nb; ++i) lz[d->idxb[i]] = up[i] - lo[i];
+    }
   }
   for (i = 0; i < d->size; ++i) big = fmax(big, fabs(dw[i])), sum += dw[i];
   for (i = 0; i < N * nx; ++i) sum += d->pi[i];
@@ -588,6 +642,19 @@ double auvdp_stage0_excess(driver *d, const double *x0, const double *par, doubl
   d->res[0] = xn, d->res[1] = g, d->res[2] = &c;
   if (call(d, FIRST_V)) return NAN;
   return excess(d->ng0, d->lbg0, d->ubg0, g, excess(d->nz, d->lbz, d->ubz, w, -INFINITY));
+}
+
+/* HPIPM's solution of a solved QP as the next QP's start (warm_start), after its full step:
+ * the primal step is zero at the new iterate; the multipliers, the constraints' slacks t
+ * (their distances at the new iterate, as linearized) and the soft rows' slack variables
+ * stay. auvdp_shift moves them one stage on; HPIPM lifts multipliers and slacks below 0.1
+ * to 0.1 (its warm_start 2). A QP at its cap, a failed one or a reset leaves none. */
+static void warm_here(driver *d) {
+  for (int k = 0; k <= d->N; ++k) {
+    int n = k == d->N ? d->nx : (k == 0 ? d->nz : d->nx + d->nz);
+    memset(d->sol.ux[k].pa, 0, sizeof(double) * n);
+  }
+  d->warm = 1;
 }
 
 /* Up to o->max_iter SQP iterations from w (updated in place), reported in *s.
@@ -642,7 +709,10 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w,
       d_ocp_qp_ipm_ws_create(&d->dim, &d->ipm, &d->ws, d->ws_mem);
       d->failed = 0;
     }
+    int warm = d->warm_start && d->warm ? 2 : 0;
+    d_ocp_qp_ipm_arg_set_warm_start(&warm, &d->ipm);
     d_ocp_qp_ipm_solve(&d->qp, &d->sol, &d->ipm, &d->ws);
+    d->warm = 0;
     int iters = 0;
     d_ocp_qp_ipm_get_status(&d->ws, &status);
     d_ocp_qp_ipm_get_iter(&d->ws, &iters);
@@ -671,6 +741,7 @@ int auvdp_solve(driver *d, const double *x0, const double *par, double *w,
     }
     for (i = 0; i < d->size; ++i) w[i] += alpha * dw[i];
     last = alpha;
+    if (d->warm_start && status == 0 && alpha == 1.0) warm_here(d); /* the next QP's start */
   }
   s->iterations = it, s->qp_status = status, s->qp_iterations = qp_iters;
   s->converged = converged, s->violation = viol, s->stationarity = du, s->cost = cost;
@@ -704,9 +775,20 @@ void auvdp_shift(driver *d, double *w) {
   memmove(d->pi, d->pi + nx, sizeof(double) * (N - 1) * nx);
   memmove(d->lam_z, d->lam_z + nz, sizeof(double) * (N - 1) * nz);
   if (ng && N > 2) memmove(d->lam_g + d->ng0, d->lam_g + d->ng0 + ng, sizeof(double) * (N - 2) * ng);
+  if (d->warm) { /* HPIPM's start too: stages 1 .. N-2 take the next stage's (2 .. N-1 have
+                    the same sizes), the first and the last keep theirs */
+    int nc = 2 * (d->nb + ng + d->ns), k;
+    for (k = 0; k + 1 < N; ++k) memcpy(d->sol.pi[k].pa, d->sol.pi[k + 1].pa, sizeof(double) * nx);
+    for (k = 1; k + 1 < N; ++k) {
+      memcpy(d->sol.lam[k].pa, d->sol.lam[k + 1].pa, sizeof(double) * nc);
+      memcpy(d->sol.t[k].pa, d->sol.t[k + 1].pa, sizeof(double) * nc);
+      memcpy(d->sol.ux[k].pa + nv, d->sol.ux[k + 1].pa + nv, sizeof(double) * 2 * d->ns);
+    }
+  }
 }
 
 void auvdp_reset_multipliers(driver *d) {
+  d->warm = 0;
   memset(d->pi, 0, sizeof(double) * d->N * d->nx);
   memset(d->lam_g, 0, sizeof(double) * (d->rows + 1));
   memset(d->lam_z, 0, sizeof(double) * d->N * 2 * d->nz);

@@ -74,21 +74,33 @@ class RTIOptions:
     scaled objective's units; an exact penalty above the rows' multipliers); ``tol_stage0``
     the tolerance of the first-stage check (in the rows' own units); ``qp_iter_max``
     HPIPM's iterations a QP (a QP stopped there is applied when its first stage holds, else
-    projected onto it, and gives no warm start; 8 bounds the step's time in the transient,
-    where HPIPM takes 15 to 50); ``qp_tol`` HPIPM's tolerance on each of its residuals
-    (stationarity, equalities, inequalities, complementarity); ``hessian`` ``gauss-newton``
-    or ``exact`` (convexified).
+    projected onto it, and gives no warm start; 20 bounds the step's time in the transient,
+    where the warm-started QPs of the paper scenario take 5 to 15); ``qp_tol`` HPIPM's
+    tolerance on each of its residuals (stationarity, equalities, inequalities,
+    complementarity); ``hessian`` ``gauss-newton`` or ``exact`` (convexified).
 
     HPIPM runs in ``speed`` mode: the iteration uses the QP's primal step and, with the
-    exact Hessian only, its multipliers as estimates for the next QP; its square-root
-    Riccati recursion needs every cost-to-go positive definite, which these Hessians keep.
+    exact Hessian only, its multipliers as estimates for the next QP. Each QP of a warm
+    start starts HPIPM's interior-point iteration from the last solved QP's multipliers and
+    slacks, shifted by one stage with the iterate (``engine.c``, ``warm_here``): on the
+    paper scenario 2.6 to 5.4 iterations a step on average (N = 5 to 40), against 3.8 to
+    7.2 from HPIPM's cold start with the same cap and tolerance. Its Riccati recursion is
+    the classical one, which needs R + B'PB positive definite (these Hessians, positive
+    definite per stage, keep it so; 3-5% faster than the square-root one, the same
+    iterations), and the QP boxes only the decisions with a finite bound (none of
+    ``nmpc``'s forces: 4-5% of its C call). Each hard row of the QP is divided by its
+    largest finite bound (the soft rows stay in their penalty's units): the warm start
+    lifts every multiplier and slack below 0.1 to 0.1, which on a row bounded by +-500 in
+    its own units put the complementarity of the inactive rows at 0.1 x 500 and cost
+    iterations (``nmpc`` 2.5 to 2.7 iterations a step instead of 2.6 to 3.2, ``inmpc`` at
+    N = 40 4.6 instead of 5.4).
     """
 
     max_iter: int = 1
     penalty: float = 1e3
     tol_stage0: float = 1e-7
-    qp_iter_max: int = 8
-    qp_tol: float = 1e-8
+    qp_iter_max: int = 20
+    qp_tol: float = 1e-5
     hessian: str = "gauss-newton"
 
     backend: ClassVar[str] = "rti"
@@ -101,7 +113,10 @@ class RTIOptions:
     line_search: ClassVar[LineSearch] = LineSearch.FULL_STEPS
     cold_line_search: ClassVar[LineSearch] = LineSearch.FULL_STEPS
     qp_mode: ClassVar[QPMode] = QPMode.SPEED
-    riccati: ClassVar[int] = 1  # square-root
+    riccati: ClassVar[int] = 0  # classical
+    qp_warm_start: ClassVar[int] = 1  # from the shifted last QP's multipliers and slacks
+    finite_boxes: ClassVar[int] = 1  # only the decisions with a finite bound boxed
+    scale_rows: ClassVar[int] = 1  # each hard row divided by its largest finite bound
 
     @property
     def max_iter_cold(self) -> int:
@@ -148,6 +163,9 @@ class SQPOptions:
     cold_line_search: ClassVar[LineSearch] = LineSearch.FILTER
     qp_mode: ClassVar[QPMode] = QPMode.BALANCE
     riccati: ClassVar[int] = 0  # classical
+    qp_warm_start: ClassVar[int] = 0  # HPIPM's cold start
+    finite_boxes: ClassVar[int] = 0  # every decision boxed, the infinite bounds masked
+    scale_rows: ClassVar[int] = 0  # the rows as written
 
 
 Options = RTIOptions | SQPOptions
@@ -247,6 +265,9 @@ class _Config(ctypes.Structure):
         ("riccati", _int),
         *[(n, _int) for n in ("np", "ntheta")],
         ("theta", _dp),
+        ("warm_start", _int),
+        ("finite_boxes", _int),
+        ("scale_rows", _int),
     ]
 
 
@@ -340,6 +361,8 @@ class Engine:
             work=work.ctypes.data_as(_lp), qp_mode=options.qp_mode,
             qp_iter_max=options.qp_iter_max, qp_tol=options.qp_tol, riccati=options.riccati,
             np=ocp.initial.size1_in(0), ntheta=theta.size, theta=theta.ctypes.data_as(_dp),
+            warm_start=options.qp_warm_start, finite_boxes=options.finite_boxes,
+            scale_rows=options.scale_rows,
         )  # fmt: skip
         pointer = lib.auvdp_create(ctypes.byref(config))
         if not pointer:

@@ -60,8 +60,10 @@ lint: $(STAMP)      ## ruff, mypy and the import layers (import-linter)
 	$(BIN)/mypy auvdp_cli tools examples/auvdp-lqr/auvdp_lqr
 	$(BIN)/lint-imports
 
-bench: $(STAMP)     ## solver backends side by side, horizon scaling, sweep parallel speed-up
+bench: $(STAMP) $(ACADOS_STAMP)  ## solver backends side by side, the sweep's speed-up; the speed targets into docs/data/speed.json
 	$(BIN)/auvdp bench configs/paper.yaml --sweep --repeat 3
+	$(BIN)/python tools/speed_record.py --out $(DATA)/speed.json
+	$(BIN)/python -m auvdp_cli.docgen
 
 $(ACADOS_STAMP): pyproject.toml Makefile
 	$(PYTHON) -m venv $(ACADOS_VENV)

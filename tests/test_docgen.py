@@ -101,3 +101,35 @@ def test_the_bench_sweep_block_shows_the_measured_times_and_ratios() -> None:
         )
     assert "the median of 5" in text
     assert "not measured" in RENDERERS["bench-sweep"]({"sweep": None}, [])
+
+
+def test_the_speed_block_judges_each_target_and_names_missing_hosts() -> None:
+    host = {
+        "cpu_model": "CPU X",
+        "cpu_count": 2,
+        "casadi": "3.8.2",
+        "revision": "abc1234",
+        "load_average_start": [1.0, 1, 1],
+        "load_average_end": [1.5, 1, 1],
+    }
+    job = {"rti_ms": 0.2, "acados_ms": 0.1, "ratio": 2.0, "rti_fallbacks": 0}
+    fast = {"rti_ms": 0.1, "acados_ms": 0.2, "ratio": 0.5, "rti_fallbacks": 0}
+    entry = {
+        "host": host,
+        "date": "2026-12-22",
+        "acados": {
+            "rounds": 6,
+            "jobs": {
+                "inmpc:5": job | {"acados_fallbacks": 0},
+                "nmpc:5": fast | {"acados_fallbacks": 3},
+            },
+        },
+        "startup": {"rounds": 4, "ratio": 2.5, "sweep_noop_s": 0.5, "version_s": 0.2},
+    }
+    text = RENDERERS["speed"]({"hosts": {"intel": entry}}, [])
+    lines = {line.split(" | ")[0].lstrip("| "): line for line in text.splitlines()}
+    inmpc = lines["`rti` / acados, inmpc N = 5 (median of 6 rounds)"]
+    assert "2.00 (0.200 / 0.100 ms; 0 / 0 fallbacks)" in inmpc and inmpc.endswith("**no** |")
+    assert lines["`rti` / acados, nmpc N = 5 (median of 6 rounds)"].endswith("| yes |")
+    assert "2.50" in text and "CPU X" in text and "revision abc1234" in text
+    assert "### AMD EPYC host\n\nNot measured yet" in text

@@ -10,21 +10,15 @@ a table in the docs reads as ``make run`` prints it.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 from auvdp_cli.cli.tables import SUMMARY_COLUMNS, SWEEP_COLUMNS, cell
 from auvdp_cli.docgen.data import lookup
+from auvdp_cli.docgen.markdown import markdown_table
+from auvdp_cli.docgen.speed import speed
 
 Renderer = Callable[[Any, list[str]], str]
-
-
-def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 1) -> str:
-    """A Markdown table, its first ``left`` columns left-aligned and the others right."""
-    esc = [[c.replace("|", "\\|") for c in row] for row in [header, *rows]]
-    rule = ["---" if i < left else "--:" for i in range(len(header))]
-    lines = [esc[0], rule, *esc[1:]]
-    return "\n".join("| " + " | ".join(row) + " |" for row in lines)
 
 
 def _number(value: Any) -> str:
@@ -203,4 +197,5 @@ RENDERERS: dict[str, Renderer] = {
     "bench-horizons": bench_horizons,
     "bench-sweep": bench_sweep,
     "rows": rows,
+    "speed": speed,
 }

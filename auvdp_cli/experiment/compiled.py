@@ -144,6 +144,22 @@ def _chunk(period: ca.Function, law: ca.Function, m: int, rotates: bool) -> Nati
     return Native(ca.Function("auvdp_loop", [x0, cols, p0, q0], [outputs]), ("-O2",))
 
 
+@lru_cache(maxsize=16)
+def plant_sample(period: ca.Function) -> Native:
+    """The Python loop's one C call a sample: (x, tau, w, [dt, target]) -> [x_next, its
+    error state, the error's squared size] for the plant's period F(x, tau, w, dt)."""
+    x, tau, w, q = (
+        ca.SX.sym("x", NX),
+        ca.SX.sym("tau", NTAU),
+        ca.SX.sym("w", NTAU),
+        ca.SX.sym("q", 4),
+    )
+    x_next = period(x, tau, w, q[0])
+    e = error_expression(x_next, q[1:])
+    outputs = ca.vertcat(x_next, e, ca.sumsqr(e))
+    return Native(ca.Function("auvdp_sample", [x, tau, w, q], [outputs]), ("-O2",))
+
+
 def error_expression(x: ca.SX, target: ca.SX) -> ca.SX:
     """:func:`~auvdp_cli.experiment.trajectory.error_state` as a CasADi expression: the
     position error in the target frame, the heading error wrapped to (-pi, pi] as Python's

@@ -48,7 +48,7 @@ def problem(out: object, m: int) -> str:
         return f"returned u of type {_kind(u)}, expected an array of {m} numbers"
     if u.shape != (m,):
         return f"returned shape {u.shape}, expected ({m},)"
-    if math.isfinite(u.sum()) or np.isfinite(u).all():  # the sum may overflow: then look
+    if all(map(math.isfinite, u.tolist())):  # a few numbers: sooner than numpy's test
         return ""
     return "returned NaN" if np.isnan(u).any() else "returned inf"
 

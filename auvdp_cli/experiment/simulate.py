@@ -18,7 +18,7 @@ from auvdp_cli.experiment.runlog import RunLog
 from auvdp_cli.experiment.trajectory import Trajectory, error_state
 from auvdp_cli.model.lyapunov import AuxiliaryLaw
 from auvdp_cli.model.plant import Plant
-from auvdp_cli.model.vehicle import Vehicle, vehicle_of
+from auvdp_cli.model.vehicle import NX, Vehicle, rotation, vehicle_of
 from auvdp_cli.scenario.schema import Scenario
 
 Progress = Callable[[int, int], None]
@@ -90,6 +90,11 @@ def _closed_loop(
     still = np.zeros_like(reference)
     still.setflags(write=False)
     nothing = np.zeros(m)
+    noise, forces, capacity = plant.schedule(K)  # what does not depend on the state
+    noisy, faults, rotates = not plant.exact, bool(scenario.faults), plant.rotates
+    B, bound2 = plant.vehicle.B_matrix, bound * bound * (1 - 1e-9)
+    sample = compiled.plant_sample(plant.period)  # x_next and its error, one C call
+    q = np.concatenate([[scenario.dt], target])
     k, t = 0, 0.0
     e_next: np.ndarray | None = None  # the error at x[k], when the controller sees x[k]
     try:
@@ -100,10 +105,11 @@ def _closed_loop(
                 return 0, failures.raised(f"{name}.reset", exc, 0.0)
             for k in range(K):
                 t = k * scenario.dt
-                log.x_meas[k] = plant.measure(log.x[k])
-                e = e_next if e_next is not None else error_state(log.x_meas[k], target)
+                x = log.x[k]
+                x_meas = log.x_meas[k] = x + noise[k] if noisy else x
+                e = e_next if e_next is not None else error_state(x_meas, target)
                 delivered = log.u_delivered[k - 1] if k > 0 else nothing
-                inp = StepInput(t, log.x_meas[k].copy(), e, reference, still, delivered.copy())
+                inp = StepInput(t, x_meas.copy(), e, reference, still, delivered.copy())
                 try:
                     out = controller.step(inp)
                 except Exception as exc:
@@ -113,21 +119,25 @@ def _closed_loop(
                 wrong = failures.problem(out, m)
                 if wrong:
                     return k, failures.returned(f"{name}.step", out, wrong, t)
-                log.u[k], info = out
-                log.e[k] = e
+                u, info = out
+                log.u[k], log.e[k], log.h[k] = u, e, info.h  # h: the controller's own h(x)
                 if info.w_hat is not None:
                     log.w_hat[k] = info.w_hat
-                log.h[k] = info.h  # the controller's own h(x)
                 log.fallback[k], log.success[k] = info.fallback, info.success
                 log.backend[k] = info.backend
                 log.solve_time[k], log.iterations[k] = info.solve_time, info.iterations
-                log.u_delivered[k] = plant.delivered(t, log.u[k])
-                log.w[k] = plant.external_force(t, log.x[k])
-                log.x[k + 1] = plant.step(log.x[k], log.u_delivered[k], log.w[k])
+                u_delivered = log.u_delivered[k] = capacity[k] * u if faults else u
+                w = log.w[k] = rotation(float(x[2])).T @ forces[k] if rotates else forces[k]
+                after = sample(x, B @ u_delivered, w, q)
+                log.x[k + 1] = after[:NX]
                 interrupt.check()
                 if progress is not None:
                     progress(k + 1, K)
-                e_next, status = failures.diverged(log.x[k + 1], target, bound, t + scenario.dt)
+                e_next, status = (  # NaN fails the first test: the second decides
+                    (after[NX : 2 * NX], "ok")
+                    if after[2 * NX] <= bound2
+                    else failures.diverged(log.x[k + 1], target, bound, t + scenario.dt)
+                )
                 if status != "ok":
                     return k + 1, Ending(status)
                 if not plant.exact:

@@ -254,3 +254,27 @@ def test_convexified_keeps_a_definite_block_and_mends_an_indefinite_one() -> Non
     mended = np.array(ca.evalf(convexified(ca.SX(indefinite))))
     np.testing.assert_allclose(mended, mended.T)
     assert np.linalg.eigvalsh(mended).min() > 0
+
+
+def test_the_projection_holds_a_row_missed_by_less_than_daqps_default_tolerance() -> None:
+    """A z_0 that misses a first-stage row by 4e-7 (above tol_stage0, 1e-7, below DAQP's
+    default primal tolerance, 1e-6) is moved onto it: the one fallback of nmpc at N = 10
+    on the paper scenario came from a projection that left such a z_0 where it was."""
+    import dataclasses
+
+    from auvdp_cli.control.nlp.engine import Nearest
+
+    ctrl, _ = build("nmpc")
+    step(ctrl, STATES[1])
+    eng = ctrl.solver
+    w = eng._w.copy()
+    g = eng._nearest.rows(eng._x0, w[: eng.ocp.nz], eng._par)[0].full().ravel()
+    room = np.where(np.isfinite(eng.ocp.ubg0), g - eng.ocp.lbg0, -np.inf)
+    i = int(np.argmax(room))  # a row with an upper bound, far from its lower one
+    ubg0 = eng.ocp.ubg0.copy()
+    ubg0[i] = g[i] - 4e-7  # z_0 now misses row i by 4e-7
+    ocp = dataclasses.replace(eng.ocp, ubg0=ubg0)
+    nearest = Nearest(ocp)
+    assert nearest(eng._x0, eng._par, w)
+    after = nearest.rows(eng._x0, w[: eng.ocp.nz], eng._par)[0].full().ravel()
+    assert np.max(np.maximum(after - ubg0, ocp.lbg0 - after)) <= 1e-8

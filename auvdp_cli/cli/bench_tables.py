@@ -158,7 +158,7 @@ def _horizon_tables(result: BenchResult) -> list[RenderableType]:
                 where = ", ".join(
                     f"{f} at N={n}" for n, f in zip(s.horizons, s.fallbacks, strict=True)
                 )
-                parts.append(Text(f"{kind} {backend}: steps that fell back to the PD law: {where}"))
+                parts += _wrapped(f"{kind} {backend}: steps that fell back to the PD law: {where}")
     return [*parts, *_wrapped(legend(["N=n", "p"]) + ".")]
 
 

@@ -473,7 +473,10 @@ class Nearest:
         g = ocp.first(x, z, par)[3]
         self.rows = ca.Function("rows", [x, z, par], [g, ca.jacobian(g, z)])
         shape = {"h": ca.Sparsity.dense(ocp.nz, ocp.nz), "a": ca.Sparsity.dense(g.numel(), ocp.nz)}
-        self.qp = ca.conic("nearest", "daqp", shape, {"error_on_fail": False})
+        # DAQP's own primal tolerance (1e-6 by default) would accept a z_0 that misses a
+        # row by less, more than tol_stage0 (1e-7): it holds the rows to 1e-9 instead
+        options: dict[str, Any] = {"error_on_fail": False, "daqp": {"primal_tol": 1e-9}}
+        self.qp = ca.conic("nearest", "daqp", shape, options)
         self.ocp = ocp
 
     def __call__(self, x0: np.ndarray, par: np.ndarray, w: np.ndarray) -> bool:

@@ -32,7 +32,7 @@ from auvdp_cli.experiment.failures import Ending
 from auvdp_cli.experiment.runlog import RunLog
 from auvdp_cli.model.native import Native
 from auvdp_cli.model.plant import Plant
-from auvdp_cli.model.vehicle import NTAU, NX, Vehicle, rotation
+from auvdp_cli.model.vehicle import NTAU, NX, Vehicle, lagged_period, rotation
 from auvdp_cli.scenario.schema import Scenario
 
 if TYPE_CHECKING:
@@ -158,6 +158,20 @@ def plant_sample(period: ca.Function) -> Native:
     e = error_expression(x_next, q[1:])
     outputs = ca.vertcat(x_next, e, ca.sumsqr(e))
     return Native(ca.Function("auvdp_sample", [x, tau, w, q], [outputs]), ("-O2",))
+
+
+@lru_cache(maxsize=16)
+def lagged_sample(vehicle: Vehicle, substeps: int) -> Native:
+    """:func:`plant_sample` with the thrusters' lag: (x, f, u, w, [dt, target]) -> [x_next,
+    its error state, the error's squared size, f_next, the thrusts' mean over the period]
+    (:func:`~auvdp_cli.model.vehicle.lagged_period`)."""
+    m = vehicle.n_thrusters
+    x, f, u = ca.SX.sym("x", NX), ca.SX.sym("f", m), ca.SX.sym("u", m)
+    w, q = ca.SX.sym("w", NTAU), ca.SX.sym("q", 4)
+    out = lagged_period(vehicle, substeps)(x, f, u, w, q[0])
+    e = error_expression(out[:NX], q[1:])
+    outputs = ca.vertcat(out[:NX], e, ca.sumsqr(e), out[NX:])
+    return Native(ca.Function("auvdp_lagged_sample", [x, f, u, w, q], [outputs]), ("-O2",))
 
 
 def error_expression(x: ca.SX, target: ca.SX) -> ca.SX:

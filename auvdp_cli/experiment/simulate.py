@@ -58,7 +58,7 @@ def simulate(
     vehicle = vehicle or vehicle_of(scenario)
     log = RunLog(scenario.steps, vehicle.n_thrusters)
     law = controller.static_law()
-    if law is not None:
+    if law is not None and not vehicle.thruster_lag:  # the compiled loop has no lag
         n, ending = compiled.closed_loop(scenario, controller, law, vehicle, log, progress)
     else:
         n, ending = _closed_loop(scenario, controller, vehicle, log, progress)
@@ -93,7 +93,13 @@ def _closed_loop(
     noise, forces, capacity = plant.schedule(K)  # what does not depend on the state
     noisy, faults, rotates = not plant.exact, bool(scenario.faults), plant.rotates
     B, bound2 = plant.vehicle.B_matrix, bound * bound * (1 - 1e-9)
-    sample = compiled.plant_sample(plant.period)  # x_next and its error, one C call
+    lags = bool(plant.vehicle.thruster_lag)
+    sample = (  # x_next and its error, one C call
+        compiled.lagged_sample(plant.vehicle, scenario.plant.substeps)
+        if lags
+        else compiled.plant_sample(plant.period)
+    )
+    thrust = np.zeros(m)  # the lagged thrusts: idle at the start
     q = np.concatenate([[scenario.dt], target])
     k, t = 0, 0.0
     e_next: np.ndarray | None = None  # the error at x[k], when the controller sees x[k]
@@ -126,9 +132,17 @@ def _closed_loop(
                 log.fallback[k], log.success[k] = info.fallback, info.success
                 log.backend[k] = info.backend
                 log.solve_time[k], log.iterations[k] = info.solve_time, info.iterations
-                u_delivered = log.u_delivered[k] = capacity[k] * u if faults else u
+                command = capacity[k] * u if faults else u
                 w = log.w[k] = rotation(float(x[2])).T @ forces[k] if rotates else forces[k]
-                after = sample(x, B @ u_delivered, w, q)
+                if lags:  # the thrusts follow the command with their lag: their mean is logged
+                    after = sample(x, thrust, command, w, q)
+                    thrust, log.u_delivered[k] = (
+                        after[2 * NX + 1 : 2 * NX + 1 + m],
+                        after[2 * NX + 1 + m :],
+                    )
+                else:
+                    log.u_delivered[k] = command
+                    after = sample(x, B @ command, w, q)
                 log.x[k + 1] = after[:NX]
                 interrupt.check()
                 if progress is not None:

@@ -53,6 +53,9 @@ class Vehicle:
         (which need not be symmetric), as positive-damping numbers like X_u.
     coriolis : bool
         Whether C(v) of the mass matrix acts (False: a linear DP model, as MSS ``supply.m``).
+    thruster_lag : tuple of floats
+        Each thruster's time constant T_i, s, of the first-order lag of its thrust f_i on
+        its command u_i, f_i' = (u_i - f_i) / T_i (0: none); empty when no thruster lags.
     """
 
     M_udot: float
@@ -68,6 +71,7 @@ class Vehicle:
     M_coupling: tuple[float, float, float] = (0.0, 0.0, 0.0)
     D_coupling: tuple[float, float, float, float, float, float] = (0.0,) * 6
     coriolis: bool = True
+    thruster_lag: tuple[float, ...] = ()
 
     @classmethod
     def from_spec(cls, spec: VehicleSpec) -> Vehicle:
@@ -88,6 +92,7 @@ class Vehicle:
             M_coupling=(float(M[0, 1]), float(M[0, 2]), float(M[1, 2])),
             D_coupling=tuple(float(D[i, j]) for i, j in _OFF_DIAGONAL),  # type: ignore[arg-type]
             coriolis=spec.coriolis == "from-mass",
+            thruster_lag=spec.time_constants if any(spec.time_constants) else (),
         )
 
     @property
@@ -205,6 +210,45 @@ class Vehicle:
         dt = ca.SX.sym("dt")
         xk = _integrate(self.dynamics, x, tau, w, dt / substeps, substeps, method)
         return ca.Function("F", [x, tau, w, dt], [xk], ["x", "tau", "w", "dt"], ["x_next"])
+
+
+def lagged_period(vehicle: Vehicle, substeps: int) -> ca.Function:
+    """One sampling period of the vehicle and its thrusters' lag under a held command:
+    F(x, f, u, w, dt) -> [x_next; f_next; f_mean], f the thrusts (those without lag follow u
+    at once) and f_mean their mean over the period.
+
+    The lag f_i' = (u_i - f_i) / T_i is linear under the held u: f_i(s) = u_i + (f_i - u_i)
+    exp(-s / T_i) exactly, at any T_i (a lag shorter than a substep needs no small step), and
+    RK4 integrates the vehicle under the thrusts at its stages' times."""
+    m, lag = vehicle.n_thrusters, [float(T) for T in vehicle.thruster_lag]
+    x, f, u = ca.SX.sym("x", NX), ca.SX.sym("f", m), ca.SX.sym("u", m)
+    w, dt = ca.SX.sym("w", NTAU), ca.SX.sym("dt")
+    B = ca.DM(vehicle.B_matrix)
+
+    def thrusts(s: Any) -> Any:  # at the time s after the period's start
+        return ca.vertcat(
+            *[u[i] + (f[i] - u[i]) * ca.exp(-s / lag[i]) if lag[i] > 0 else u[i] for i in range(m)]
+        )
+
+    def xdot(xk: Any, s: Any) -> Any:
+        return vehicle.dynamics(xk, ca.mtimes(B, thrusts(s)), w)
+
+    h, xk = dt / substeps, x
+    for j in range(substeps):
+        s = j * h
+        k1 = xdot(xk, s)
+        k2 = xdot(xk + h / 2 * k1, s + h / 2)
+        k3 = xdot(xk + h / 2 * k2, s + h / 2)
+        k4 = xdot(xk + h * k3, s + h)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    mean = ca.vertcat(
+        *[
+            u[i] + (f[i] - u[i]) * lag[i] / dt * (1 - ca.exp(-dt / lag[i])) if lag[i] > 0 else u[i]
+            for i in range(m)
+        ]
+    )
+    out = ca.vertcat(xk, thrusts(dt), mean)
+    return ca.Function("F_lag", [x, f, u, w, dt], [out], ["x", "f", "u", "w", "dt"], ["out"])
 
 
 def _integrate(f: ca.Function, x: Any, tau: Any, w: Any, h: Any, substeps: int, method: str) -> Any:

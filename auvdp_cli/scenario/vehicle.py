@@ -56,9 +56,12 @@ PRESETS: dict[str, dict[str, Any]] = {
         "quadratic_damping": [0.0, 0.0, 0.0],
         "coriolis": "none",
         "thrusters": [
-            *({"x": x, "y": 0.0, "angle": 90.0} for x in (30.0, 22.0, -22.0, -30.0)),
-            {"x": -38.1, "y": 8.0, "angle": 0.0},
-            {"x": -38.1, "y": -8.0, "angle": 0.0},
+            *(
+                {"x": x, "y": 0.0, "angle": 90.0, "time_constant": 1.0}
+                for x in (30.0, 22.0, -22.0, -30.0)
+            ),
+            {"x": -38.1, "y": 8.0, "angle": 0.0, "time_constant": 1.0},
+            {"x": -38.1, "y": -8.0, "angle": 0.0, "time_constant": 1.0},
         ],
     },
     # MSS initCS2.m: docs/reference/vehicles/cybership2.md; the propellers and the bow
@@ -87,6 +90,10 @@ class Thruster(BaseModel):
     y: Finite = Field(description="position to starboard of the origin, m (body frame)")
     angle: Finite = Field(
         description="direction of positive thrust, degrees from the surge axis towards starboard"
+    )
+    time_constant: NonNegative = Field(
+        0.0,
+        description="first-order lag of the thrust on its command, s (the plant's; 0: none)",
     )
 
 
@@ -209,6 +216,13 @@ class VehicleSpec(BaseModel):
         if self.thrusters is not None:
             return thruster_matrix(self.thrusters)
         return np.array(self.B, dtype=float)
+
+    @property
+    def time_constants(self) -> tuple[float, ...]:
+        """Each thruster's lag, s (all 0 for a vehicle given by ``B``)."""
+        if self.thrusters is None:
+            return (0.0,) * self.n_thrusters
+        return tuple(float(t.time_constant) for t in self.thrusters)
 
     @property
     def n_thrusters(self) -> int:

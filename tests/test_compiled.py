@@ -73,3 +73,26 @@ def test_least_norm_thrusts_made_once_hold_the_force_and_the_box() -> None:
             other = u + step * n
             inside = np.all(other >= box.lo) and np.all(other <= box.hi)
             assert not inside or np.linalg.norm(other) >= np.linalg.norm(u) - 1e-12
+
+
+def _least_norm_in_numpy(vehicle, box, tau):
+    """The one-null-direction least-norm thrusts as numpy elementwise operations (the
+    formulation before it was compiled)."""
+    a = vehicle.B_pinv @ tau
+    n = null_basis(vehicle)[:, 0]
+    moving = np.abs(n) > 1e-12
+    first = (box.lo[moving] - a[moving]) / n[moving]
+    second = (box.hi[moving] - a[moving]) / n[moving]
+    lo, hi = float(np.minimum(first, second).max()), float(np.maximum(first, second).min())
+    s = min(max(0.0, lo), hi) if lo <= hi else 0.5 * (lo + hi)
+    return box.clip(a + s * n)
+
+
+@pytest.mark.parametrize("overrides", [[], ["limits.u_max=[100, 200, 300, 400]"]])
+def test_the_compiled_least_norm_thrusts_are_numpys_bit_for_bit(overrides: list[str]) -> None:
+    s = paper_scenario(*overrides)
+    vehicle, box = vehicle_of(s), scenario_box(s)
+    thrusts = LeastNormThrusts(vehicle, box)
+    rng = np.random.default_rng(30)
+    for tau in rng.normal(size=(2000, 3)) * [300, 300, 100]:
+        assert np.array_equal(thrusts(tau), _least_norm_in_numpy(vehicle, box, tau))

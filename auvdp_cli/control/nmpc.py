@@ -508,7 +508,7 @@ class NMPC(Controller):
         tau_a = self.law.tau(e)
         info = StepInfo(
             solve_time=elapsed,
-            h=tau_a - w,
+            h=tau_a if observer is None else tau_a - w,  # w = 0 without an estimate
             iterations=sol.iterations,
             success=sol.success,
             fallback=fallback,

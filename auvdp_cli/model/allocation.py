@@ -9,6 +9,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from auvdp_cli.model.native import Native
 from auvdp_cli.model.vehicle import Vehicle
 from auvdp_cli.scenario.schema import Scenario
 
@@ -130,11 +131,11 @@ class LeastNormThrusts:
 
     def __init__(self, vehicle: Vehicle, box: ThrustBox) -> None:
         self.B_pinv, self.box, self.N = vehicle.B_pinv, box, null_basis(vehicle)
-        n = self.N[:, 0] if self.N.shape[1] == 1 else np.zeros(0)
-        # one null direction: the thrusters it moves (the others bound no s)
-        self._n, self._moving = n, np.abs(n) > 1e-12
-        self._n_moving = n[self._moving]
-        self._lo_moving, self._hi_moving = box.lo[self._moving], box.hi[self._moving]
+        if self.N.shape[1] == 1:  # one null direction: the interval of s, compiled
+            n = self.N[:, 0]
+            moving = tuple(bool(abs(v) > 1e-12) for v in n)  # the others bound no s
+            self._interval = Native(_interval_function(moving))
+            self._values = np.concatenate([n, box.lo, box.hi])
 
     def __call__(self, tau: np.ndarray) -> np.ndarray:
         """The thrusts of the force tau (3,), N."""
@@ -143,15 +144,31 @@ class LeastNormThrusts:
         if N.shape[1] == 0:
             return box.clip(a)
         if N.shape[1] == 1:
-            at, n = a[self._moving], self._n_moving
-            first, second = (self._lo_moving - at) / n, (self._hi_moving - at) / n
-            lo = float(np.minimum(first, second).max())
-            hi = float(np.maximum(first, second).min())
-            s = min(max(0.0, lo), hi) if lo <= hi else 0.5 * (lo + hi)  # (hi < lo: rounding)
-            return box.clip(a + s * self._n)
+            return self._interval(a, self._values)
         qp = _null_space_qp(N.shape[0], N.shape[1])
         sol = qp(h=ca.DM.eye(N.shape[1]), a=ca.DM(N), lba=box.lo - a, uba=box.hi - a)
         return box.clip(a + N @ np.asarray(sol["x"]).ravel())
+
+
+@lru_cache(maxsize=8)
+def _interval_function(moving: tuple[bool, ...]) -> ca.Function:
+    """(a, [n, lo, hi]) -> u = clip(a + s n), s the point of the interval {s : lo <= a + s n
+    <= hi over the moving thrusters} nearest 0 (its middle when rounding empties it): the
+    same operations as numpy's elementwise ones, so the same numbers."""
+    m = len(moving)
+    a, p = ca.SX.sym("a", m), ca.SX.sym("p", 3 * m)
+    n, lo, hi = p[:m], p[m : 2 * m], p[2 * m :]
+    lows, highs = [], []
+    for i in (i for i in range(m) if moving[i]):
+        first, second = (lo[i] - a[i]) / n[i], (hi[i] - a[i]) / n[i]
+        lows.append(ca.fmin(first, second))
+        highs.append(ca.fmax(first, second))
+    s_lo, s_hi = lows[0], highs[0]
+    for low, high in zip(lows[1:], highs[1:], strict=True):
+        s_lo, s_hi = ca.fmax(s_lo, low), ca.fmin(s_hi, high)
+    s = ca.if_else(s_lo <= s_hi, ca.fmin(ca.fmax(0.0, s_lo), s_hi), 0.5 * (s_lo + s_hi))
+    u = ca.fmin(ca.fmax(a + s * n, lo), hi)
+    return ca.Function("least_norm_interval", [a, p], [u])
 
 
 @lru_cache(maxsize=8)

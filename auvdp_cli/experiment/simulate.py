@@ -154,7 +154,7 @@ def _closed_loop(
                 )
                 if status != "ok":
                     return k + 1, Ending(status)
-                if not plant.exact:
+                if noisy:  # the controller sees x[k + 1] with noise: its own error state
                     e_next = None
     except interrupt.TimedOut as exc:  # in the loop's own code (or in reset)
         return k, failures.timed_out(name, exc, t)

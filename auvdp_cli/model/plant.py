@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -70,7 +70,6 @@ class Plant:
         self.vehicle = plant_vehicle(scenario, nominal)
         self.dt = scenario.dt
         self._F = _period(self.vehicle, scenario.plant.substeps)
-        self._step = Native(self._F)
         self._B = self.vehicle.B_matrix
         self._dist = scenario.disturbance
         self._meas = scenario.measurement
@@ -155,8 +154,15 @@ class Plant:
         return capacity * u
 
     def step(self, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """The state one sampling period later under the delivered thrusts u and force w."""
+        """The state one sampling period later under the delivered thrusts u and force w
+        (a sample at a time; the closed loop advances with
+        :func:`auvdp_cli.experiment.compiled.plant_sample`)."""
         return self._step(x, self._B @ u, w, self.dt)
+
+    @cached_property
+    def _step(self) -> Native:
+        """The period's compiled code, made on the first :meth:`step`."""
+        return Native(self._F)
 
     @property
     def period(self) -> ca.Function:

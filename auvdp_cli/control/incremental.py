@@ -117,16 +117,13 @@ class IncrementalNMPC(NMPC):
     def _thrusts(self, z0: np.ndarray) -> np.ndarray:
         return allocate(self.vehicle, z0)  # (10)
 
-    def _candidate(self, x: Any, w: Any) -> Any:
-        """The feasible candidate (33), h(x) = tau_a(x) - w, within the box (19c)."""
-        return ca.fmin(ca.fmax(self.law.tau_a(x) - w, -self.tau_max), self.tau_max)
-
     def _candidate_values(self) -> np.ndarray:
         return np.array([self.tau_max])
 
     def _candidate_of(
         self, x: Symbolic, w: Symbolic, kp: Symbolic, kd: Symbolic, c: Symbolic
     ) -> Symbolic:
+        """The feasible candidate (33), h(x) = tau_a(x) - w, within the box (19c)."""
         return ca.fmin(ca.fmax(self.law.tau_a_of(x, kp, kd) - w, -c[0]), c[0])
 
     def _fallback_thrusts(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -287,16 +287,16 @@ class NMPC(Controller):
         """Thrusts to apply from the first decision force (N)."""
         return self._least_norm(z0)
 
-    def _candidate_thrusts(self, x: Any, w: Any) -> Any:
-        """The theorem's feasible candidate at x, h(x) = B+ (tau_a(x) - w) (13), as thrusts
-        within the box (w: the body-frame force estimate, zero without one); CasADi (SX or
-        DM) in and out."""
-        u = ca.mtimes(ca.DM(self.vehicle.B_pinv), self.law.tau_a(x) - w)
-        return ca.fmin(ca.fmax(u, ca.DM(self.box.lo)), ca.DM(self.box.hi))
+    def _candidate_numbers(self) -> tuple[ca.DM, ca.DM, ca.DM]:
+        """The gains' diagonals and :meth:`_candidate_values`, the numbers of
+        :meth:`_candidate_of` for this controller."""
+        kp, kd = self.law.gains[:3], self.law.gains[3:]
+        return ca.DM(kp), ca.DM(kd), ca.DM(self._candidate_values())
 
     def _candidate(self, x: Any, w: Any) -> Any:
-        """The candidate as a decision: the force of its thrusts (N)."""
-        return ca.mtimes(ca.DM(self.vehicle.B_matrix), self._candidate_thrusts(x, w))
+        """The candidate as a decision at x: :meth:`_candidate_of` at this controller's
+        numbers (w: the body-frame force estimate, zero without one)."""
+        return self._candidate_of(x, w, *self._candidate_numbers())
 
     def _candidate_input(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         """:meth:`_candidate` at numbers, as an array."""
@@ -304,7 +304,8 @@ class NMPC(Controller):
 
     def _fallback_thrusts(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Thrusts of the candidate, applied when the solve fails."""
-        return np.asarray(self._candidate_thrusts(ca.DM(x), ca.DM(w)), dtype=float).ravel()
+        thrusts = self._candidate_thrusts_of(ca.DM(x), ca.DM(w), *self._candidate_numbers())
+        return np.asarray(thrusts, dtype=float).ravel()
 
     # --- transcription ---------------------------------------------------------------
 
@@ -468,18 +469,25 @@ class NMPC(Controller):
             [v.B_pinv.ravel(order="F"), v.B_matrix.ravel(order="F"), box.lo, box.hi]
         )
 
+    def _candidate_thrusts_of(
+        self, x: Symbolic, w: Symbolic, kp: Symbolic, kd: Symbolic, c: Symbolic
+    ) -> Symbolic:
+        """The theorem's feasible candidate at x, h(x) = B+ (tau_a(x) - w) (13), as thrusts
+        within the box, the gains and :meth:`_candidate_values` given (symbols or
+        numbers)."""
+        m = self.vehicle.n_thrusters
+        B_pinv = ca.reshape(c[: NTAU * m], m, NTAU)
+        lo, hi = c[2 * NTAU * m : 2 * NTAU * m + m], c[2 * NTAU * m + m :]
+        u = ca.mtimes(B_pinv, self.law.tau_a_of(x, kp, kd) - w)
+        return ca.fmin(ca.fmax(u, lo), hi)
+
     def _candidate_of(
         self, x: Symbolic, w: Symbolic, kp: Symbolic, kd: Symbolic, c: Symbolic
     ) -> Symbolic:
-        """:meth:`_candidate` with the gains and :meth:`_candidate_values` as symbols."""
+        """The candidate as a decision: the force of its thrusts (N)."""
         m = self.vehicle.n_thrusters
-        B_pinv, B = (
-            ca.reshape(c[: NTAU * m], m, NTAU),
-            ca.reshape(c[NTAU * m : 2 * NTAU * m], NTAU, m),
-        )
-        lo, hi = c[2 * NTAU * m : 2 * NTAU * m + m], c[2 * NTAU * m + m :]
-        u = ca.mtimes(B_pinv, self.law.tau_a_of(x, kp, kd) - w)
-        return ca.mtimes(B, ca.fmin(ca.fmax(u, lo), hi))
+        B = ca.reshape(c[NTAU * m : 2 * NTAU * m], NTAU, m)
+        return ca.mtimes(B, self._candidate_thrusts_of(x, w, kp, kd, c))
 
     def step(self, inp: StepInput) -> tuple[np.ndarray, StepInfo]:
         """Solve the NLP at the error state inp.e (6,); thrusts of the first stage.
